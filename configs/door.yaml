@@ -1,0 +1,23 @@
+# Meta-World door: pretrain on door-open, -close, -unlock; finetune on door-lock (REFERENCE.md §1.2), the paper's defaults (§6).
+name: door
+seed: 0
+env:
+  name: door
+  image_size: 120
+  action_dim: 4
+  target_dim: 18
+  state_dim: 21
+pretrain:
+  objectives: [id, bc, fd_i, fd_e, cont]
+  nsteps: [1]
+  steps: 100000
+  batch_size: 256
+  batch_overrides: {fd_e: 128}
+  lr: 1.0e-3
+finetune:
+  representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
+  steps: 10000
+  batch_size: 256
+  lr: 1.0e-3
+eval:
+  num_envs: 20

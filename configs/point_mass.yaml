@@ -1,0 +1,23 @@
+# Point mass (REFERENCE.md §1.1), the paper's defaults (§6).
+name: point_mass
+seed: 0
+env:
+  name: point_mass
+  image_size: 84
+  action_dim: 2
+  target_dim: 2
+  state_dim: 2
+pretrain:
+  objectives: [id, bc, fd_i, fd_e, cont]
+  nsteps: [1]
+  steps: 100000
+  batch_size: 256
+  batch_overrides: {fd_e: 128}
+  lr: 1.0e-3
+finetune:
+  representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
+  steps: 10000
+  batch_size: 256
+  lr: 1.0e-3
+eval:
+  num_envs: 20

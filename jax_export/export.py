@@ -1,0 +1,107 @@
+"""`make export`: write artifacts/ with one StableHLO module per graph, and manifest.json.
+
+Usage: python jax_export/export.py --configs 'configs/*.yaml' --out artifacts
+
+Every graph is written as `<shape key>/<graph>.<platform>.mlirbc` (the raw module that Rust compiles
+through PJRT) and, for the CPU, `<graph>.jaxexport` (the serialized jax.export.Exported, which the
+parity test and `idx bench` run through jax). Each file is written atomically, the manifest last.
+"""
+
+import argparse
+import glob
+import hashlib
+import json
+import os
+import pathlib
+import sys
+import time
+
+import jax
+import jaxlib
+import jaxlib.mlir.dialects.stablehlo as stablehlo
+
+from graphs import ShapeSet, export
+from shapes import shapes_for_configs, source_hash
+
+PLATFORMS = ("cpu", "cuda")
+MANIFEST_FORMAT = 1
+SOURCES = pathlib.Path(__file__).resolve().parent
+
+
+def write_atomic(path: pathlib.Path, data: bytes):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def spec_json(spec):
+    name, shape, dtype = spec
+    return {"name": name, "shape": list(shape), "dtype": dtype}
+
+
+def export_shape_set(shape, out: pathlib.Path) -> dict:
+    shape_set = ShapeSet(shape)
+    graphs = {}
+    for graph in shape_set.graphs():
+        files = {}
+        for platform in PLATFORMS:
+            exported = export(graph, platform)
+            module = exported.mlir_module_serialized
+            name = f"{shape.key}/{graph.name}.{platform}.mlirbc"
+            write_atomic(out / name, module)
+            files[platform] = {"file": name, "sha256": hashlib.sha256(module).hexdigest()}
+            if platform == "cpu":
+                serialized = exported.serialize()
+                write_atomic(out / f"{shape.key}/{graph.name}.jaxexport", bytes(serialized))
+                files["jax"] = {"file": f"{shape.key}/{graph.name}.jaxexport"}
+        graphs[graph.name] = {
+            "files": files,
+            "inputs": [spec_json(s) for s in graph.inputs],
+            "outputs": [spec_json(s) for s in graph.outputs],
+            "donated": graph.donated,
+            "metrics": graph.metrics,
+        }
+    return {
+        "shape": {k: getattr(shape, k) for k in shape.__dataclass_fields__},
+        "shape_hash": shape.hash,
+        "param_counts": shape_set.param_counts(),
+        "num_params": len(shape_set.param_specs),
+        "num_state": len(shape_set.state_specs),
+        "batch": [spec_json(s) for s in shape_set.batch_specs],
+        "graphs": graphs,
+    }
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", default="configs/*.yaml", help="glob of configs whose shapes to export")
+    parser.add_argument("--out", default="artifacts", type=pathlib.Path)
+    args = parser.parse_args()
+
+    config_paths = sorted(glob.glob(args.configs))
+    if not config_paths:
+        sys.exit(f"export: no config matches {args.configs!r}")
+    shapes = shapes_for_configs(config_paths)
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "jax_version": jax.__version__,
+        "jaxlib_version": jaxlib.__version__,
+        "stablehlo_version": stablehlo.get_current_version(),
+        "source_hash": source_hash(SOURCES),
+        "configs": config_paths,
+        "shape_sets": {},
+    }
+    for index, (key, shape) in enumerate(shapes.items()):
+        start = time.time()
+        manifest["shape_sets"][key] = export_shape_set(shape, args.out)
+        print(f"[{index + 1}/{len(shapes)}] {key} ({time.time() - start:.1f} s)", flush=True)
+    write_atomic(args.out / "manifest.json", json.dumps(manifest, indent=1).encode())
+    print(f"export: wrote {len(shapes)} shape sets to {args.out}/manifest.json")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,175 @@
+"""Flat, exportable graphs for one shape set: init, train_step, eval_step, and encode or act.
+
+Every graph takes and returns flat arrays in a fixed order that the manifest records, so Rust can keep
+them on the device as separate buffers. The training state is params, then Adam's mu, then nu, then the
+step counter; train_step donates all of it.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+import optim
+from objectives import BY_NAME
+from shapes import POLICY_OBJECTIVES, Shape
+
+
+@dataclasses.dataclass
+class Graph:
+    name: str
+    fn: object
+    inputs: list  # (name, shape, dtype)
+    outputs: list  # (name, shape, dtype)
+    donated: list  # input indices donated to the output of the same index
+    metrics: list
+
+
+def path_name(path) -> str:
+    return "/".join(str(getattr(p, "key", p)) for p in path)
+
+
+def leaf_specs(prefix, tree):
+    return [
+        (f"{prefix}/{path_name(path)}", tuple(leaf.shape), str(leaf.dtype))
+        for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]
+    ]
+
+
+def to_struct(spec):
+    return jax.ShapeDtypeStruct(spec[1], jnp.dtype(spec[2]))
+
+
+class ShapeSet:
+    """The graphs of one objective at one shape."""
+
+    def __init__(self, shape: Shape):
+        self.shape = shape
+        self.objective = BY_NAME[shape.objective]
+        self.params_template = jax.eval_shape(lambda k: self.objective.init(k, shape), jax.random.key(0))
+        self.params_treedef = jax.tree_util.tree_structure(self.params_template)
+        self.param_specs = leaf_specs("params", self.params_template)
+        self.state_specs = (
+            self.param_specs
+            + leaf_specs("mu", self.params_template)
+            + leaf_specs("nu", self.params_template)
+            + [("step", (), "int32")]
+        )
+        self.batch_specs = list(self.objective.batch_spec(shape))
+        self.train_metrics = sorted(self._metric_names(train=True) + ["grad_norm"])
+        self.eval_metrics = sorted(self._metric_names(train=False))
+
+    def param_counts(self) -> dict:
+        return {
+            name: sum(int(jnp.size(leaf)) for leaf in jax.tree_util.tree_leaves(sub))
+            for name, sub in self.params_template.items()
+        }
+
+    def _metric_names(self, train):
+        batch = {name: jax.ShapeDtypeStruct(s, jnp.dtype(d)) for name, s, d in self.batch_specs}
+        _, metrics = jax.eval_shape(
+            lambda p, b, k: self.objective.loss(p, b, k, train, self.shape),
+            self.params_template,
+            batch,
+            jax.random.key(0),
+        )
+        return list(metrics)
+
+    def _params(self, flat):
+        return jax.tree_util.tree_unflatten(self.params_treedef, list(flat))
+
+    def _state(self, flat):
+        n = len(self.param_specs)
+        return {
+            "params": self._params(flat[:n]),
+            "mu": self._params(flat[n : 2 * n]),
+            "nu": self._params(flat[2 * n : 3 * n]),
+            "step": flat[3 * n],
+        }
+
+    @staticmethod
+    def _flat_state(state):
+        flat = []
+        for part in ("params", "mu", "nu"):
+            flat += jax.tree_util.tree_leaves(state[part])
+        return flat + [state["step"]]
+
+    def _batch(self, flat):
+        return {name: value for (name, _, _), value in zip(self.batch_specs, flat)}
+
+    def graphs(self) -> list[Graph]:
+        shape, objective = self.shape, self.objective
+        n_state, n_batch = len(self.state_specs), len(self.batch_specs)
+        rng_spec, hparams_spec = ("rng", (2,), "uint32"), ("hparams", (2,), "float32")
+
+        def init(rng):
+            params = objective.init(jax.random.wrap_key_data(rng), shape)
+            return tuple(self._flat_state(optim.init_state(params)))
+
+        def train_step(*args):
+            state = self._state(args[:n_state])
+            batch = self._batch(args[n_state : n_state + n_batch])
+            rng, hparams = args[n_state + n_batch :]
+            # A fresh key per step from the run key: dropout and crops never repeat.
+            key = jax.random.fold_in(jax.random.wrap_key_data(rng), state["step"])
+            grad_fn = jax.value_and_grad(objective.loss, has_aux=True)
+            (_, metrics), grads = grad_fn(state["params"], batch, key, True, shape)
+            metrics["grad_norm"] = optim.grad_norm(grads)
+            # hparams = (base lr, schedule length); the reference scales lr by batch / 256.
+            peak = hparams[0] * shape.batch / 256.0
+            learning_rate = optim.cosine_learning_rate(peak, hparams[1], state["step"])
+            new_state = optim.apply_adamw(state, grads, learning_rate)
+            vector = jnp.stack([metrics[name] for name in self.train_metrics]).astype(jnp.float32)
+            return tuple(self._flat_state(new_state)) + (vector,)
+
+        def eval_step(*args):
+            params = self._params(args[: len(self.param_specs)])
+            batch = self._batch(args[len(self.param_specs) :])
+            _, metrics = objective.loss(params, batch, jax.random.key(0), False, shape)
+            return jnp.stack([metrics[name] for name in self.eval_metrics]).astype(jnp.float32)
+
+        state_out = list(self.state_specs)
+        graphs = [
+            Graph("init", init, [rng_spec], state_out, [], []),
+            Graph(
+                "train_step",
+                train_step,
+                self.state_specs + self.batch_specs + [rng_spec, hparams_spec],
+                state_out + [("metrics", (len(self.train_metrics),), "float32")],
+                list(range(n_state)),
+                self.train_metrics,
+            ),
+            Graph(
+                "eval_step",
+                eval_step,
+                self.param_specs + self.batch_specs,
+                [("metrics", (len(self.eval_metrics),), "float32")],
+                [],
+                self.eval_metrics,
+            ),
+        ]
+        if shape.objective in POLICY_OBJECTIVES:
+            obs = objective.obs_spec(shape)
+
+            def act(*args):
+                return objective.act(self._params(args[:-1]), args[-1], shape)
+
+            out = ("action", (shape.infer_batch, shape.action_dim), "float32")
+            graphs.append(Graph("act", act, self.param_specs + [obs], [out], [], []))
+        else:
+            pixels = ("pixels", (shape.infer_batch, shape.image_size, shape.image_size, 3), "uint8")
+
+            def encode(*args):
+                return objective.encode(self._params(args[:-1]), args[-1])
+
+            out = ("embedding", (shape.infer_batch, 64), "float32")
+            graphs.append(Graph("encode", encode, self.param_specs + [pixels], [out], [], []))
+        return graphs
+
+
+def export(graph: Graph, platform: str):
+    jitted = jax.jit(graph.fn, donate_argnums=tuple(graph.donated), keep_unused=True)
+    exported = jax.export.export(jitted, platforms=[platform])(*[to_struct(s) for s in graph.inputs])
+    if list(exported.module_kept_var_idx) != list(range(len(graph.inputs))):
+        raise RuntimeError(f"{graph.name}: jax dropped inputs {exported.module_kept_var_idx}")
+    return exported

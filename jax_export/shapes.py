@@ -1,0 +1,83 @@
+"""The shape sets a config needs exported, read from configs/*.yaml.
+
+A shape set is one objective at fixed static shapes. Its key is a canonical string that the Rust side
+derives from the same config keys (src/config/graph_keys.rs); the two must agree, which a test checks
+for every shipped config.
+"""
+
+import dataclasses
+import hashlib
+import pathlib
+
+import yaml
+
+PRETRAIN_OBJECTIVES = ("id", "bc", "fd_i", "fd_e", "cont")
+POLICY_OBJECTIVES = ("finetune_bc", "pixels_aug", "states")
+
+
+@dataclasses.dataclass(frozen=True)
+class Shape:
+    objective: str
+    image_size: int  # 0 where the objective sees no pixels
+    action_dim: int
+    target_dim: int  # 0 where the objective predicts no target
+    state_dim: int  # input width of a state-based policy (64 for the finetuning head), else 0
+    nstep: int
+    batch: int  # training batch
+    infer_batch: int  # batch of the encode and act graphs
+
+    @property
+    def key(self) -> str:
+        return (
+            f"{self.objective}-px{self.image_size}-a{self.action_dim}-t{self.target_dim}"
+            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}"
+        )
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.key.encode()).hexdigest()[:16]
+
+
+def shapes_for_config(config: dict) -> list[Shape]:
+    env = config["env"]
+    pretrain = config.get("pretrain", {})
+    finetune = config.get("finetune", {})
+    infer = config.get("eval", {}).get("num_envs", 1)
+    image, action, target, state = env["image_size"], env["action_dim"], env["target_dim"], env["state_dim"]
+    out = []
+    for objective in pretrain.get("objectives", []):
+        batch = pretrain.get("batch_overrides", {}).get(objective, pretrain["batch_size"])
+        for nstep in pretrain.get("nsteps", [1]):
+            # Cont sees no action, so its n-step horizon is irrelevant: one graph serves all.
+            n = 1 if objective == "cont" else nstep
+            out.append(Shape(objective, image, action, target, 0, n, batch, infer))
+    batch = finetune.get("batch_size", 256)
+    for representation in finetune.get("representations", []):
+        if representation in PRETRAIN_OBJECTIVES:
+            out.append(Shape("finetune_bc", 0, action, 0, 64, 1, batch, infer))
+        elif representation == "pixels_aug":
+            out.append(Shape("pixels_aug", image, action, 0, 0, 1, batch, infer))
+        elif representation == "states":
+            out.append(Shape("states", 0, action, 0, state, 1, batch, infer))
+    return out
+
+
+def shapes_for_configs(paths) -> dict[str, Shape]:
+    shapes = {}
+    for path in sorted(paths):
+        with open(path) as f:
+            config = yaml.safe_load(f)
+        for shape in shapes_for_config(config):
+            shapes[shape.key] = shape
+    return dict(sorted(shapes.items()))
+
+
+def source_hash(root: pathlib.Path) -> str:
+    """sha256 over the exporter's Python sources, in sorted relative-path order (mirrored in Rust)."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py"), key=lambda p: p.relative_to(root).as_posix()):
+        if "__pycache__" in path.parts or path.name.startswith("test_"):
+            continue
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()

@@ -1,0 +1,277 @@
+//! The exported graphs on disk: `artifacts/manifest.json` and the modules it names.
+//!
+//! The manifest is the one source of truth for every graph's flat inputs, outputs, donation and
+//! metric names. Rust never hard-codes them; it checks them against what a config asks for.
+
+use crate::runtime::{Client, ElementType, Executable};
+use anyhow::{bail, Context, Result};
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub const MANIFEST_FORMAT: u32 = 1;
+pub const EXPORT_HINT: &str = "run `make export` (it exports every shape that configs/*.yaml need; \
+     for another config: `.venv/bin/python jax_export/export.py --configs <config> --out artifacts`)";
+
+#[derive(Debug, Deserialize, Clone)]
+pub struct TensorSpec {
+    pub name: String,
+    pub shape: Vec<i64>,
+    pub dtype: String,
+}
+
+impl TensorSpec {
+    pub fn element_type(&self) -> Result<ElementType> {
+        Ok(ElementType::from_dtype(&self.dtype)?)
+    }
+
+    pub fn num_elements(&self) -> usize {
+        self.shape.iter().product::<i64>() as usize
+    }
+}
+
+#[derive(Debug, Deserialize, Clone)]
+pub struct GraphFile {
+    pub file: String,
+    #[serde(default)]
+    pub sha256: Option<String>,
+}
+
+#[derive(Debug, Deserialize, Clone)]
+pub struct GraphSpec {
+    pub files: BTreeMap<String, GraphFile>,
+    pub inputs: Vec<TensorSpec>,
+    pub outputs: Vec<TensorSpec>,
+    pub donated: Vec<usize>,
+    pub metrics: Vec<String>,
+}
+
+#[derive(Debug, Deserialize, Clone, PartialEq, Eq)]
+pub struct ShapeKey {
+    pub objective: String,
+    pub image_size: u32,
+    pub action_dim: u32,
+    pub target_dim: u32,
+    pub state_dim: u32,
+    pub nstep: u32,
+    pub batch: u32,
+    pub infer_batch: u32,
+}
+
+impl ShapeKey {
+    /// The canonical key string; jax_export/shapes.py builds the same one.
+    pub fn key(&self) -> String {
+        format!(
+            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}",
+            self.objective,
+            self.image_size,
+            self.action_dim,
+            self.target_dim,
+            self.state_dim,
+            self.nstep,
+            self.batch,
+            self.infer_batch
+        )
+    }
+
+    pub fn hash(&self) -> String {
+        hex(&Sha256::digest(self.key().as_bytes()))[..16].to_string()
+    }
+}
+
+#[derive(Debug, Deserialize, Clone)]
+pub struct ShapeSet {
+    pub shape: ShapeKey,
+    pub shape_hash: String,
+    pub param_counts: BTreeMap<String, u64>,
+    pub num_params: usize,
+    pub num_state: usize,
+    pub batch: Vec<TensorSpec>,
+    pub graphs: BTreeMap<String, GraphSpec>,
+}
+
+impl ShapeSet {
+    pub fn graph(&self, name: &str) -> Result<&GraphSpec> {
+        self.graphs
+            .get(name)
+            .with_context(|| format!("shape set {} has no graph {name:?}", self.shape.key()))
+    }
+
+    pub fn total_params(&self) -> u64 {
+        self.param_counts.values().sum()
+    }
+}
+
+#[derive(Debug, Deserialize)]
+pub struct Manifest {
+    pub format: u32,
+    pub jax_version: String,
+    pub jaxlib_version: String,
+    pub stablehlo_version: String,
+    pub source_hash: String,
+    pub shape_sets: BTreeMap<String, ShapeSet>,
+}
+
+/// The artifact directory and its parsed manifest.
+pub struct Artifacts {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Artifacts {
+    /// Opens `dir/manifest.json`, and refuses it when the exporter's sources have changed since.
+    pub fn open(dir: &Path) -> Result<Artifacts> {
+        let path = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("no exported graphs at {}: {EXPORT_HINT}", path.display()))?;
+        let manifest: Manifest = serde_json::from_str(&text).with_context(|| {
+            format!("{} is not a valid manifest: {EXPORT_HINT}", path.display())
+        })?;
+        if manifest.format != MANIFEST_FORMAT {
+            bail!(
+                "{} has manifest format {}, idx reads format {MANIFEST_FORMAT}: {EXPORT_HINT}",
+                path.display(),
+                manifest.format
+            );
+        }
+        let artifacts = Artifacts {
+            dir: dir.to_path_buf(),
+            manifest,
+        };
+        artifacts.check_sources()?;
+        Ok(artifacts)
+    }
+
+    /// The default artifact directory: `$IDX_ARTIFACTS`, else `./artifacts`, else the source tree's.
+    pub fn default_dir() -> PathBuf {
+        if let Ok(dir) = std::env::var("IDX_ARTIFACTS") {
+            return PathBuf::from(dir);
+        }
+        let local = PathBuf::from("artifacts");
+        if local.join("manifest.json").exists() {
+            return local;
+        }
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("artifacts")
+    }
+
+    /// Where the `jax_export/` sources are present, their hash must be the one exported.
+    fn check_sources(&self) -> Result<()> {
+        let Some(sources) = self.sources_dir() else {
+            return Ok(());
+        };
+        let current = source_hash(&sources)?;
+        if current != self.manifest.source_hash {
+            bail!(
+                "exported graphs in {} are stale: {} changed since they were exported \
+                 (source hash {} != manifest's {}): {EXPORT_HINT}",
+                self.dir.display(),
+                sources.display(),
+                &current[..12],
+                &self.manifest.source_hash[..12.min(self.manifest.source_hash.len())]
+            );
+        }
+        Ok(())
+    }
+
+    fn sources_dir(&self) -> Option<PathBuf> {
+        let beside = self.dir.parent().map(|p| p.join("jax_export"));
+        beside.filter(|p| p.join("export.py").exists())
+    }
+
+    /// The shape set a config needs, or an error saying how to export it.
+    pub fn shape_set(&self, key: &ShapeKey) -> Result<&ShapeSet> {
+        let set = self.manifest.shape_sets.get(&key.key()).with_context(|| {
+            format!(
+                "the graph {} was not exported to {}: {EXPORT_HINT}",
+                key.key(),
+                self.dir.display()
+            )
+        })?;
+        if set.shape_hash != key.hash() || &set.shape != key {
+            bail!(
+                "the manifest entry for {} has a stale shape hash: {EXPORT_HINT}",
+                key.key()
+            );
+        }
+        Ok(set)
+    }
+
+    /// Reads a graph's module for `device` and compiles it.
+    pub fn compile(&self, client: &Client, set: &ShapeSet, graph: &str) -> Result<Executable> {
+        let spec = set.graph(graph)?;
+        let file = spec.files.get(client.device.name()).with_context(|| {
+            format!(
+                "{}/{graph} was not exported for {}: {EXPORT_HINT}",
+                set.shape.key(),
+                client.device.name()
+            )
+        })?;
+        let path = self.dir.join(&file.file);
+        let module = std::fs::read(&path)
+            .with_context(|| format!("missing artifact {}: {EXPORT_HINT}", path.display()))?;
+        if let Some(expected) = &file.sha256 {
+            let actual = hex(&Sha256::digest(&module));
+            if &actual != expected {
+                bail!(
+                    "artifact {} does not match its manifest checksum: {EXPORT_HINT}",
+                    path.display()
+                );
+            }
+        }
+        let executable = client
+            .compile(&module, &format!("{}/{graph}", set.shape.key()))
+            .with_context(|| format!("compiling {}", path.display()))?;
+        if executable.num_outputs != spec.outputs.len() {
+            bail!(
+                "{} has {} outputs, the manifest says {}: {EXPORT_HINT}",
+                path.display(),
+                executable.num_outputs,
+                spec.outputs.len()
+            );
+        }
+        Ok(executable)
+    }
+}
+
+/// sha256 over `*.py` under `root` (tests excluded), in sorted relative-path order: the same bytes
+/// jax_export/shapes.py hashes.
+pub fn source_hash(root: &Path) -> Result<String> {
+    let mut files = Vec::new();
+    collect_py(root, root, &mut files)?;
+    files.sort();
+    let mut digest = Sha256::new();
+    for relative in files {
+        let bytes =
+            std::fs::read(root.join(&relative)).with_context(|| format!("reading {relative}"))?;
+        digest.update(relative.as_bytes());
+        digest.update([0]);
+        digest.update(&bytes);
+        digest.update([0]);
+    }
+    Ok(hex(&digest.finalize()))
+}
+
+fn collect_py(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
+    for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let path = entry?.path();
+        let name = path
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        if path.is_dir() {
+            if name != "__pycache__" {
+                collect_py(root, &path, out)?;
+            }
+        } else if name.ends_with(".py") && !name.starts_with("test_") {
+            let relative = path.strip_prefix(root).expect("under root");
+            out.push(relative.to_string_lossy().replace('\\', "/"));
+        }
+    }
+    Ok(())
+}
+
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}

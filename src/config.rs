@@ -1,0 +1,385 @@
+//! Run configs (`configs/*.yaml`): parsing with unknown-key rejection, validation with file:line
+//! errors, and the exported graphs a config needs.
+
+use crate::artifacts::ShapeKey;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Deserialize,
+    Serialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// Inverse dynamics.
+    Id,
+    /// Behavior cloning.
+    Bc,
+    /// Implicit (contrastive) forward dynamics.
+    FdI,
+    /// Explicit forward dynamics (pixel reconstruction).
+    FdE,
+    /// Static contrastive (two crops of one frame).
+    Cont,
+}
+
+impl Objective {
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Id => "id",
+            Objective::Bc => "bc",
+            Objective::FdI => "fd_i",
+            Objective::FdE => "fd_e",
+            Objective::Cont => "cont",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Representation {
+    Id,
+    Bc,
+    FdI,
+    FdE,
+    Cont,
+    PixelsAug,
+    States,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EnvName {
+    Synthetic,
+    PointMass,
+    PickPlace,
+    Door,
+    MetaworldMl45,
+    MetaworldR3m,
+    Kitchen,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    pub name: EnvName,
+    pub image_size: u32,
+    pub action_dim: u32,
+    pub target_dim: u32,
+    pub state_dim: u32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    pub objectives: Vec<Objective>,
+    #[serde(default = "one_step")]
+    pub nsteps: Vec<u32>,
+    pub steps: u64,
+    pub batch_size: u32,
+    #[serde(default)]
+    pub batch_overrides: BTreeMap<Objective, u32>,
+    pub lr: f32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FinetuneConfig {
+    pub representations: Vec<Representation>,
+    pub steps: u64,
+    pub batch_size: u32,
+    pub lr: f32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    pub num_envs: u32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub name: String,
+    #[serde(default)]
+    pub seed: u64,
+    pub env: EnvConfig,
+    pub pretrain: Option<PretrainConfig>,
+    pub finetune: Option<FinetuneConfig>,
+    pub eval: EvalConfig,
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+fn one_step() -> Vec<u32> {
+    vec![1]
+}
+
+impl Config {
+    pub fn load(path: &Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading config {}", path.display()))?;
+        Config::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, path: &Path) -> Result<Config> {
+        let mut config: Config = serde_yaml::from_str(text).map_err(|e| {
+            let at = e
+                .location()
+                .map(|l| format!(":{}:{}", l.line(), l.column()))
+                .unwrap_or_default();
+            anyhow::anyhow!("{}{at}: {e}", path.display())
+        })?;
+        config.path = path.to_path_buf();
+        config.validate(text)?;
+        Ok(config)
+    }
+
+    fn validate(&self, text: &str) -> Result<()> {
+        let fail = |key: &str, why: String| -> Result<()> {
+            bail!(
+                "{}:{}: `{key}` {why}",
+                self.path.display(),
+                line_of(text, key)
+            )
+        };
+        let env = &self.env;
+        if env.image_size < 32 {
+            fail(
+                "env.image_size",
+                format!(
+                    "is {}, but the conv encoder needs at least 32 px",
+                    env.image_size
+                ),
+            )?;
+        }
+        for (key, value) in [
+            ("env.action_dim", env.action_dim),
+            ("env.state_dim", env.state_dim),
+        ] {
+            if value == 0 {
+                fail(key, "must be at least 1".into())?;
+            }
+        }
+        if self.eval.num_envs == 0 {
+            fail("eval.num_envs", "must be at least 1".into())?;
+        }
+        if let Some(pretrain) = &self.pretrain {
+            if pretrain.objectives.is_empty() {
+                fail("pretrain.objectives", "is empty".into())?;
+            }
+            if pretrain.objectives.contains(&Objective::FdE)
+                && (env.image_size < 24 || env.image_size % 4 != 0)
+            {
+                fail(
+                    "env.image_size",
+                    format!(
+                        "is {}, but the FD-e decoder needs 4·s + 20 px",
+                        env.image_size
+                    ),
+                )?;
+            }
+            if let Some(n) = pretrain.nsteps.iter().find(|&&n| n == 0 || n > 50) {
+                fail(
+                    "pretrain.nsteps",
+                    format!("has {n}; n-step horizons must lie in 1..=50"),
+                )?;
+            }
+            let batches = std::iter::once(pretrain.batch_size)
+                .chain(pretrain.batch_overrides.values().copied());
+            if batches.into_iter().any(|b| b < 2) {
+                fail(
+                    "pretrain.batch_size",
+                    "must be at least 2 (InfoNCE needs negatives)".into(),
+                )?;
+            }
+            check_schedule(&fail, "pretrain", pretrain.steps, pretrain.lr)?;
+        }
+        if let Some(finetune) = &self.finetune {
+            if finetune.batch_size == 0 {
+                fail("finetune.batch_size", "must be at least 1".into())?;
+            }
+            check_schedule(&fail, "finetune", finetune.steps, finetune.lr)?;
+        }
+        Ok(())
+    }
+
+    /// The shape sets this config's stages need; jax_export/shapes.py derives the same list.
+    pub fn shape_keys(&self) -> Vec<ShapeKey> {
+        let env = &self.env;
+        let infer = self.eval.num_envs;
+        let key = |objective: &str, image, target, state, nstep, batch| ShapeKey {
+            objective: objective.into(),
+            image_size: image,
+            action_dim: env.action_dim,
+            target_dim: target,
+            state_dim: state,
+            nstep,
+            batch,
+            infer_batch: infer,
+        };
+        let mut keys = Vec::new();
+        if let Some(pretrain) = &self.pretrain {
+            for objective in &pretrain.objectives {
+                let batch = *pretrain
+                    .batch_overrides
+                    .get(objective)
+                    .unwrap_or(&pretrain.batch_size);
+                for &nstep in &pretrain.nsteps {
+                    // Cont sees no action, so one graph serves every horizon.
+                    let n = if *objective == Objective::Cont {
+                        1
+                    } else {
+                        nstep
+                    };
+                    keys.push(key(
+                        objective.name(),
+                        env.image_size,
+                        env.target_dim,
+                        0,
+                        n,
+                        batch,
+                    ));
+                }
+            }
+        }
+        if let Some(finetune) = &self.finetune {
+            let batch = finetune.batch_size;
+            for representation in &finetune.representations {
+                keys.push(match representation {
+                    Representation::PixelsAug => key("pixels_aug", env.image_size, 0, 0, 1, batch),
+                    Representation::States => key("states", 0, 0, env.state_dim, 1, batch),
+                    _ => key("finetune_bc", 0, 0, 64, 1, batch),
+                });
+            }
+        }
+        keys.sort_by_key(|k| k.key());
+        keys.dedup();
+        keys
+    }
+
+    /// The pretraining shape set of one objective at its first n-step horizon.
+    pub fn pretrain_key(&self, objective: Objective) -> Result<ShapeKey> {
+        let nstep = self.pretrain.as_ref().map(|p| p.nsteps[0]).unwrap_or(1);
+        let nstep = if objective == Objective::Cont {
+            1
+        } else {
+            nstep
+        };
+        self.shape_keys()
+            .into_iter()
+            .find(|k| k.objective == objective.name() && k.nstep == nstep)
+            .with_context(|| {
+                format!(
+                    "{} does not pretrain {} (see pretrain.objectives)",
+                    self.path.display(),
+                    objective.name()
+                )
+            })
+    }
+}
+
+fn check_schedule(
+    fail: &dyn Fn(&str, String) -> Result<()>,
+    section: &str,
+    steps: u64,
+    lr: f32,
+) -> Result<()> {
+    if steps == 0 {
+        fail(&format!("{section}.steps"), "must be at least 1".into())?;
+    }
+    if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
+        fail(
+            &format!("{section}.lr"),
+            format!("is {lr}, but must lie in (0, 1]"),
+        )?;
+    }
+    Ok(())
+}
+
+/// The 1-based line of a dotted key such as `pretrain.lr`: its last part, after its section's line.
+fn line_of(text: &str, dotted: &str) -> usize {
+    let mut from = 0;
+    let mut line = 0;
+    for part in dotted.split('.') {
+        let hit = text.lines().enumerate().skip(from).find(|(_, l)| {
+            let trimmed = l.trim_start();
+            trimmed.starts_with(&format!("{part}:")) && !trimmed.starts_with('#')
+        });
+        match hit {
+            Some((i, _)) => {
+                from = i + 1;
+                line = i + 1;
+            }
+            None => break,
+        }
+    }
+    line.max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMOKE: &str = include_str!("../configs/smoke.yaml");
+
+    fn parse(text: &str) -> Result<Config> {
+        Config::parse(text, Path::new("test.yaml"))
+    }
+
+    #[test]
+    fn smoke_config_parses() {
+        let config = parse(SMOKE).unwrap();
+        assert_eq!(config.env.image_size, 32);
+        assert!(config
+            .shape_keys()
+            .iter()
+            .any(|k| k.key() == "id-px32-a2-t2-s0-n2-b16-k4"));
+    }
+
+    #[test]
+    fn unknown_key_names_file_and_line() {
+        let text = SMOKE.replace(
+            "  lr: 1.0e-2\nfinetune:",
+            "  lr: 1.0e-2\n  learning_rte: 3\nfinetune:",
+        );
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        assert!(err.contains("test.yaml:"), "{err}");
+        assert!(err.contains("learning_rte"), "{err}");
+    }
+
+    #[test]
+    fn wrong_type_is_refused() {
+        let text = SMOKE.replace("image_size: 32", "image_size: big");
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        let line = text
+            .lines()
+            .position(|l| l.contains("image_size: big"))
+            .unwrap()
+            + 1;
+        assert!(err.contains(&format!("test.yaml:{line}:")), "{err}");
+        assert!(err.contains("env.image_size"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_value_names_key_and_line() {
+        let text = SMOKE.replace("  lr: 1.0e-2\nfinetune:", "  lr: -1.0\nfinetune:");
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        let line = text.lines().position(|l| l == "  lr: -1.0").unwrap() + 1;
+        assert!(
+            err.contains(&format!("test.yaml:{line}: `pretrain.lr`")),
+            "{err}"
+        );
+    }
+}

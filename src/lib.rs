@@ -1,0 +1,12 @@
+//! idx: inverse dynamics pretraining for multitask imitation.
+//!
+//! Graphs are authored in JAX (`jax_export/`) and exported as StableHLO; this crate runs them through
+//! PJRT ([`runtime`]), guided by the manifest that `make export` writes ([`artifacts`]).
+
+pub mod artifacts;
+pub mod bench;
+pub mod commands;
+pub mod config;
+pub mod runtime;
+pub mod seeded;
+pub mod train;

@@ -1,0 +1,86 @@
+//! The `idx` command line. It parses arguments and calls the library; the work lives in `idx::*`.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use idx::config::Objective;
+use idx::runtime::Device;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "idx",
+    version,
+    about = "Inverse dynamics pretraining for multitask imitation"
+)]
+struct Cli {
+    /// Directory of exported graphs (default: $IDX_ARTIFACTS, else ./artifacts).
+    #[arg(long, global = true)]
+    artifacts: Option<PathBuf>,
+    /// Where graphs execute.
+    #[arg(long, global = true, value_enum, default_value = "cpu")]
+    device: Device,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a config and that every graph it needs is exported and compiles.
+    Check { config: PathBuf },
+    /// Pretrain one objective on the synthetic dataset (fresh batch per step) and print the loss.
+    TrainSynthetic {
+        config: PathBuf,
+        #[arg(long, value_enum, default_value = "id")]
+        objective: Objective,
+        /// Defaults to the config's pretrain.steps.
+        #[arg(long)]
+        steps: Option<u64>,
+    },
+    /// Benchmarks; each prints medians and a final `ratio <x>` line.
+    Bench {
+        #[command(subcommand)]
+        bench: Bench,
+    },
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// The same exported train step, run by JAX (jit in .venv) and by Rust, alternating A, B, A, B.
+    TrainStep {
+        #[arg(long, value_enum, default_value = "id")]
+        objective: Objective,
+        /// The config whose shapes to time.
+        #[arg(long, default_value = "configs/point_mass.yaml")]
+        config: PathBuf,
+        /// Alternating (JAX, Rust) pairs.
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Timed steps per side in each pair.
+        #[arg(long, default_value_t = 3)]
+        steps: usize,
+    },
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    let artifacts_dir = cli
+        .artifacts
+        .unwrap_or_else(idx::artifacts::Artifacts::default_dir);
+    match cli.command {
+        Command::Check { config } => idx::commands::check(&config, &artifacts_dir, cli.device),
+        Command::TrainSynthetic {
+            config,
+            objective,
+            steps,
+        } => idx::commands::train_synthetic(&config, &artifacts_dir, cli.device, objective, steps),
+        Command::Bench {
+            bench:
+                Bench::TrainStep {
+                    objective,
+                    config,
+                    pairs,
+                    steps,
+                },
+        } => idx::bench::train_step(&config, &artifacts_dir, cli.device, objective, pairs, steps),
+    }
+}

@@ -1,0 +1,137 @@
+//! Compiled programs and their execution, with donated and borrowed inputs.
+
+use super::buffer::Buffer;
+use super::client::{Client, ClientInner};
+use super::error::{Result, RuntimeError};
+use super::ffi;
+use super::plugin::c_str;
+use std::sync::Arc;
+
+/// A serialized `xla.CompileOptionsProto` with one replica and one partition:
+/// field 3 (executable_build_options) = { field 4 (num_replicas) = 1, field 5 (num_partitions) = 1 }.
+const COMPILE_OPTIONS: &[u8] = &[0x1a, 0x04, 0x20, 0x01, 0x28, 0x01];
+
+pub struct Executable {
+    client: Arc<ClientInner>,
+    raw: *mut ffi::PJRT_LoadedExecutable,
+    pub name: String,
+    pub num_outputs: usize,
+}
+
+unsafe impl Send for Executable {}
+unsafe impl Sync for Executable {}
+
+impl Executable {
+    pub(crate) fn compile(client: &Client, module: &[u8], name: &str) -> Result<Executable> {
+        let inner = &client.inner;
+        let api = inner.plugin.api();
+        let (format, format_size) = c_str("mlir");
+        let mut program = args!(PJRT_Program);
+        program.code = module.as_ptr() as *mut _;
+        program.code_size = module.len();
+        program.format = format;
+        program.format_size = format_size;
+        let mut args = args!(PJRT_Client_Compile_Args);
+        args.client = inner.raw;
+        args.program = &program;
+        args.compile_options = COMPILE_OPTIONS.as_ptr() as *const _;
+        args.compile_options_size = COMPILE_OPTIONS.len();
+        let call = unsafe { (api.PJRT_Client_Compile.unwrap())(&mut args) };
+        inner
+            .plugin
+            .check("PJRT_Client_Compile", call)
+            .map_err(|e| match e {
+                RuntimeError::Pjrt { call, message } => RuntimeError::Pjrt {
+                    call,
+                    message: format!("{name}: {message}"),
+                },
+                other => other,
+            })?;
+        let mut executable = Executable {
+            client: inner.clone(),
+            raw: args.executable,
+            name: name.to_string(),
+            num_outputs: 0,
+        };
+        executable.num_outputs = executable.query_num_outputs()?;
+        Ok(executable)
+    }
+
+    fn query_num_outputs(&self) -> Result<usize> {
+        let plugin = &self.client.plugin;
+        let api = plugin.api();
+        let mut get = args!(PJRT_LoadedExecutable_GetExecutable_Args);
+        get.loaded_executable = self.raw;
+        let call = unsafe { (api.PJRT_LoadedExecutable_GetExecutable.unwrap())(&mut get) };
+        plugin.check("PJRT_LoadedExecutable_GetExecutable", call)?;
+        let mut outputs = args!(PJRT_Executable_NumOutputs_Args);
+        outputs.executable = get.executable;
+        let call = unsafe { (api.PJRT_Executable_NumOutputs.unwrap())(&mut outputs) };
+        let result = plugin.check("PJRT_Executable_NumOutputs", call);
+        let mut destroy = args!(PJRT_Executable_Destroy_Args);
+        destroy.executable = get.executable;
+        unsafe { (api.PJRT_Executable_Destroy.unwrap())(&mut destroy) };
+        result.map(|_| outputs.num_outputs)
+    }
+
+    /// Runs the program on `donated` inputs followed by `borrowed` ones. The donated buffers are
+    /// consumed (their memory may be reused for outputs); borrowed buffers are left intact.
+    pub fn execute(&self, donated: Vec<Buffer>, borrowed: &[&Buffer]) -> Result<Vec<Buffer>> {
+        let plugin = &self.client.plugin;
+        let api = plugin.api();
+        let inputs: Vec<*mut ffi::PJRT_Buffer> = donated
+            .iter()
+            .map(|b| b.raw)
+            .chain(borrowed.iter().map(|b| b.raw))
+            .collect();
+        // Marking borrowed inputs non-donatable keeps them alive even if the module aliases them.
+        let keep: Vec<i64> = (donated.len()..inputs.len()).map(|i| i as i64).collect();
+        let mut options = args!(PJRT_ExecuteOptions);
+        options.non_donatable_input_indices = keep.as_ptr();
+        options.num_non_donatable_input_indices = keep.len();
+        let mut outputs: Vec<*mut ffi::PJRT_Buffer> = vec![std::ptr::null_mut(); self.num_outputs];
+        let argument_list = inputs.as_ptr();
+        let output_list = outputs.as_mut_ptr();
+        let mut complete: *mut ffi::PJRT_Event = std::ptr::null_mut();
+        let mut args = args!(PJRT_LoadedExecutable_Execute_Args);
+        args.executable = self.raw;
+        args.options = &mut options;
+        args.argument_lists = &argument_list;
+        args.num_devices = 1;
+        args.num_args = inputs.len();
+        args.output_lists = &output_list;
+        args.device_complete_events = &mut complete;
+        let call = unsafe { (api.PJRT_LoadedExecutable_Execute.unwrap())(&mut args) };
+        plugin
+            .check("PJRT_LoadedExecutable_Execute", call)
+            .map_err(|e| match e {
+                RuntimeError::Pjrt { call, message } => RuntimeError::Pjrt {
+                    call,
+                    message: format!("{}: {message}", self.name),
+                },
+                other => other,
+            })?;
+        let results = outputs
+            .into_iter()
+            .map(|raw| Buffer::from_raw(self.client.clone(), raw))
+            .collect();
+        plugin.await_event(complete)?;
+        drop(donated);
+        Ok(results)
+    }
+}
+
+impl Drop for Executable {
+    fn drop(&mut self) {
+        let mut args = args!(PJRT_LoadedExecutable_Destroy_Args);
+        args.executable = self.raw;
+        unsafe {
+            (self
+                .client
+                .plugin
+                .api()
+                .PJRT_LoadedExecutable_Destroy
+                .unwrap())(&mut args)
+        };
+    }
+}

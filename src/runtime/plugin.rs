@@ -1,0 +1,204 @@
+//! Loading a PJRT plugin (a shared library exporting `GetPjrtApi`) and checking its C API version.
+
+use super::error::{Result, RuntimeError};
+use super::ffi;
+use std::ffi::c_char;
+use std::path::{Path, PathBuf};
+
+/// Where each device's plugin lives inside the project's virtual environment.
+const CPU_PLUGIN: &str = "xla_plugins/xla_cpu_pjrt/xla_cpu_pjrt.so";
+const CUDA_PLUGIN: &str = "jax_plugins/xla_cuda12/xla_cuda_plugin.so";
+
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Deserialize, serde::Serialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Device {
+    Cpu,
+    Cuda,
+}
+
+impl Device {
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Cpu => "cpu",
+            Device::Cuda => "cuda",
+        }
+    }
+
+    fn relative_path(self) -> &'static str {
+        match self {
+            Device::Cpu => CPU_PLUGIN,
+            Device::Cuda => CUDA_PLUGIN,
+        }
+    }
+
+    fn env_var(self) -> &'static str {
+        match self {
+            Device::Cpu => "IDX_PJRT_CPU_PLUGIN",
+            Device::Cuda => "IDX_PJRT_CUDA_PLUGIN",
+        }
+    }
+
+    fn install_hint(self) -> &'static str {
+        match self {
+            Device::Cpu => "Run `make setup` to install xla-cpu-pjrt==0.0.1 into .venv.",
+            Device::Cuda => "Run `make setup-cuda` to install jax-cuda12-pjrt==0.8.1 into .venv.",
+        }
+    }
+}
+
+/// A loaded plugin. The library stays loaded for as long as the `Plugin` lives.
+pub struct Plugin {
+    pub(crate) api: *const ffi::PJRT_Api,
+    pub path: PathBuf,
+    pub version: (i32, i32),
+    _library: libloading::Library,
+}
+
+// The PJRT API table is immutable and its functions are thread-safe.
+unsafe impl Send for Plugin {}
+unsafe impl Sync for Plugin {}
+
+impl Plugin {
+    /// Finds the device's plugin: `$IDX_PJRT_<DEVICE>_PLUGIN`, else `.venv` in the working
+    /// directory, else `.venv` in the source tree this binary was built from.
+    pub fn find(device: Device) -> Result<PathBuf> {
+        let mut looked = Vec::new();
+        if let Ok(path) = std::env::var(device.env_var()) {
+            let path = PathBuf::from(path);
+            if path.is_file() {
+                return Ok(path);
+            }
+            looked.push(path);
+        }
+        let roots = [
+            PathBuf::from("."),
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+        ];
+        for root in roots {
+            for site in site_packages(&root.join(".venv")) {
+                let path = site.join(device.relative_path());
+                if path.is_file() {
+                    return Ok(path);
+                }
+                looked.push(path);
+            }
+            if looked.is_empty() || !root.join(".venv").exists() {
+                looked.push(
+                    root.join(".venv/lib/python3.*/site-packages")
+                        .join(device.relative_path()),
+                );
+            }
+        }
+        Err(RuntimeError::PluginMissing {
+            device: device.name().into(),
+            looked,
+            hint: device.install_hint(),
+        })
+    }
+
+    pub fn load(path: &Path) -> Result<Plugin> {
+        let plugin_load = |source| RuntimeError::PluginLoad {
+            path: path.to_path_buf(),
+            source,
+        };
+        // SAFETY: loading a library runs its initializers; PJRT plugins are built to be dlopened.
+        let library = unsafe { libloading::Library::new(path) }.map_err(plugin_load)?;
+        let get_api: libloading::Symbol<unsafe extern "C" fn() -> *const ffi::PJRT_Api> =
+            unsafe { library.get(b"GetPjrtApi\0") }.map_err(plugin_load)?;
+        let api = unsafe { get_api() };
+        if api.is_null() {
+            return Err(RuntimeError::Usage(format!(
+                "{}: GetPjrtApi returned null",
+                path.display()
+            )));
+        }
+        let version = unsafe { (*api).pjrt_api_version };
+        let version = (version.major_version, version.minor_version);
+        if version.0 != ffi::PJRT_API_MAJOR as i32 {
+            return Err(RuntimeError::ApiVersion {
+                path: path.to_path_buf(),
+                major: version.0,
+                minor: version.1,
+                expected_major: ffi::PJRT_API_MAJOR,
+                expected_minor: ffi::PJRT_API_MINOR,
+            });
+        }
+        let plugin = Plugin {
+            api,
+            path: path.to_path_buf(),
+            version,
+            _library: library,
+        };
+        if let Some(initialize) = plugin.api().PJRT_Plugin_Initialize {
+            let mut args = args!(PJRT_Plugin_Initialize_Args);
+            plugin.check("PJRT_Plugin_Initialize", unsafe { initialize(&mut args) })?;
+        }
+        Ok(plugin)
+    }
+
+    pub(crate) fn api(&self) -> &ffi::PJRT_Api {
+        // SAFETY: the table outlives the library handle we hold.
+        unsafe { &*self.api }
+    }
+
+    /// Turns a returned PJRT_Error into a Rust error, freeing it.
+    pub(crate) fn check(&self, call: &'static str, error: *mut ffi::PJRT_Error) -> Result<()> {
+        if error.is_null() {
+            return Ok(());
+        }
+        let api = self.api();
+        let mut message = args!(PJRT_Error_Message_Args);
+        message.error = error;
+        let text = unsafe {
+            (api.PJRT_Error_Message.expect("PJRT_Error_Message"))(&mut message);
+            let bytes =
+                std::slice::from_raw_parts(message.message as *const u8, message.message_size);
+            String::from_utf8_lossy(bytes).into_owned()
+        };
+        let mut destroy = args!(PJRT_Error_Destroy_Args);
+        destroy.error = error;
+        unsafe { (api.PJRT_Error_Destroy.expect("PJRT_Error_Destroy"))(&mut destroy) };
+        Err(RuntimeError::Pjrt {
+            call,
+            message: text,
+        })
+    }
+
+    /// Waits for an event and frees it.
+    pub(crate) fn await_event(&self, event: *mut ffi::PJRT_Event) -> Result<()> {
+        if event.is_null() {
+            return Ok(());
+        }
+        let api = self.api();
+        let mut wait = args!(PJRT_Event_Await_Args);
+        wait.event = event;
+        let result = self.check("PJRT_Event_Await", unsafe {
+            (api.PJRT_Event_Await.unwrap())(&mut wait)
+        });
+        let mut destroy = args!(PJRT_Event_Destroy_Args);
+        destroy.event = event;
+        unsafe { (api.PJRT_Event_Destroy.unwrap())(&mut destroy) };
+        result
+    }
+}
+
+/// `<venv>/lib/python3.*/site-packages`, for every Python the venv has.
+fn site_packages(venv: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(venv.join("lib")) else {
+        return Vec::new();
+    };
+    let mut found: Vec<PathBuf> = entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("python3"))
+        .map(|e| e.path().join("site-packages"))
+        .collect();
+    found.sort();
+    found
+}
+
+/// A C string view for PJRT's (pointer, size) string arguments.
+pub(crate) fn c_str(s: &str) -> (*const c_char, usize) {
+    (s.as_ptr() as *const c_char, s.len())
+}

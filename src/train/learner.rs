@@ -1,0 +1,133 @@
+//! An objective-agnostic learner: the exported init / train_step / eval_step of one shape set, with
+//! the training state held on the device.
+
+use crate::artifacts::{Artifacts, ShapeSet};
+use crate::runtime::{Buffer, Client, Executable};
+use crate::seeded::jax_key_data;
+use anyhow::{bail, Context, Result};
+
+/// One step's metrics, named as the manifest lists them.
+#[derive(Clone, Debug)]
+pub struct Metrics {
+    pub names: Vec<String>,
+    pub values: Vec<f32>,
+}
+
+impl Metrics {
+    pub fn get(&self, name: &str) -> Option<f32> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.values[i])
+    }
+
+    pub fn loss(&self) -> f32 {
+        self.get("loss").expect("every objective reports `loss`")
+    }
+}
+
+/// Schedule settings, passed to train_step as `hparams` = (base lr, schedule length).
+#[derive(Clone, Copy, Debug)]
+pub struct Schedule {
+    pub lr: f32,
+    pub total_steps: u64,
+}
+
+pub struct Learner {
+    pub set: ShapeSet,
+    client: Client,
+    train: Executable,
+    eval: Executable,
+    /// params, Adam mu, Adam nu, step: the manifest's state order. Donated to every train step.
+    state: Vec<Buffer>,
+    rng: Buffer,
+    hparams: Buffer,
+    pub steps_done: u64,
+}
+
+impl Learner {
+    /// Compiles the shape set's graphs and initializes the state on the device from `seed`.
+    pub fn new(
+        artifacts: &Artifacts,
+        client: &Client,
+        set: &ShapeSet,
+        seed: u64,
+        schedule: Schedule,
+    ) -> Result<Learner> {
+        let init = artifacts.compile(client, set, "init")?;
+        let train = artifacts.compile(client, set, "train_step")?;
+        let eval = artifacts.compile(client, set, "eval_step")?;
+        let rng = client.upload_u32(&jax_key_data(seed), &[2])?;
+        let state = init.execute(Vec::new(), &[&rng]).context("running init")?;
+        if state.len() != set.num_state {
+            bail!(
+                "init returned {} arrays, the manifest says {}",
+                state.len(),
+                set.num_state
+            );
+        }
+        let hparams = client.upload_f32(&[schedule.lr, schedule.total_steps as f32], &[2])?;
+        Ok(Learner {
+            set: set.clone(),
+            client: client.clone(),
+            train,
+            eval,
+            state,
+            rng,
+            hparams,
+            steps_done: 0,
+        })
+    }
+
+    pub fn client(&self) -> &Client {
+        &self.client
+    }
+
+    /// One update on a device batch (in the manifest's batch order). Only the metrics come back.
+    pub fn step(&mut self, batch: &[Buffer]) -> Result<Metrics> {
+        let mut borrowed: Vec<&Buffer> = batch.iter().collect();
+        borrowed.push(&self.rng);
+        borrowed.push(&self.hparams);
+        let state = std::mem::take(&mut self.state);
+        let mut outputs = self.train.execute(state, &borrowed)?;
+        let metrics = outputs.pop().context("train_step returned no metrics")?;
+        self.state = outputs;
+        self.steps_done += 1;
+        let metrics = self.metrics("train_step", &metrics)?;
+        if let Some(bad) = metrics
+            .values
+            .iter()
+            .zip(&metrics.names)
+            .find(|(v, _)| !v.is_finite())
+        {
+            bail!(
+                "{} produced a non-finite {} ({}) at step {}; the run stops here",
+                self.set.shape.objective,
+                bad.1,
+                bad.0,
+                self.steps_done
+            );
+        }
+        Ok(metrics)
+    }
+
+    /// Losses with dropout and augmentation off.
+    pub fn evaluate(&self, batch: &[Buffer]) -> Result<Metrics> {
+        let mut borrowed: Vec<&Buffer> = self.params().iter().collect();
+        borrowed.extend(batch.iter());
+        let outputs = self.eval.execute(Vec::new(), &borrowed)?;
+        self.metrics("eval_step", &outputs[0])
+    }
+
+    /// The parameter buffers, which encode / act / eval_step take first.
+    pub fn params(&self) -> &[Buffer] {
+        &self.state[..self.set.num_params]
+    }
+
+    fn metrics(&self, graph: &str, buffer: &Buffer) -> Result<Metrics> {
+        Ok(Metrics {
+            names: self.set.graph(graph)?.metrics.clone(),
+            values: buffer.to_f32()?,
+        })
+    }
+}
