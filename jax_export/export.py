@@ -8,11 +8,14 @@ parity test and `idx bench` run through jax). Each file is written atomically, t
 """
 
 import argparse
+import concurrent.futures
 import glob
 import hashlib
 import json
 import os
+import multiprocessing
 import pathlib
+import shutil
 import sys
 import time
 
@@ -80,6 +83,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", default="configs/*.yaml", help="glob of configs whose shapes to export")
     parser.add_argument("--out", default="artifacts", type=pathlib.Path)
+    parser.add_argument("--jobs", default=1, type=int, help="shape sets exported in parallel")
     args = parser.parse_args()
 
     config_paths = sorted(glob.glob(args.configs))
@@ -95,11 +99,18 @@ def main():
         "configs": config_paths,
         "shape_sets": {},
     }
-    for index, (key, shape) in enumerate(shapes.items()):
-        start = time.time()
-        manifest["shape_sets"][key] = export_shape_set(shape, args.out)
-        print(f"[{index + 1}/{len(shapes)}] {key} ({time.time() - start:.1f} s)", flush=True)
+    start = time.time()
+    # jax is not fork-safe: workers are spawned, each exporting whole shape sets.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max(args.jobs, 1), mp_context=context) as pool:
+        futures = {key: pool.submit(export_shape_set, shape, args.out) for key, shape in shapes.items()}
+        for index, (key, future) in enumerate(futures.items()):
+            manifest["shape_sets"][key] = future.result()
+            print(f"[{index + 1}/{len(shapes)}] {key} ({time.time() - start:.0f} s)", flush=True)
     write_atomic(args.out / "manifest.json", json.dumps(manifest, indent=1).encode())
+    for stale in args.out.iterdir():
+        if stale.is_dir() and stale.name not in shapes:
+            shutil.rmtree(stale)
     print(f"export: wrote {len(shapes)} shape sets to {args.out}/manifest.json")
 
 

@@ -72,11 +72,15 @@ def shapes_for_configs(paths) -> dict[str, Shape]:
     return dict(sorted(shapes.items()))
 
 
+# Files that run graphs rather than define them: editing them does not make artifacts stale.
+NOT_GRAPH_SOURCES = ("run_exported.py",)
+
+
 def source_hash(root: pathlib.Path) -> str:
     """sha256 over the exporter's Python sources, in sorted relative-path order (mirrored in Rust)."""
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py"), key=lambda p: p.relative_to(root).as_posix()):
-        if "__pycache__" in path.parts or path.name.startswith("test_"):
+        if "__pycache__" in path.parts or path.name.startswith("test_") or path.name in NOT_GRAPH_SOURCES:
             continue
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")

@@ -234,8 +234,11 @@ impl Artifacts {
     }
 }
 
-/// sha256 over `*.py` under `root` (tests excluded), in sorted relative-path order: the same bytes
-/// jax_export/shapes.py hashes.
+/// Files that run graphs rather than define them (jax_export/shapes.py's NOT_GRAPH_SOURCES).
+const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py"];
+
+/// sha256 over `*.py` under `root` (tests and runners excluded), in sorted relative-path order: the
+/// same bytes jax_export/shapes.py hashes.
 pub fn source_hash(root: &Path) -> Result<String> {
     let mut files = Vec::new();
     collect_py(root, root, &mut files)?;
@@ -264,7 +267,10 @@ fn collect_py(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
             if name != "__pycache__" {
                 collect_py(root, &path, out)?;
             }
-        } else if name.ends_with(".py") && !name.starts_with("test_") {
+        } else if name.ends_with(".py")
+            && !name.starts_with("test_")
+            && !NOT_GRAPH_SOURCES.contains(&name.as_str())
+        {
             let relative = path.strip_prefix(root).expect("under root");
             out.push(relative.to_string_lossy().replace('\\', "/"));
         }

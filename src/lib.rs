@@ -7,6 +7,8 @@ pub mod artifacts;
 pub mod bench;
 pub mod commands;
 pub mod config;
+pub mod jax_reference;
+pub mod npy;
 pub mod runtime;
 pub mod seeded;
 pub mod train;

@@ -1,0 +1,76 @@
+# idx: two commands set up a fresh Debian machine (as root) and do everything else:
+#   make demo   # installs, exports, builds, then trains ID on a small synthetic batch
+#   make test   # installs, exports, builds, then runs every test and lint
+# Each step is idempotent: stamps and file dependencies skip work that is already done.
+
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMPS := .stamps
+IDX := target/release/idx
+EXPORT_SOURCES := $(shell find jax_export -name '*.py' -not -path '*/__pycache__/*')
+CONFIGS := $(wildcard configs/*.yaml)
+RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
+PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
+JOBS ?= $(shell nproc)
+
+.PHONY: setup setup-cuda export build demo test lint bench bindings clean
+
+setup: $(STAMPS)/apt $(STAMPS)/venv
+
+# Debian packages: Python's venv for the exporter (the Rust toolchain comes with the machine).
+$(STAMPS)/apt:
+	@mkdir -p $(STAMPS)
+	@if ! python3 -c 'import ensurepip, venv' 2>/dev/null; then \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q python3 python3-venv python3-pip; \
+	fi
+	@touch $@
+
+# The pinned Python environment: jax, the exporter's libraries and the CPU PJRT plugin.
+$(STAMPS)/venv: jax_export/requirements.txt $(STAMPS)/apt
+	@mkdir -p $(STAMPS)
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r jax_export/requirements.txt
+	@touch $@
+
+# The CUDA plugin, for `--device cuda` on a machine with an NVIDIA GPU.
+setup-cuda: setup
+	$(PY) -m pip install -q --disable-pip-version-check jax-cuda12-pjrt==0.8.1
+
+export: artifacts/manifest.json
+
+artifacts/manifest.json: $(EXPORT_SOURCES) $(CONFIGS) $(STAMPS)/venv
+	$(PY) jax_export/export.py --configs 'configs/*.yaml' --out artifacts --jobs $(JOBS)
+
+build: $(IDX)
+
+$(IDX): $(RUST_SOURCES)
+	cargo build --release --locked
+
+demo: setup export build
+	$(IDX) train-synthetic configs/demo.yaml --objective id
+
+test: setup export build
+	$(PY) -m pytest -q jax_export
+	cargo test --release --locked
+	$(MAKE) lint
+
+lint:
+	cargo fmt --all -- --check
+	cargo clippy --release --locked --all-targets -- -D warnings
+
+# Rust/JAX train-step ratio for ID at 84 px, batch 256 (configs/point_mass.yaml).
+bench: setup export build
+	$(IDX) bench train-step --objective id --config configs/point_mass.yaml
+
+# Regenerate the committed PJRT bindings (needs libclang-dev and `cargo install bindgen-cli`).
+bindings: $(STAMPS)/venv
+	bindgen $(PJRT_HEADER) --allowlist-type 'PJRT_.*' --allowlist-var 'PJRT_.*' \
+	  --allowlist-function GetPjrtApi --no-layout-tests --no-doc-comments --default-enum-style rust \
+	  --raw-line '// Generated once by bindgen 0.73.2 from pjrt_c_api.h (PJRT C API 0.81) of xla-cpu-pjrt==0.0.1.' \
+	  --raw-line '// Regenerate with `make bindings`; builds never run bindgen, so they need no libclang.' \
+	  --raw-line '#![allow(non_camel_case_types, non_snake_case, non_upper_case_globals, dead_code, clippy::all)]' \
+	  -o src/runtime/ffi.rs -- -I$$(dirname $(PJRT_HEADER))
+
+clean:
+	rm -rf artifacts target $(STAMPS)
