@@ -3,7 +3,7 @@ name: demo
 seed: 0
 env:
   name: synthetic
-  image_size: 32
+  image_size: 48
   action_dim: 2
   target_dim: 2
   state_dim: 2

@@ -6,6 +6,7 @@ step counter; train_step donates all of it.
 """
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -61,7 +62,7 @@ class ShapeSet:
 
     def param_counts(self) -> dict:
         return {
-            name: sum(int(jnp.size(leaf)) for leaf in jax.tree_util.tree_leaves(sub))
+            name: sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(sub))
             for name, sub in self.params_template.items()
         }
 

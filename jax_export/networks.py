@@ -9,6 +9,7 @@ from typing import Sequence
 
 import flax.linen as nn
 import jax.numpy as jnp
+from jax import lax
 
 EMBED_DIM = 64
 LAYER_NORM_EPS = 1e-6
@@ -121,6 +122,31 @@ class TargetHead(nn.Module):
         return MLP(self.target_dim, (64,))(x, train=False)
 
 
+class PaddedConvTranspose(nn.Module):
+    """flax's `ConvTranspose(padding="VALID")`, same parameters and result, written as zero-interleave
+    padding followed by a plain convolution.
+
+    XLA's CPU backend runs the lhs-dilated convolution that `ConvTranspose` lowers to through a slow
+    generic path (a stride-2 layer's gradient took 309 ms against 48 ms this way, batch 16).
+    """
+
+    features: int
+    kernel: int
+    stride: int
+
+    @nn.compact
+    def __call__(self, x):
+        k, s = self.kernel, self.stride
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (k, k, x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        # lax.conv_transpose's VALID padding: k - 1 before, and s - 1 + max(k - s, 0) after.
+        low, high = k - 1, s - 1 + max(k - s, 0)
+        spatial = (low, high, s - 1)
+        x = lax.pad(x, jnp.zeros((), x.dtype), [(0, 0, 0), spatial, spatial, (0, 0, 0)])
+        y = lax.conv_general_dilated(x, kernel, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        return y + bias
+
+
 class Decoder(nn.Module):
     """`decoder-conv-{84,120}`: (B, 128) -> (B, size, size, 3), no output activation."""
 
@@ -131,8 +157,8 @@ class Decoder(nn.Module):
         seed = decoder_seed_size(self.image_size)
         x = nn.gelu(nn.Dense(seed * seed * 2)(x)).reshape(x.shape[0], seed, seed, 2)
         for features, stride in zip((256, 128, 64, 32), (1, 1, 2, 2)):
-            x = nn.gelu(nn.ConvTranspose(features, (3, 3), strides=(stride, stride), padding="VALID")(x))
-        return nn.ConvTranspose(3, (2, 2), strides=(1, 1), padding="VALID")(x)
+            x = nn.gelu(PaddedConvTranspose(features, 3, stride)(x))
+        return PaddedConvTranspose(3, 2, 1)(x)
 
 
 def decoder_seed_size(image_size: int) -> int:

@@ -1,16 +1,114 @@
-//! Benchmarks (filled below).
+//! `idx bench train-step`: the same exported train step, run by jax and by Rust on identical inputs.
+//!
+//! Both sides execute the module `make export` wrote (jax through its serialized `Exported`, Rust
+//! through PJRT), from the same init seed and on the same batch, each reading the metrics back to
+//! the host every step. Runs alternate A (jax), B (Rust), A, B so that machine noise hits both.
+
+use crate::commands::open;
 use crate::config::Objective;
-use crate::runtime::Device;
-use anyhow::Result;
+use crate::jax_reference::{self, JaxServer};
+use crate::runtime::{Client, Device};
+use crate::train::{synthetic_batch, Learner, Schedule};
+use anyhow::{bail, Result};
 use std::path::Path;
+use std::time::Instant;
+
+pub fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
 
 pub fn train_step(
-    _c: &Path,
-    _a: &Path,
-    _d: Device,
-    _o: Objective,
-    _p: usize,
-    _s: usize,
+    config: &Path,
+    artifacts_dir: &Path,
+    device: Device,
+    objective: Objective,
+    pairs: usize,
+    steps: usize,
 ) -> Result<()> {
-    anyhow::bail!("not yet")
+    if device != Device::Cpu {
+        bail!("bench train-step compares against jax on the CPU; the venv's jax has no GPU backend here");
+    }
+    let (config, artifacts) = open(config, artifacts_dir)?;
+    let set = artifacts.shape_set(&config.pretrain_key(objective)?)?;
+    let schedule = Schedule {
+        lr: config.pretrain.as_ref().map(|p| p.lr).unwrap_or(1e-3),
+        total_steps: 100_000,
+    };
+    let batch = synthetic_batch(&set.batch, 1)?;
+    let inputs = tempfile_dir()?;
+    jax_reference::write_batches(&inputs, std::slice::from_ref(&batch))?;
+
+    println!(
+        "bench train-step: {} ({} parameters)",
+        set.shape.key(),
+        set.total_params()
+    );
+    let mut jax = JaxServer::start(
+        &artifacts.dir,
+        &set.shape.key(),
+        &inputs,
+        config.seed,
+        schedule,
+    )?;
+    let client = Client::open(device)?;
+    let mut learner = Learner::new(&artifacts, &client, set, config.seed, schedule)?;
+    let device_batch = batch.upload(&client)?;
+    learner.step(&device_batch)?; // warm-up, as the jax side does before it answers
+
+    let (mut jax_all, mut rust_all, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for pair in 1..=pairs {
+        let jax_times = jax.time_steps(steps)?;
+        let rust_times = (0..steps)
+            .map(|_| {
+                let start = Instant::now();
+                learner
+                    .step(&device_batch)
+                    .map(|_| start.elapsed().as_secs_f64())
+            })
+            .collect::<Result<Vec<f64>>>()?;
+        let (a, b) = (median(&jax_times), median(&rust_times));
+        println!(
+            "pair {pair}: jax {a:.4} s/step  rust {b:.4} s/step  rust/jax {:.3}",
+            b / a
+        );
+        ratios.push(b / a);
+        jax_all.extend(jax_times);
+        rust_all.extend(rust_times);
+    }
+    let _ = std::fs::remove_dir_all(&inputs);
+    println!(
+        "median jax  {:.4} s/step over {} steps",
+        median(&jax_all),
+        jax_all.len()
+    );
+    println!(
+        "median rust {:.4} s/step over {} steps",
+        median(&rust_all),
+        rust_all.len()
+    );
+    println!("median of per-pair ratios {:.3}", median(&ratios));
+    println!("ratio {:.3}", median(&rust_all) / median(&jax_all));
+    Ok(())
+}
+
+fn tempfile_dir() -> Result<std::path::PathBuf> {
+    let dir = std::env::temp_dir().join(format!("idx-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn median_of_odd_and_even() {
+        assert_eq!(super::median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(super::median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
 }

@@ -71,11 +71,14 @@ pub fn train_synthetic(
         )?;
         let metrics = learner.step(&batch.upload(&client)?)?;
         if step == 1 || step % report_every == 0 {
-            println!(
-                "step {step:>6}  loss {:.5}  ({:.1} steps/s)",
-                metrics.loss(),
-                step as f64 / start.elapsed().as_secs_f64()
-            );
+            let named: Vec<String> = metrics
+                .names
+                .iter()
+                .zip(&metrics.values)
+                .map(|(n, v)| format!("{n} {v:.4}"))
+                .collect();
+            let rate = step as f64 / start.elapsed().as_secs_f64();
+            println!("step {step:>6}  {}  ({rate:.1} steps/s)", named.join("  "));
         }
     }
     Ok(())

@@ -66,29 +66,36 @@ impl Plugin {
     pub fn find(device: Device) -> Result<PathBuf> {
         let mut looked = Vec::new();
         if let Ok(path) = std::env::var(device.env_var()) {
+            // An explicit choice is never silently replaced by another plugin.
             let path = PathBuf::from(path);
             if path.is_file() {
                 return Ok(path);
             }
-            looked.push(path);
+            return Err(RuntimeError::PluginMissing {
+                device: format!("{} (from ${})", device.name(), device.env_var()),
+                looked: vec![path],
+                hint: device.install_hint(),
+            });
         }
         let roots = [
             PathBuf::from("."),
             PathBuf::from(env!("CARGO_MANIFEST_DIR")),
         ];
         for root in roots {
-            for site in site_packages(&root.join(".venv")) {
+            let venv = root.join(".venv");
+            let sites = site_packages(&venv);
+            if sites.is_empty() {
+                looked.push(
+                    venv.join("lib/python3.*/site-packages")
+                        .join(device.relative_path()),
+                );
+            }
+            for site in sites {
                 let path = site.join(device.relative_path());
                 if path.is_file() {
                     return Ok(path);
                 }
                 looked.push(path);
-            }
-            if looked.is_empty() || !root.join(".venv").exists() {
-                looked.push(
-                    root.join(".venv/lib/python3.*/site-packages")
-                        .join(device.relative_path()),
-                );
             }
         }
         Err(RuntimeError::PluginMissing {

@@ -1,7 +1,7 @@
 //! A synthetic dataset where the action is a function of (o, o'), for the demo and the tests.
 //!
 //! Each observation is a coloured square on a black image. The action a in [-1, 1]^A sets the
-//! square's colour (dims 0..3 as RGB), and o' shows the square moved by 3·a px. So BC can read a off
+//! square's colour (dims 0..3 as RGB; channels no action dim sets are random), and o' shows the square moved by 3·a px. So BC can read a off
 //! o, ID off (o, o'), FD can predict o' from (o, a), and the target (the square's position) is
 //! predictable from o. Feature and state inputs get a = 0.9·tanh(2·x) of their first dims.
 
@@ -14,6 +14,8 @@ struct Sample {
     position: [usize; 2],
     next_position: [usize; 2],
     action: Vec<f32>,
+    /// The square's free colour channels (those no action dim sets): random, so that scenes differ.
+    free_colour: [u8; 3],
 }
 
 /// Draws one batch for `specs` (a shape set's batch inputs) from `seed`.
@@ -31,7 +33,7 @@ pub fn synthetic_batch(specs: &[TensorSpec], seed: u64) -> Result<HostBatch> {
             .collect()
     };
     let image = if pixels { obs.shape[1] as usize } else { 0 };
-    let side = (image / 6).max(3);
+    let side = (image / 4).max(3);
     let samples: Vec<Sample> = (0..batch)
         .map(|b| {
             let action: Vec<f32> = if pixels {
@@ -55,6 +57,7 @@ pub fn synthetic_batch(specs: &[TensorSpec], seed: u64) -> Result<HostBatch> {
                 position,
                 next_position,
                 action,
+                free_colour: [0u8; 3].map(|_| 30 + rng.below(200) as u8),
             }
         })
         .collect();
@@ -114,7 +117,7 @@ fn render(
         let colour: Vec<u8> = (0..3)
             .map(|c| match sample.action.get(c) {
                 Some(a) => (128.0 + 100.0 * a).round() as u8,
-                None => 200,
+                None => sample.free_colour[c],
             })
             .collect();
         let [row, col] = position(sample);

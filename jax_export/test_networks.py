@@ -1,0 +1,156 @@
+"""The architecture is the reference's: parameter counts and shapes from REFERENCE.md §9."""
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import optim
+from graphs import ShapeSet
+from networks import (
+    ActionEncoder,
+    Decoder,
+    PaddedConvTranspose,
+    PixelEncoder,
+    PolicyHead,
+    Projector,
+    SimpleConv,
+    SpatialSoftmax,
+    TargetHead,
+)
+from objectives.common import info_nce
+from shapes import Shape
+
+
+def count(variables):
+    return sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(variables))
+
+
+def init(module, *inputs, **kwargs):
+    return module.init(jax.random.key(0), *inputs, **kwargs)
+
+
+# (image, action, target) -> REFERENCE.md §9 counts.
+CASES = {
+    (84, 2, 2): dict(
+        id_head=99_330, head64=82_946, head512=197_634, target=4_290,
+        action_encoder={1: 83_136, 2: 83_648, 5: 85_184, 10: 87_744}, decoder=458_595,
+        learners=dict(bc=574_404, id=590_788, fd_i=1_358_852, cont=1_259_332, fd_e=1_116_135),
+    ),
+    (120, 4, 18): dict(
+        id_head=99_844, head64=83_460, head512=198_148, target=5_330,
+        action_encoder={1: 83_648, 2: 84_672, 5: 87_744, 10: 92_864}, decoder=553_797,
+        learners=dict(bc=575_958, id=592_342, fd_i=1_360_918, cont=1_260_886, fd_e=1_213_403),
+    ),
+    (120, 9, 30): dict(
+        id_head=101_129, head64=84_745, head512=199_433, target=6_110,
+        action_encoder={1: 84_928, 2: 87_232, 5: 94_144, 10: 105_664}, decoder=553_797,
+        learners=dict(bc=578_023, id=594_407, fd_i=1_364_263, cont=1_262_951, fd_e=1_216_748),
+    ),
+}
+ENCODER = 487_168
+# The reference's FD-i and Cont learners allocate a second image encoder that never trains; idx doesn't.
+UNUSED_SECOND_ENCODER = {"fd_i", "cont"}
+
+
+def test_encoder_and_backbone():
+    for size in (84, 120):
+        pixels = jnp.zeros((2, size, size, 3))
+        assert count(init(SimpleConv(), pixels)) == 388_416
+        assert count(init(PixelEncoder(), pixels)) == ENCODER
+
+
+@pytest.mark.parametrize("image,action,target", list(CASES))
+def test_heads(image, action, target):
+    expected = CASES[(image, action, target)]
+    assert count(init(PolicyHead(action), jnp.zeros((1, 128)), train=False)) == expected["id_head"]
+    assert count(init(PolicyHead(action), jnp.zeros((1, 64)), train=False)) == expected["head64"]
+    assert count(init(PolicyHead(action), jnp.zeros((1, 512)), train=False)) == expected["head512"]
+    assert count(init(TargetHead(target), jnp.zeros((1, 64)))) == expected["target"]
+    for n, params in expected["action_encoder"].items():
+        assert count(init(ActionEncoder(), jnp.zeros((1, action, n)), train=False)) == params
+    assert count(init(Projector(), jnp.zeros((1, 128)), train=False)) == 115_264
+    assert count(init(Projector(), jnp.zeros((1, 64)), train=False)) == 98_880
+    assert count(init(Decoder(image), jnp.zeros((1, 128)))) == expected["decoder"]
+
+
+@pytest.mark.parametrize("image,action,target", list(CASES))
+def test_learner_totals(image, action, target):
+    for objective, reference in CASES[(image, action, target)]["learners"].items():
+        total = sum(ShapeSet(Shape(objective, image, action, target, 0, 1, 8, 4)).param_counts().values())
+        unused = ENCODER if objective in UNUSED_SECOND_ENCODER else 0
+        assert total == reference - unused, objective
+
+
+def test_policy_totals():
+    conv_policy = ShapeSet(Shape("pixels_aug", 84, 2, 0, 0, 1, 8, 4)).param_counts()
+    assert sum(conv_policy.values()) == 570_114
+    assert sum(ShapeSet(Shape("finetune_bc", 0, 2, 0, 64, 1, 8, 4)).param_counts().values()) == 82_946
+
+
+def test_output_shapes():
+    for size, grid in ((84, 16), (120, 25)):
+        pixels = jnp.zeros((3, size, size, 3))
+        variables = init(SimpleConv(), pixels)
+        assert SimpleConv().apply(variables, pixels).shape == (3, grid, grid, 256)
+        features = jnp.zeros((3, grid, grid, 256))
+        assert SpatialSoftmax().apply(init(SpatialSoftmax(), features), features).shape == (3, 512)
+        phi = PixelEncoder().apply(init(PixelEncoder(), pixels), pixels)
+        assert phi.shape == (3, 64)
+        assert bool(jnp.all(jnp.abs(phi) < 1))
+        z = jnp.zeros((3, 128))
+        assert Decoder(size).apply(init(Decoder(size), z), z).shape == (3, size, size, 3)
+
+
+def test_constant_image_gives_centred_keypoints():
+    """Every conv position sees the same input, so keypoints are exactly (0, 0) and phi ~ 0."""
+    pixels = jnp.full((2, 84, 84, 3), 0.7)
+    for seed in range(3):
+        variables = PixelEncoder().init(jax.random.key(seed), pixels)
+        phi = PixelEncoder().apply(variables, pixels)
+        assert float(jnp.max(jnp.abs(phi))) < 2e-4
+
+
+def test_padded_conv_transpose_equals_flax():
+    x = jax.random.normal(jax.random.key(1), (2, 9, 9, 8))
+    for kernel, stride in ((3, 1), (3, 2), (2, 1)):
+        reference = nn.ConvTranspose(5, (kernel, kernel), strides=(stride, stride), padding="VALID")
+        variables = reference.init(jax.random.key(0), x)
+        ours = PaddedConvTranspose(5, kernel, stride).apply(variables, x)
+        np.testing.assert_allclose(ours, reference.apply(variables, x), atol=1e-5)
+
+
+def test_info_nce_bounds():
+    """tau = 1 on unit vectors: ln B at collapse, about 4.548 at best for B = 256 (REFERENCE.md §9)."""
+    batch = 256
+    u = jnp.ones((batch, 64)) / 8.0
+    collapsed, _ = info_nce(u, u)
+    assert abs(float(collapsed) - np.log(batch)) < 1e-4
+    best = -1 + np.log(np.e + (batch - 1) * np.exp(-1 / (batch - 1)))
+    assert abs(best - 4.548) < 1e-3
+
+
+def test_cosine_schedule():
+    """REFERENCE.md §9: 1e-3 at steps 0-1, 8.536e-4 at 2500, 5e-4 at 5000 (10k steps, batch 256)."""
+    for step, expected in ((0, 1e-3), (2500, 8.536e-4), (5000, 5e-4), (10_000, 0.0)):
+        value = optim.cosine_learning_rate(1e-3, 10_000.0, jnp.int32(step))
+        assert abs(float(value) - expected) < 1e-7, step
+
+
+def test_adamw_matches_optax():
+    """optim.py is optax.adamw(cosine_decay_schedule(lr, steps), weight_decay=1e-4), written out."""
+    import optax
+
+    params = {"w": jnp.arange(6.0).reshape(2, 3) / 7, "b": jnp.ones(3)}
+    tx = optax.adamw(optax.cosine_decay_schedule(1e-2, 5), weight_decay=1e-4)
+    reference, opt_state = params, tx.init(params)
+    ours = optim.init_state(params)
+    for step in range(4):
+        grads = jax.tree_util.tree_map(lambda p: jnp.sin(p * (step + 1)), reference)
+        updates, opt_state = tx.update(grads, opt_state, reference)
+        reference = optax.apply_updates(reference, updates)
+        lr = optim.cosine_learning_rate(1e-2, 5.0, ours["step"])
+        ours = optim.apply_adamw(ours, jax.tree_util.tree_map(lambda p: jnp.sin(p * (step + 1)), ours["params"]), lr)
+        for name in params:
+            np.testing.assert_allclose(ours["params"][name], reference[name], rtol=1e-6, atol=1e-7)

@@ -1,0 +1,205 @@
+//! Bad set-up gets a clear error: missing or stale artifacts name `make export`, a missing plugin or
+//! one with the wrong PJRT API version names the expected path and version, and a config asking for
+//! a shape that was not exported is refused before any work starts.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs `idx` and returns (success, stderr).
+fn idx(args: &[&str], env: &[(&str, &Path)]) -> (bool, String) {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
+    command.args(args).current_dir(root());
+    for (key, value) in env {
+        command.env(key, value);
+    }
+    let output = command.output().unwrap();
+    (
+        output.status.success(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+fn smoke() -> String {
+    root().join("configs/smoke.yaml").display().to_string()
+}
+
+/// A copy of artifacts/ (manifest only) and jax_export/ in a temporary project root.
+fn project_copy() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("artifacts")).unwrap();
+    std::fs::copy(
+        root().join("artifacts/manifest.json"),
+        dir.path().join("artifacts/manifest.json"),
+    )
+    .unwrap();
+    copy_tree(&root().join("jax_export"), &dir.path().join("jax_export"));
+    dir
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let target = to.join(path.file_name().unwrap());
+        if path.is_dir() {
+            copy_tree(&path, &target);
+        } else {
+            std::fs::copy(&path, &target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn missing_artifacts_name_make_export() {
+    let empty = tempfile::tempdir().unwrap();
+    let dir = empty.path().join("artifacts");
+    let (ok, err) = idx(
+        &["check", &smoke(), "--artifacts", dir.to_str().unwrap()],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("manifest.json") && err.contains("make export"),
+        "{err}"
+    );
+}
+
+#[test]
+fn changed_exporter_sources_make_artifacts_stale() {
+    let project = project_copy();
+    let networks = project.path().join("jax_export/networks.py");
+    let text = std::fs::read_to_string(&networks).unwrap();
+    std::fs::write(
+        &networks,
+        text.replace("LAYER_NORM_EPS = 1e-6", "LAYER_NORM_EPS = 1e-5"),
+    )
+    .unwrap();
+    let artifacts = project.path().join("artifacts");
+    let (ok, err) = idx(
+        &[
+            "check",
+            &smoke(),
+            "--artifacts",
+            artifacts.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("stale") && err.contains("make export"),
+        "{err}"
+    );
+}
+
+#[test]
+fn stale_shape_hash_is_refused() {
+    let project = project_copy();
+    let manifest = project.path().join("artifacts/manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let key = "id-px32-a2-t2-s0-n1-b16-k4";
+    json["shape_sets"][key]["shape_hash"] = "0000000000000000".into();
+    std::fs::write(&manifest, json.to_string()).unwrap();
+    let artifacts = project.path().join("artifacts");
+    let (ok, err) = idx(
+        &[
+            "check",
+            &smoke(),
+            "--artifacts",
+            artifacts.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains(key) && err.contains("stale") && err.contains("make export"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unexported_shape_is_refused_before_work_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("odd.yaml");
+    let text = std::fs::read_to_string(root().join("configs/smoke.yaml")).unwrap();
+    std::fs::write(&config, text.replace("batch_size: 16", "batch_size: 17")).unwrap();
+    // A bogus plugin path proves no device work was attempted: the shape check comes first.
+    let bogus = dir.path().join("no-plugin.so");
+    let (ok, err) = idx(
+        &["train-synthetic", config.to_str().unwrap(), "--steps", "1"],
+        &[("IDX_PJRT_CPU_PLUGIN", &bogus)],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("-b17-k4 was not exported") && err.contains("make export"),
+        "{err}"
+    );
+    assert!(!err.contains("no-plugin.so"), "{err}");
+}
+
+#[test]
+fn missing_plugin_names_the_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let bogus = dir.path().join("xla_cpu_pjrt.so");
+    let (ok, err) = idx(&["check", &smoke()], &[("IDX_PJRT_CPU_PLUGIN", &bogus)]);
+    assert!(!ok);
+    assert!(
+        err.contains(bogus.to_str().unwrap()) && err.contains("make setup"),
+        "{err}"
+    );
+}
+
+#[test]
+fn missing_cuda_plugin_names_the_install_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let bogus = dir.path().join("xla_cuda_plugin.so");
+    let (ok, err) = idx(
+        &["--device", "cuda", "check", &smoke()],
+        &[("IDX_PJRT_CUDA_PLUGIN", &bogus)],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("xla_cuda_plugin.so") && err.contains("jax-cuda12-pjrt==0.8.1"),
+        "{err}"
+    );
+}
+
+/// A shared library whose GetPjrtApi reports C API version 1.0.
+fn fake_plugin(dir: &Path) -> PathBuf {
+    let source = dir.join("fake.c");
+    std::fs::write(
+        &source,
+        "#include <stddef.h>\n\
+         struct version { size_t struct_size; void *ext; int major; int minor; };\n\
+         struct api { size_t struct_size; void *ext; struct version version; };\n\
+         static struct api table = { sizeof(struct api), 0, { sizeof(struct version), 0, 1, 0 } };\n\
+         const struct api *GetPjrtApi(void) { return &table; }\n",
+    )
+    .unwrap();
+    let library = dir.join("fake_pjrt.so");
+    let status = Command::new("cc")
+        .args(["-shared", "-fPIC", "-o"])
+        .arg(&library)
+        .arg(&source)
+        .status()
+        .expect("a C compiler (cc) to build the fake plugin");
+    assert!(status.success());
+    library
+}
+
+#[test]
+fn wrong_api_major_version_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let fake = fake_plugin(dir.path());
+    let (ok, err) = idx(&["check", &smoke()], &[("IDX_PJRT_CPU_PLUGIN", &fake)]);
+    assert!(!ok);
+    assert!(err.contains(fake.to_str().unwrap()), "{err}");
+    assert!(
+        err.contains("C API 1.0") && err.contains("built for 0.81"),
+        "{err}"
+    );
+}
