@@ -33,9 +33,9 @@ $(STAMPS)/venv: jax_export/requirements.txt $(STAMPS)/apt
 	$(PY) -m pip install -q --disable-pip-version-check -r jax_export/requirements.txt
 	@touch $@
 
-# The CUDA plugin, for `--device cuda` on a machine with an NVIDIA GPU.
+# The CUDA plugin and the CUDA libraries it loads at run time, for `--device cuda` on an NVIDIA GPU.
 setup-cuda: setup
-	$(PY) -m pip install -q --disable-pip-version-check jax-cuda12-pjrt==0.8.1
+	$(PY) -m pip install -q --disable-pip-version-check jax-cuda12-pjrt==0.8.1 "jax-cuda12-plugin[with-cuda]==0.8.1"
 
 export: artifacts/manifest.json
 

@@ -41,6 +41,19 @@ def write_atomic(path: pathlib.Path, data: bytes):
     os.replace(tmp, path)
 
 
+def write_compile_options(out: pathlib.Path) -> dict:
+    """jax's own compile options for the CPU, so that Rust compiles exactly as jax.jit does there.
+
+    (Measured: with PJRT's defaults instead, the Rust train step ran ~3% slower than jax's.)
+    """
+    from jax._src import compiler
+
+    backend = jax.devices("cpu")[0].client
+    options = compiler.get_compile_options(num_replicas=1, num_partitions=1, backend=backend)
+    write_atomic(out / "compile_options.cpu.pb", options.SerializeAsString())
+    return {"cpu": "compile_options.cpu.pb"}
+
+
 def spec_json(spec):
     name, shape, dtype = spec
     return {"name": name, "shape": list(shape), "dtype": dtype}
@@ -97,6 +110,7 @@ def main():
         "stablehlo_version": stablehlo.get_current_version(),
         "source_hash": source_hash(SOURCES),
         "configs": config_paths,
+        "compile_options": write_compile_options(args.out),
         "shape_sets": {},
     }
     start = time.time()

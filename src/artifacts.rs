@@ -110,6 +110,9 @@ pub struct Manifest {
     pub jaxlib_version: String,
     pub stablehlo_version: String,
     pub source_hash: String,
+    /// Per device, jax's own serialized compile options, so PJRT compiles as jax.jit does.
+    #[serde(default)]
+    pub compile_options: BTreeMap<String, String>,
     pub shape_sets: BTreeMap<String, ShapeSet>,
 }
 
@@ -219,8 +222,22 @@ impl Artifacts {
                 );
             }
         }
+        let options = match self.manifest.compile_options.get(client.device.name()) {
+            Some(file) => {
+                let path = self.dir.join(file);
+                Some(
+                    std::fs::read(&path)
+                        .with_context(|| format!("missing {}: {EXPORT_HINT}", path.display()))?,
+                )
+            }
+            None => None,
+        };
         let executable = client
-            .compile(&module, &format!("{}/{graph}", set.shape.key()))
+            .compile(
+                &module,
+                &format!("{}/{graph}", set.shape.key()),
+                options.as_deref(),
+            )
             .with_context(|| format!("compiling {}", path.display()))?;
         if executable.num_outputs != spec.outputs.len() {
             bail!(

@@ -180,7 +180,7 @@ impl Config {
                 fail("pretrain.objectives", "is empty".into())?;
             }
             if pretrain.objectives.contains(&Objective::FdE)
-                && (env.image_size < 24 || env.image_size % 4 != 0)
+                && (env.image_size < 24 || !env.image_size.is_multiple_of(4))
             {
                 fail(
                     "env.image_size",
@@ -332,7 +332,37 @@ fn line_of(text: &str, dotted: &str) -> usize {
 mod tests {
     use super::*;
 
-    const SMOKE: &str = include_str!("../configs/smoke.yaml");
+    const SMOKE: &str = "\
+name: smoke
+env:
+  name: synthetic
+  image_size: 32
+  action_dim: 2
+  target_dim: 2
+  state_dim: 2
+pretrain:
+  objectives: [id, cont]
+  nsteps: [1, 2]
+  steps: 300
+  batch_size: 16
+  lr: 1.0e-2
+finetune:
+  representations: [id, states]
+  steps: 300
+  batch_size: 16
+  lr: 1.0e-2
+eval:
+  num_envs: 4
+";
+
+    #[test]
+    fn shipped_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            Config::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        }
+    }
 
     fn parse(text: &str) -> Result<Config> {
         Config::parse(text, Path::new("test.yaml"))

@@ -53,18 +53,29 @@ fn copy_tree(from: &Path, to: &Path) {
     }
 }
 
+/// `idx check` on the smoke config against `artifacts` must fail, naming all of `expected`.
+fn check_refused(artifacts: &Path, expected: &[&str]) {
+    let (ok, err) = idx(
+        &[
+            "check",
+            &smoke(),
+            "--artifacts",
+            artifacts.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(!ok, "idx check accepted {}", artifacts.display());
+    for text in expected {
+        assert!(err.contains(text), "expected {text:?} in: {err}");
+    }
+}
+
 #[test]
 fn missing_artifacts_name_make_export() {
     let empty = tempfile::tempdir().unwrap();
-    let dir = empty.path().join("artifacts");
-    let (ok, err) = idx(
-        &["check", &smoke(), "--artifacts", dir.to_str().unwrap()],
-        &[],
-    );
-    assert!(!ok);
-    assert!(
-        err.contains("manifest.json") && err.contains("make export"),
-        "{err}"
+    check_refused(
+        &empty.path().join("artifacts"),
+        &["manifest.json", "make export"],
     );
 }
 
@@ -78,21 +89,7 @@ fn changed_exporter_sources_make_artifacts_stale() {
         text.replace("LAYER_NORM_EPS = 1e-6", "LAYER_NORM_EPS = 1e-5"),
     )
     .unwrap();
-    let artifacts = project.path().join("artifacts");
-    let (ok, err) = idx(
-        &[
-            "check",
-            &smoke(),
-            "--artifacts",
-            artifacts.to_str().unwrap(),
-        ],
-        &[],
-    );
-    assert!(!ok);
-    assert!(
-        err.contains("stale") && err.contains("make export"),
-        "{err}"
-    );
+    check_refused(&project.path().join("artifacts"), &["stale", "make export"]);
 }
 
 #[test]
@@ -101,23 +98,21 @@ fn stale_shape_hash_is_refused() {
     let manifest = project.path().join("artifacts/manifest.json");
     let text = std::fs::read_to_string(&manifest).unwrap();
     let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let key = "id-px32-a2-t2-s0-n1-b16-k4";
+    let config = idx::config::Config::load(Path::new(&smoke())).unwrap();
+    let key = config
+        .pretrain_key(idx::config::Objective::Id)
+        .unwrap()
+        .key();
+    let key = key.as_str();
+    assert!(
+        json["shape_sets"][key].is_object(),
+        "smoke.yaml's {key} is not exported"
+    );
     json["shape_sets"][key]["shape_hash"] = "0000000000000000".into();
     std::fs::write(&manifest, json.to_string()).unwrap();
-    let artifacts = project.path().join("artifacts");
-    let (ok, err) = idx(
-        &[
-            "check",
-            &smoke(),
-            "--artifacts",
-            artifacts.to_str().unwrap(),
-        ],
-        &[],
-    );
-    assert!(!ok);
-    assert!(
-        err.contains(key) && err.contains("stale") && err.contains("make export"),
-        "{err}"
+    check_refused(
+        &project.path().join("artifacts"),
+        &[key, "stale", "make export"],
     );
 }
 

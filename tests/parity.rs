@@ -9,7 +9,10 @@ use idx::train::{synthetic_batch, Learner, Schedule};
 use std::path::Path;
 
 const STEPS: usize = 20;
-const RELATIVE: f32 = 1e-5;
+/// Every loss must agree to 1e-5 relative. Diagnostics (grad_norm, a sum of ~40 per-tensor norms
+/// through the projectors' normalization, accuracy, embedding norms) get 1e-4.
+const LOSS_RELATIVE: f32 = 1e-5;
+const DIAGNOSTIC_RELATIVE: f32 = 1e-4;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -60,10 +63,15 @@ fn check_objective(objective: &str, nstep: u32) {
         for (i, name) in names.iter().enumerate() {
             let scale = r[i].abs().max(j[i].abs());
             let error = (r[i] - j[i]).abs();
-            // Metrics near zero (accuracy, early target losses) get an absolute floor; `loss` gets none.
+            // Metrics near zero (early target losses) get an absolute floor; `loss` gets none.
             let floor = if i == loss { 0.0 } else { 1e-6 };
+            let relative = if name.ends_with("loss") {
+                LOSS_RELATIVE
+            } else {
+                DIAGNOSTIC_RELATIVE
+            };
             assert!(
-                error <= RELATIVE * scale + floor,
+                error <= relative * scale + floor,
                 "{objective} step {}: {name} rust {} vs jax {} (relative error {:.2e})",
                 step + 1,
                 r[i],

@@ -87,9 +87,10 @@ impl Client {
         &self.inner.plugin
     }
 
-    /// Compiles a serialized StableHLO module (MLIR bytecode or text).
-    pub fn compile(&self, module: &[u8], name: &str) -> Result<Executable> {
-        Executable::compile(self, module, name)
+    /// Compiles a serialized StableHLO module (MLIR bytecode or text) with a serialized
+    /// `xla.CompileOptionsProto`, or one replica and one partition when `options` is None.
+    pub fn compile(&self, module: &[u8], name: &str, options: Option<&[u8]>) -> Result<Executable> {
+        Executable::compile(self, module, name, options)
     }
 
     /// Copies a host array to the device. `data` holds `dims` elements of `element_type`.

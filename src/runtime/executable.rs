@@ -9,7 +9,8 @@ use std::sync::Arc;
 
 /// A serialized `xla.CompileOptionsProto` with one replica and one partition:
 /// field 3 (executable_build_options) = { field 4 (num_replicas) = 1, field 5 (num_partitions) = 1 }.
-const COMPILE_OPTIONS: &[u8] = &[0x1a, 0x04, 0x20, 0x01, 0x28, 0x01];
+/// Used where the exporter wrote no options of jax's own for the device.
+const DEFAULT_COMPILE_OPTIONS: &[u8] = &[0x1a, 0x04, 0x20, 0x01, 0x28, 0x01];
 
 pub struct Executable {
     client: Arc<ClientInner>,
@@ -22,7 +23,12 @@ unsafe impl Send for Executable {}
 unsafe impl Sync for Executable {}
 
 impl Executable {
-    pub(crate) fn compile(client: &Client, module: &[u8], name: &str) -> Result<Executable> {
+    pub(crate) fn compile(
+        client: &Client,
+        module: &[u8],
+        name: &str,
+        options: Option<&[u8]>,
+    ) -> Result<Executable> {
         let inner = &client.inner;
         let api = inner.plugin.api();
         let (format, format_size) = c_str("mlir");
@@ -34,8 +40,9 @@ impl Executable {
         let mut args = args!(PJRT_Client_Compile_Args);
         args.client = inner.raw;
         args.program = &program;
-        args.compile_options = COMPILE_OPTIONS.as_ptr() as *const _;
-        args.compile_options_size = COMPILE_OPTIONS.len();
+        let options = options.unwrap_or(DEFAULT_COMPILE_OPTIONS);
+        args.compile_options = options.as_ptr() as *const _;
+        args.compile_options_size = options.len();
         let call = unsafe { (api.PJRT_Client_Compile.unwrap())(&mut args) };
         inner
             .plugin
