@@ -68,6 +68,15 @@ impl Buffer {
         Ok(unsafe { std::slice::from_raw_parts(args.dims, args.num_dims) }.to_vec())
     }
 
+    /// Whether the buffer's memory was given away, e.g. donated to a program's output.
+    pub fn is_deleted(&self) -> bool {
+        let plugin = &self.client.plugin;
+        let mut args = args!(PJRT_Buffer_IsDeleted_Args);
+        args.buffer = self.raw;
+        let call = unsafe { (plugin.api().PJRT_Buffer_IsDeleted.unwrap())(&mut args) };
+        plugin.check("PJRT_Buffer_IsDeleted", call).is_ok() && args.is_deleted
+    }
+
     /// The size in bytes of the buffer's host copy.
     pub fn host_size(&self) -> Result<usize> {
         let plugin = &self.client.plugin;

@@ -84,6 +84,16 @@ impl Executable {
     /// Runs the program on `donated` inputs followed by `borrowed` ones. The donated buffers are
     /// consumed (their memory may be reused for outputs); borrowed buffers are left intact.
     pub fn execute(&self, donated: Vec<Buffer>, borrowed: &[&Buffer]) -> Result<Vec<Buffer>> {
+        Ok(self.execute_counting_donations(donated, borrowed)?.0)
+    }
+
+    /// As [`Executable::execute`], also returning how many donated buffers XLA actually took over
+    /// (aliased to an output), which shows whether donation reached the compiled program.
+    pub fn execute_counting_donations(
+        &self,
+        donated: Vec<Buffer>,
+        borrowed: &[&Buffer],
+    ) -> Result<(Vec<Buffer>, usize)> {
         let plugin = &self.client.plugin;
         let api = plugin.api();
         let inputs: Vec<*mut ffi::PJRT_Buffer> = donated
@@ -123,8 +133,9 @@ impl Executable {
             .map(|raw| Buffer::from_raw(self.client.clone(), raw))
             .collect();
         plugin.await_event(complete)?;
+        let consumed = donated.iter().filter(|b| b.is_deleted()).count();
         drop(donated);
-        Ok(results)
+        Ok((results, consumed))
     }
 }
 
