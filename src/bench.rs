@@ -2,7 +2,8 @@
 //!
 //! Both sides execute the module `make export` wrote (jax through its serialized `Exported`, Rust
 //! through PJRT), from the same init seed and on the same batch, each reading the metrics back to
-//! the host every step. Runs alternate A (jax), B (Rust), A, B so that machine noise hits both.
+//! the host every step. Runs alternate A (jax), B (Rust), A, B so that machine noise hits both; the
+//! final `ratio` is the median over pairs of (Rust median / jax median) within the pair.
 
 use crate::commands::open;
 use crate::config::Objective;
@@ -93,8 +94,12 @@ pub fn train_step(
         median(&rust_all),
         rust_all.len()
     );
-    println!("median of per-pair ratios {:.3}", median(&ratios));
-    println!("ratio {:.3}", median(&rust_all) / median(&jax_all));
+    println!(
+        "ratio of the medians {:.3}",
+        median(&rust_all) / median(&jax_all)
+    );
+    // Each pair's two sides ran back to back, so their ratio cancels the machine's slow drift.
+    println!("ratio {:.3}", median(&ratios));
     Ok(())
 }
 

@@ -53,7 +53,7 @@ enum Bench {
         #[arg(long, default_value = "configs/point_mass.yaml")]
         config: PathBuf,
         /// Alternating (JAX, Rust) pairs.
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 7)]
         pairs: usize,
         /// Timed steps per side in each pair.
         #[arg(long, default_value_t = 3)]
