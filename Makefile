@@ -16,14 +16,33 @@ JOBS ?= $(shell nproc)
 
 .PHONY: setup setup-cuda export build demo test lint bench bindings clean
 
-setup: $(STAMPS)/apt $(STAMPS)/venv
+DEPS := .deps
+MUJOCO_LIB := $(DEPS)/mujoco/lib
+ASSETS := $(DEPS)/assets
+APT_PACKAGES := python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1-mesa-dri libglvnd0 libgl1
 
-# Debian packages: Python's venv for the exporter (the Rust toolchain comes with the machine).
+setup: $(STAMPS)/apt $(STAMPS)/venv $(STAMPS)/mujoco
+
+# Debian packages: Python's venv for the exporter, and EGL with Mesa's llvmpipe for headless
+# MuJoCo rendering (the Rust toolchain comes with the machine).
 $(STAMPS)/apt:
 	@mkdir -p $(STAMPS)
-	@if ! python3 -c 'import ensurepip, venv' 2>/dev/null; then \
-	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q python3 python3-venv python3-pip; \
+	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q $$missing; \
 	fi
+	@touch $@
+
+# The MuJoCo library (mujoco-rs 7.0.0 needs exactly 3.17.0) and the model assets, taken from the
+# PyPI wheels: GitHub releases cannot be downloaded here.
+$(STAMPS)/mujoco: $(STAMPS)/venv
+	@mkdir -p $(DEPS)/wheels $(MUJOCO_LIB) $(ASSETS)
+	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52
+	$(PY) -c 'import glob, zipfile; zipfile.ZipFile(glob.glob("$(DEPS)/wheels/mujoco-3.17.0-*.whl")[0]).extract("mujoco/libmujoco.so.3.17.0", "$(DEPS)")'
+	mv $(DEPS)/mujoco/libmujoco.so.3.17.0 $(MUJOCO_LIB)/
+	ln -sf libmujoco.so.3.17.0 $(MUJOCO_LIB)/libmujoco.so
+	$(PY) -c 'import glob, zipfile; z = zipfile.ZipFile(glob.glob("$(DEPS)/wheels/dm_control-1.0.52-*.whl")[0]); \
+	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n == "dm_control/suite/point_mass.xml" or n.startswith("dm_control/suite/common/")]'
 	@touch $@
 
 # The pinned Python environment: jax, the exporter's libraries and the CPU PJRT plugin.
@@ -44,7 +63,7 @@ artifacts/manifest.json: $(EXPORT_SOURCES) $(CONFIGS) $(STAMPS)/venv
 
 build: $(IDX)
 
-$(IDX): $(RUST_SOURCES)
+$(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 	cargo build --release --locked
 
 demo: setup export build
@@ -55,7 +74,7 @@ test: setup export build
 	cargo test --release --locked
 	$(MAKE) lint
 
-lint:
+lint: $(STAMPS)/mujoco
 	cargo fmt --all -- --check
 	cargo clippy --release --locked --all-targets -- -D warnings
 
@@ -73,4 +92,4 @@ bindings: $(STAMPS)/venv
 	  -o src/runtime/ffi.rs -- -I$$(dirname $(PJRT_HEADER))
 
 clean:
-	rm -rf artifacts target $(STAMPS)
+	rm -rf artifacts target $(STAMPS) $(DEPS)

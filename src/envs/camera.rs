@@ -1,0 +1,76 @@
+//! Headless rendering through MuJoCo's offscreen buffer (EGL with Mesa llvmpipe), one context per
+//! camera object, so each worker thread owns its own.
+
+use anyhow::{Context, Result};
+use mujoco_rs::prelude::*;
+use mujoco_rs::renderer::MjRenderer;
+
+/// What to render. The defaults (all off) are fast: shadows and reflections cost most of a frame
+/// on llvmpipe.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RenderSettings {
+    pub shadows: bool,
+    pub reflections: bool,
+}
+
+impl RenderSettings {
+    /// Applies the settings to a model before its renderer is made (the renderer's scene flags are
+    /// not exposed, so lights and materials carry them).
+    pub fn apply(&self, model: &mut MjModel) {
+        // SAFETY: plain writes into the model's arrays, within their lengths.
+        unsafe {
+            let raw = model.ffi_mut();
+            if !self.shadows {
+                for i in 0..raw.nlight as usize {
+                    *raw.light_castshadow.add(i) = false;
+                }
+            }
+            if !self.reflections {
+                for i in 0..raw.nmat as usize {
+                    *raw.mat_reflectance.add(i) = 0.0;
+                }
+            }
+        }
+    }
+}
+
+/// A fixed model camera rendering `width` x `height` RGB frames.
+pub struct Camera {
+    renderer: MjRenderer,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Camera {
+    pub fn fixed(model: &MjModel, camera_id: usize, width: usize, height: usize) -> Result<Camera> {
+        let renderer = MjRenderer::builder()
+            .width(width as u32)
+            .height(height as u32)
+            .camera(MjvCamera::new_fixed(camera_id))
+            .build(model)
+            .map_err(|e| anyhow::anyhow!("creating the offscreen renderer (EGL): {e:?}"))?;
+        Ok(Camera {
+            renderer,
+            width,
+            height,
+        })
+    }
+
+    /// Renders the data's current state as uint8 HWC, top row first.
+    pub fn render<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
+        &mut self,
+        data: &mut MjData<M>,
+    ) -> Result<Vec<u8>> {
+        self.renderer
+            .sync_data(data)
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        self.renderer
+            .render()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let rgb = self
+            .renderer
+            .rgb_flat()
+            .context("the renderer has RGB off")?;
+        Ok(rgb.to_vec())
+    }
+}

@@ -1,0 +1,47 @@
+//! Simulated environments, all behind one [`Env`] trait.
+
+mod assets;
+mod camera;
+mod point_mass;
+
+pub use assets::asset_dir;
+pub use camera::{Camera, RenderSettings};
+pub use point_mass::PointMass;
+
+use anyhow::Result;
+
+/// One observation: pixels as uint8 HWC plus the named low-dimensional parts, in the reference's
+/// key order (REFERENCE.md §1).
+#[derive(Clone, Debug)]
+pub struct Observation {
+    pub pixels: Vec<u8>,
+    pub parts: Vec<(&'static str, Vec<f32>)>,
+}
+
+impl Observation {
+    pub fn part(&self, name: &str) -> Option<&[f32]> {
+        self.parts
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+}
+
+pub trait Env {
+    /// The action width; actions lie in [-1, 1].
+    fn action_dim(&self) -> usize;
+    /// Control steps after which an episode ends.
+    fn max_steps(&self) -> usize;
+    /// Starts an episode: `seed` draws the initial state, `context` is the task (e.g. a goal).
+    fn reset(&mut self, seed: u64, context: &[f64]) -> Result<()>;
+    /// Applies one control step; actions are clipped to [-1, 1].
+    fn step(&mut self, action: &[f32]) -> Result<()>;
+    /// The current observation, rendered.
+    fn observe(&mut self) -> Result<Observation>;
+    /// Whether the task is solved in the current state.
+    fn success(&self) -> bool;
+    /// The scripted expert's action in the current state.
+    fn expert_action(&self) -> Vec<f32>;
+    /// The low-dimensional state of the States baseline and the probes.
+    fn state(&self) -> Vec<f32>;
+}

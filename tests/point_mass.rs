@@ -1,0 +1,105 @@
+//! The point mass behaves like the reference's: seeded resets inside the joint range, the PD expert
+//! reaches any goal within the episode, the goal is invisible, and pixels show the mass.
+
+use idx::envs::{Env, PointMass, RenderSettings};
+use idx::seeded::SplitMix64;
+
+fn env() -> PointMass {
+    PointMass::new(RenderSettings::default()).expect("MuJoCo and EGL set up by `make setup`")
+}
+
+#[test]
+fn expert_reaches_every_goal() {
+    let mut env = env();
+    let mut rng = SplitMix64::new(11);
+    let mut steps_to_success = Vec::new();
+    for episode in 0..10 {
+        let goal = PointMass::sample_goal(&mut rng);
+        env.reset(episode, &goal).unwrap();
+        let solved = (1..=env.max_steps()).find(|_| {
+            let action = env.expert_action();
+            env.step(&action).unwrap();
+            env.success()
+        });
+        let steps = solved.unwrap_or_else(|| panic!("episode {episode}: expert missed {goal:?}"));
+        steps_to_success.push(steps);
+    }
+    eprintln!("expert: 10/10 successes, steps to success {steps_to_success:?}");
+}
+
+#[test]
+fn resets_are_seeded_and_inside_the_joint_range() {
+    let mut env = env();
+    let goal = [0.1, -0.2];
+    env.reset(7, &goal).unwrap();
+    let first = env.position();
+    env.reset(7, &goal).unwrap();
+    assert_eq!(env.position(), first);
+    env.reset(8, &goal).unwrap();
+    assert_ne!(env.position(), first);
+    for seed in 0..50 {
+        env.reset(seed, &goal).unwrap();
+        assert!(env.position().iter().all(|p| p.abs() <= 0.29));
+        assert_eq!(env.velocity(), [0.0, 0.0]);
+    }
+    assert!(
+        env.reset(0, &[0.5, 0.0]).is_err(),
+        "goals outside the arena are refused"
+    );
+}
+
+#[test]
+fn pixels_show_the_mass_but_not_the_goal() {
+    let mut env = env();
+    env.reset(3, &[0.2, 0.2]).unwrap();
+    let a = env.observe().unwrap();
+    assert_eq!(a.pixels.len(), 84 * 84 * 3);
+    let names: Vec<&str> = a.parts.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, ["position", "velocity", "success", "goal"]);
+    // Same state, another goal: the image must not change (the goal is the latent context).
+    env.reset(3, &[-0.2, -0.1]).unwrap();
+    assert_eq!(
+        env.observe().unwrap().pixels,
+        a.pixels,
+        "the goal is visible"
+    );
+    // Moving the mass changes the image.
+    for _ in 0..20 {
+        let action = env.expert_action();
+        env.step(&action).unwrap();
+    }
+    let moved = env.observe().unwrap().pixels;
+    let changed = moved.iter().zip(&a.pixels).filter(|(x, y)| x != y).count();
+    assert!(
+        changed > 10,
+        "only {changed} bytes changed after the mass moved"
+    );
+}
+
+#[test]
+fn the_fixed_camera_looks_straight_down_with_y_up() {
+    let mut env = env();
+    for seed in [1, 2, 3] {
+        env.reset(seed, &[0.0, 0.0]).unwrap();
+        let [x, y] = env.position();
+        let pixels = env.observe().unwrap().pixels;
+        // The mass is the only bright orange thing on the dark blue arena.
+        let (mut rows, mut cols, mut n) = (0.0, 0.0, 0.0);
+        for (i, rgb) in pixels.chunks(3).enumerate() {
+            if rgb[0] > 120 && rgb[0] > rgb[2] + 40 {
+                rows += (i / 84) as f64;
+                cols += (i % 84) as f64;
+                n += 1.0;
+            }
+        }
+        assert!(n > 0.0, "seed {seed}: the mass is not in the image");
+        // fovy 45° from 0.75 m: the image spans ±0.74·tan(22.5°) = ±0.307 m at the mass's height.
+        let half_extent = 0.74 * (22.5f64).to_radians().tan();
+        let expected = (41.5 - y / half_extent * 42.0, 41.5 + x / half_extent * 42.0);
+        let found = (rows / n, cols / n);
+        assert!(
+            (found.0 - expected.0).abs() < 2.5 && (found.1 - expected.1).abs() < 2.5,
+            "seed {seed}: mass at ({x:.3}, {y:.3}) drawn at {found:?}, expected {expected:?}"
+        );
+    }
+}
