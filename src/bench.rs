@@ -103,6 +103,62 @@ pub fn train_step(
     Ok(())
 }
 
+/// Rendering cost of the point mass: the reference's settings (shadows, reflections) against idx's
+/// defaults, alternating A, B; then physics-only expert steps per second.
+pub fn point_mass(pairs: usize, frames: usize) -> Result<()> {
+    use crate::envs::{Env, PointMass, RenderSettings};
+    let reference = RenderSettings {
+        shadows: true,
+        reflections: true,
+    };
+    let mut envs = [
+        PointMass::new(reference)?,
+        PointMass::new(RenderSettings::default())?,
+    ];
+    let mut fps = [Vec::new(), Vec::new()];
+    for pair in 1..=pairs {
+        for (side, env) in envs.iter_mut().enumerate() {
+            env.reset(pair as u64, &[0.1, 0.1])?;
+            let start = Instant::now();
+            for _ in 0..frames {
+                let action = env.expert_action();
+                env.step(&action)?;
+                env.observe()?;
+            }
+            fps[side].push(frames as f64 / start.elapsed().as_secs_f64());
+        }
+        println!(
+            "pair {pair}: reference settings {:.0} fps  fast settings {:.0} fps",
+            fps[0][pair - 1],
+            fps[1][pair - 1]
+        );
+    }
+    let env = &mut envs[1];
+    env.reset(0, &[0.1, 0.1])?;
+    let start = Instant::now();
+    let physics_steps = 100_000;
+    for _ in 0..physics_steps {
+        let action = env.expert_action();
+        env.step(&action)?;
+    }
+    println!(
+        "physics only: {:.0} expert steps/s",
+        physics_steps as f64 / start.elapsed().as_secs_f64()
+    );
+    let ratios: Vec<f64> = fps[1]
+        .iter()
+        .zip(&fps[0])
+        .map(|(fast, slow)| fast / slow)
+        .collect();
+    println!(
+        "median fps: reference settings {:.0}, fast settings {:.0}",
+        median(&fps[0]),
+        median(&fps[1])
+    );
+    println!("ratio {:.2}", median(&ratios));
+    Ok(())
+}
+
 fn tempfile_dir() -> Result<std::path::PathBuf> {
     let dir = std::env::temp_dir().join(format!("idx-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;

@@ -59,6 +59,16 @@ enum Bench {
         #[arg(long, default_value_t = 3)]
         steps: usize,
     },
+    /// Point-mass physics and rendering: frames/s with the reference's render settings (shadows and
+    /// reflections on) against idx's fast defaults, alternating, and expert steps/s without pixels.
+    PointMass {
+        /// Alternating (reference settings, fast settings) pairs.
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Frames rendered per side in each pair.
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+    },
 }
 
 fn main() -> Result<()> {
@@ -82,5 +92,8 @@ fn main() -> Result<()> {
                     steps,
                 },
         } => idx::bench::train_step(&config, &artifacts_dir, cli.device, objective, pairs, steps),
+        Command::Bench {
+            bench: Bench::PointMass { pairs, frames },
+        } => idx::bench::point_mass(pairs, frames),
     }
 }

@@ -103,3 +103,40 @@ fn the_fixed_camera_looks_straight_down_with_y_up() {
         );
     }
 }
+
+/// Rolls out the expert in `count` point masses on `threads` workers; returns every step's pixels
+/// and successes.
+fn vec_rollout(count: usize, threads: usize, steps: usize) -> Vec<Vec<(Vec<u8>, bool)>> {
+    use idx::envs::{EnvFactory, VecEnv};
+    let factory: EnvFactory = std::sync::Arc::new(|| Ok(Box::new(env()) as Box<dyn Env>));
+    let envs = VecEnv::new(factory, count, threads).unwrap();
+    let mut rng = SplitMix64::new(5);
+    let episodes: Vec<(u64, Vec<f64>)> = (0..count)
+        .map(|i| (100 + i as u64, PointMass::sample_goal(&mut rng)))
+        .collect();
+    envs.reset(&episodes).unwrap();
+    (0..steps)
+        .map(|_| {
+            let actions = envs.expert_actions().unwrap();
+            envs.step(&actions).unwrap();
+            envs.observe()
+                .unwrap()
+                .into_iter()
+                .map(|(o, s)| (o.pixels, s))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn vec_env_results_do_not_depend_on_the_thread_count() {
+    let one = vec_rollout(5, 1, 30);
+    let two = vec_rollout(5, 2, 30);
+    assert_eq!(one.len(), 30);
+    assert!(
+        one == two,
+        "1 and 2 worker threads gave different trajectories"
+    );
+    let distinct: std::collections::BTreeSet<_> = one[29].iter().map(|(p, _)| p.clone()).collect();
+    assert_eq!(distinct.len(), 5, "the five environments should differ");
+}

@@ -3,10 +3,12 @@
 mod assets;
 mod camera;
 mod point_mass;
+mod vec_env;
 
 pub use assets::asset_dir;
 pub use camera::{Camera, RenderSettings};
 pub use point_mass::PointMass;
+pub use vec_env::{EnvFactory, VecEnv};
 
 use anyhow::Result;
 
