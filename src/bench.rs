@@ -103,13 +103,14 @@ pub fn train_step(
     Ok(())
 }
 
-/// Rendering cost of the point mass: the reference's settings (shadows, reflections) against idx's
+/// Rendering cost of the point mass: the reference's settings (shadows, reflections, MSAA) against idx's
 /// defaults, alternating A, B; then physics-only expert steps per second.
 pub fn point_mass(pairs: usize, frames: usize) -> Result<()> {
     use crate::envs::{Env, PointMass, RenderSettings};
     let reference = RenderSettings {
         shadows: true,
         reflections: true,
+        multisampling: true,
     };
     let mut envs = [
         PointMass::new(reference)?,

@@ -11,15 +11,23 @@ use mujoco_rs::renderer::MjRenderer;
 pub struct RenderSettings {
     pub shadows: bool,
     pub reflections: bool,
+    /// MSAA in the offscreen buffer (the model's `offsamples`, 4 by default in MuJoCo).
+    pub multisampling: bool,
 }
 
 impl RenderSettings {
     /// Applies the settings to a model before its renderer is made (the renderer's scene flags are
-    /// not exposed, so lights and materials carry them).
-    pub fn apply(&self, model: &mut MjModel) {
-        // SAFETY: plain writes into the model's arrays, within their lengths.
+    /// not exposed, so lights and materials carry them), with an offscreen buffer of exactly
+    /// `width` x `height`.
+    pub fn apply(&self, model: &mut MjModel, width: usize, height: usize) {
+        // SAFETY: plain writes into the model's structs and arrays, within their lengths.
         unsafe {
             let raw = model.ffi_mut();
+            raw.vis.global.offwidth = width as i32;
+            raw.vis.global.offheight = height as i32;
+            if !self.multisampling {
+                raw.vis.quality.offsamples = 0;
+            }
             if !self.shadows {
                 for i in 0..raw.nlight as usize {
                     *raw.light_castshadow.add(i) = false;

@@ -27,7 +27,7 @@ impl PointMass {
         let path = asset_dir(MODEL)?.join(MODEL);
         let mut model = MjModel::from_xml(&path)
             .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", path.display()))?;
-        settings.apply(&mut model);
+        settings.apply(&mut model, IMAGE_SIZE, IMAGE_SIZE);
         let target_geom = model
             .geom("target")
             .context("point_mass.xml has no `target` geom")?
