@@ -151,11 +151,9 @@ impl Artifacts {
         if let Ok(dir) = std::env::var("IDX_ARTIFACTS") {
             return PathBuf::from(dir);
         }
-        let local = PathBuf::from("artifacts");
-        if local.join("manifest.json").exists() {
-            return local;
-        }
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("artifacts")
+        crate::project_files::locate("artifacts/manifest.json")
+            .and_then(|manifest| manifest.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("artifacts"))
     }
 
     /// Where the `jax_export/` sources are present, their hash must be the one exported.

@@ -14,21 +14,14 @@ pub fn python() -> Result<PathBuf> {
     if let Ok(path) = std::env::var("IDX_PYTHON") {
         return Ok(PathBuf::from(path));
     }
-    let candidates = [
-        PathBuf::from(".venv/bin/python"),
-        Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"),
-    ];
-    candidates.into_iter().find(|p| p.exists()).context(
+    crate::project_files::locate(".venv/bin/python").context(
         "no .venv/bin/python: run `make setup` to create the exporter's virtual environment",
     )
 }
 
 fn runner_script() -> PathBuf {
-    let local = PathBuf::from("jax_export/run_exported.py");
-    if local.exists() {
-        return local;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("jax_export/run_exported.py")
+    crate::project_files::locate("jax_export/run_exported.py")
+        .unwrap_or_else(|| "jax_export/run_exported.py".into())
 }
 
 /// Writes batches as `<dir>/batch_<k>_<input>.npy`, the layout run_exported.py reads.

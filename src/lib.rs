@@ -10,6 +10,7 @@ pub mod config;
 pub mod envs;
 pub mod jax_reference;
 pub mod npy;
+pub mod project_files;
 pub mod runtime;
 pub mod seeded;
 pub mod train;
