@@ -7,6 +7,7 @@ pub mod artifacts;
 pub mod bench;
 pub mod commands;
 pub mod config;
+pub mod data;
 pub mod envs;
 pub mod jax_reference;
 pub mod npy;

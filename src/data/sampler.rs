@@ -1,0 +1,169 @@
+//! Uniform transition sampling into a shape set's batch layout (REFERENCE.md §5).
+//!
+//! A transition is (o_t, a_{t:t+n}, o_{min(t+n, T)}, target_t): the n-step action stack is padded
+//! past the episode's end with its last action, and o' repeats the last frame. Transitions are drawn
+//! i.i.d. uniformly; the paper's tf.data pipeline used a 10,000-transition windowed shuffle instead.
+
+use super::Episode;
+use crate::artifacts::TensorSpec;
+use crate::seeded::SplitMix64;
+use crate::train::{HostArray, HostBatch};
+use anyhow::{bail, ensure, Result};
+
+pub struct TransitionSampler<'a> {
+    episodes: &'a [Episode],
+    /// (episode, t) of every transition.
+    index: Vec<(usize, usize)>,
+}
+
+impl<'a> TransitionSampler<'a> {
+    pub fn new(episodes: &'a [Episode]) -> Result<TransitionSampler<'a>> {
+        let index: Vec<(usize, usize)> = episodes
+            .iter()
+            .enumerate()
+            .flat_map(|(e, ep)| (0..ep.len()).map(move |t| (e, t)))
+            .collect();
+        ensure!(!index.is_empty(), "the dataset has no transitions");
+        Ok(TransitionSampler { episodes, index })
+    }
+
+    pub fn num_transitions(&self) -> usize {
+        self.index.len()
+    }
+
+    /// One batch laid out as `specs` (obs, next_obs, action (B, A, n) or (B, A), target).
+    pub fn sample(&self, specs: &[TensorSpec], rng: &mut SplitMix64) -> Result<HostBatch> {
+        let batch = specs[0].shape[0] as usize;
+        let picks: Vec<(usize, usize)> = (0..batch)
+            .map(|_| self.index[rng.below(self.index.len() as u64) as usize])
+            .collect();
+        self.gather(specs, &picks)
+    }
+
+    /// The batch of the given (episode, t) transitions.
+    pub fn gather(&self, specs: &[TensorSpec], picks: &[(usize, usize)]) -> Result<HostBatch> {
+        let arrays = specs
+            .iter()
+            .map(|spec| {
+                let nstep = spec.shape.get(2).copied().unwrap_or(1) as usize;
+                match spec.name.as_str() {
+                    "obs" => HostArray::new(spec, self.frames(picks, 0)),
+                    "next_obs" => {
+                        let n = specs
+                            .iter()
+                            .find(|s| s.name == "action")
+                            .map_or(1, |a| a.shape.get(2).copied().unwrap_or(1));
+                        HostArray::new(spec, self.frames(picks, n as usize))
+                    }
+                    "action" => HostArray::from_f32(spec, &self.actions(picks, nstep)),
+                    "target" => {
+                        let values: Vec<f32> = picks
+                            .iter()
+                            .flat_map(|&(e, t)| self.episodes[e].target(t).to_vec())
+                            .collect();
+                        HostArray::from_f32(spec, &values)
+                    }
+                    other => bail!("the transition sampler has no input {other:?}"),
+                }
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(HostBatch(arrays))
+    }
+
+    /// o_{min(t + ahead, T)} for every pick.
+    fn frames(&self, picks: &[(usize, usize)], ahead: usize) -> Vec<u8> {
+        picks
+            .iter()
+            .flat_map(|&(e, t)| {
+                let episode = &self.episodes[e];
+                episode.frame((t + ahead).min(episode.len())).to_vec()
+            })
+            .collect()
+    }
+
+    /// (B, A, n) stacks a_t..a_{t+n-1}, padded with the episode's last action, in A-major order.
+    fn actions(&self, picks: &[(usize, usize)], nstep: usize) -> Vec<f32> {
+        let mut out = Vec::new();
+        for &(e, t) in picks {
+            let episode = &self.episodes[e];
+            for a in 0..episode.action_dim {
+                for k in 0..nstep {
+                    out.push(episode.action((t + k).min(episode.len() - 1))[a]);
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1-pixel-image episode of `len` transitions whose frame t has value t and action t is (t, -t).
+    fn episode(len: usize) -> Episode {
+        Episode {
+            image_size: 1,
+            action_dim: 2,
+            target_dim: 1,
+            frames: (0..=len).flat_map(|t| [t as u8; 3]).collect(),
+            actions: (0..len).flat_map(|t| [t as f32, -(t as f32)]).collect(),
+            targets: (0..=len).map(|t| 10.0 * t as f32).collect(),
+            successes: vec![false; len + 1],
+        }
+    }
+
+    fn specs(batch: i64, nstep: i64) -> Vec<TensorSpec> {
+        let spec = |name: &str, shape: Vec<i64>, dtype: &str| TensorSpec {
+            name: name.into(),
+            shape,
+            dtype: dtype.into(),
+        };
+        vec![
+            spec("obs", vec![batch, 1, 1, 3], "uint8"),
+            spec("next_obs", vec![batch, 1, 1, 3], "uint8"),
+            spec("action", vec![batch, 2, nstep], "float32"),
+            spec("target", vec![batch, 1], "float32"),
+        ]
+    }
+
+    fn floats(array: &HostArray) -> Vec<f32> {
+        array
+            .bytes
+            .chunks(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect()
+    }
+
+    #[test]
+    fn n_step_stacks_pad_with_the_last_action_and_repeat_the_last_frame() {
+        let episodes = [episode(5)];
+        let sampler = TransitionSampler::new(&episodes).unwrap();
+        assert_eq!(sampler.num_transitions(), 5);
+        let batch = sampler.gather(&specs(2, 3), &[(0, 1), (0, 4)]).unwrap();
+        assert_eq!(batch.0[0].bytes, [1, 1, 1, 4, 4, 4]); // o_t
+        assert_eq!(batch.0[1].bytes, [4, 4, 4, 5, 5, 5]); // o_{min(t+3, T)}, T = 5
+                                                          // t = 1: a1..a3 per dim; t = 4: a4 then the last action a4 twice.
+        assert_eq!(
+            floats(&batch.0[2]),
+            [1., 2., 3., -1., -2., -3., 4., 4., 4., -4., -4., -4.]
+        );
+        assert_eq!(floats(&batch.0[3]), [10., 40.]);
+    }
+
+    #[test]
+    fn sampling_is_uniform_over_transitions_and_seeded() {
+        let episodes = [episode(2), episode(6)];
+        let sampler = TransitionSampler::new(&episodes).unwrap();
+        let specs = specs(4000, 1);
+        let a = sampler.sample(&specs, &mut SplitMix64::new(1)).unwrap();
+        let b = sampler.sample(&specs, &mut SplitMix64::new(1)).unwrap();
+        assert_eq!(a.0[0].bytes, b.0[0].bytes);
+        // o_t = 5 exists only in the long episode: 1 of the 8 transitions.
+        let fives = a.0[0].bytes.chunks(3).filter(|p| p[0] == 5).count() as f64 / 4000.0;
+        assert!(
+            (fives - 1.0 / 8.0).abs() < 0.03,
+            "o_t = 5 drawn with frequency {fives}"
+        );
+    }
+}
