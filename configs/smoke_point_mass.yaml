@@ -16,3 +16,8 @@ pretrain:
   lr: 3.0e-2
 eval:
   num_envs: 4
+finetune:
+  representations: [id]
+  steps: 300
+  batch_size: 16
+  lr: 3.0e-2

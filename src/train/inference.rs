@@ -1,0 +1,49 @@
+//! The exported inference graphs, `encode` (pixels -> frozen features) and `act` (obs -> actions),
+//! run on a trained parameter set with dropout and augmentation off.
+
+use super::HostArray;
+use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
+use crate::runtime::{Buffer, Client, Executable};
+use anyhow::{Context, Result};
+
+pub struct Inference {
+    executable: Executable,
+    client: Client,
+    /// The graph's last input: the pixels or observations of `infer_batch` samples.
+    pub input: TensorSpec,
+}
+
+impl Inference {
+    pub fn new(
+        artifacts: &Artifacts,
+        client: &Client,
+        set: &ShapeSet,
+        graph: &str,
+    ) -> Result<Inference> {
+        let spec = set.graph(graph)?;
+        let input = spec
+            .inputs
+            .last()
+            .context("an inference graph has an input")?
+            .clone();
+        Ok(Inference {
+            executable: artifacts.compile(client, set, graph)?,
+            client: client.clone(),
+            input,
+        })
+    }
+
+    /// Rows of the graph's batch.
+    pub fn batch(&self) -> usize {
+        self.input.shape[0] as usize
+    }
+
+    /// Runs the graph on `params` (borrowed) and one input batch, returning its flat f32 output.
+    pub fn run(&self, params: &[Buffer], input: &[u8]) -> Result<Vec<f32>> {
+        let input = HostArray::new(&self.input, input.to_vec())?.upload(&self.client)?;
+        let mut borrowed: Vec<&Buffer> = params.iter().collect();
+        borrowed.push(&input);
+        let outputs = self.executable.execute(Vec::new(), &borrowed)?;
+        Ok(outputs[0].to_f32()?)
+    }
+}
