@@ -83,3 +83,43 @@ pub fn train_synthetic(
     }
     Ok(())
 }
+
+/// The worker threads to use when the user names none: every core.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Where a config's run lives unless `--out` says otherwise.
+pub fn default_run_dir(config: &Config) -> std::path::PathBuf {
+    Path::new("runs").join(&config.name)
+}
+
+/// `idx generate`: every dataset the config's `data` section names, under `out` (default
+/// `runs/<name>/data`), resuming any that an earlier call left unfinished.
+pub fn generate(config: &Path, out: Option<&Path>, threads: Option<usize>) -> Result<()> {
+    let config = Config::load(config)?;
+    let out = out.map_or_else(|| default_run_dir(&config).join("data"), Path::to_path_buf);
+    let data = config.data.as_ref().with_context(|| {
+        format!(
+            "{} has no `data` section, so there is nothing to generate",
+            config.path.display()
+        )
+    })?;
+    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+    let threads = threads.unwrap_or_else(default_threads);
+    for plan in crate::data::plans(data, config.seed, setup.context_of) {
+        let start = std::time::Instant::now();
+        let dir = out.join(&plan.name);
+        let index = crate::data::generate(&dir, &plan, &config.env, &setup, threads)?;
+        let successes = index.episodes.iter().filter(|e| e.success).count();
+        println!(
+            "{:<18} {:>6} episodes  expert success {:>5.1}%  {:.1} s  {}",
+            plan.name,
+            index.episodes.len(),
+            100.0 * successes as f64 / index.episodes.len().max(1) as f64,
+            start.elapsed().as_secs_f64(),
+            dir.display()
+        );
+    }
+    Ok(())
+}

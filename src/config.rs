@@ -102,6 +102,34 @@ pub struct FinetuneConfig {
     pub lr: f32,
 }
 
+/// The datasets a run generates (REFERENCE.md §2, the paper's Table 2).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Pretraining episodes, over `pretrain_episodes / episodes_per_context` contexts.
+    pub pretrain_episodes: usize,
+    #[serde(default = "one")]
+    pub episodes_per_context: usize,
+    /// Episodes generated per finetuning seed (one context each): the largest size of Table 2.
+    pub finetune_episodes: usize,
+    /// Finetuning datasets, with dataset seeds 10⁶ + 0, 1, ….
+    pub finetune_seeds: usize,
+    /// Held-out contexts of the pretraining validation split (the reference's min(20, contexts)).
+    #[serde(default = "twenty")]
+    pub eval_contexts: usize,
+    /// Train only on successful demonstrations; failures are always stored, flagged.
+    #[serde(default)]
+    pub success_only: bool,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn twenty() -> usize {
+    20
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalConfig {
@@ -115,6 +143,7 @@ pub struct Config {
     #[serde(default)]
     pub seed: u64,
     pub env: EnvConfig,
+    pub data: Option<DataConfig>,
     pub pretrain: Option<PretrainConfig>,
     pub finetune: Option<FinetuneConfig>,
     pub eval: EvalConfig,
@@ -170,6 +199,31 @@ impl Config {
         ] {
             if value == 0 {
                 fail(key, "must be at least 1".into())?;
+            }
+        }
+        if let Some(data) = &self.data {
+            for (key, value) in [
+                ("data.pretrain_episodes", data.pretrain_episodes),
+                ("data.episodes_per_context", data.episodes_per_context),
+                ("data.finetune_episodes", data.finetune_episodes),
+                ("data.finetune_seeds", data.finetune_seeds),
+                ("data.eval_contexts", data.eval_contexts),
+            ] {
+                if value == 0 {
+                    fail(key, "must be at least 1".into())?;
+                }
+            }
+            if !data
+                .pretrain_episodes
+                .is_multiple_of(data.episodes_per_context)
+            {
+                fail(
+                    "data.episodes_per_context",
+                    format!(
+                        "is {}, which does not divide data.pretrain_episodes ({})",
+                        data.episodes_per_context, data.pretrain_episodes
+                    ),
+                )?;
             }
         }
         if self.eval.num_envs == 0 {

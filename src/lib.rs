@@ -11,6 +11,7 @@ pub mod data;
 pub mod envs;
 pub mod jax_reference;
 pub mod npy;
+pub mod progress;
 pub mod project_files;
 pub mod runtime;
 pub mod seeded;

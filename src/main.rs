@@ -36,6 +36,16 @@ enum Command {
         #[arg(long)]
         steps: Option<u64>,
     },
+    /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
+    Generate {
+        config: PathBuf,
+        /// Output directory (default: runs/<config name>/data).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Benchmarks; each prints medians and a final `ratio <x>` line.
     Bench {
         #[command(subcommand)]
@@ -83,6 +93,11 @@ fn main() -> Result<()> {
             objective,
             steps,
         } => idx::commands::train_synthetic(&config, &artifacts_dir, cli.device, objective, steps),
+        Command::Generate {
+            config,
+            out,
+            threads,
+        } => idx::commands::generate(&config, out.as_deref(), threads),
         Command::Bench {
             bench:
                 Bench::TrainStep {

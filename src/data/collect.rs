@@ -29,9 +29,11 @@ pub fn collect_expert(
                         image_size,
                         action_dim: 0,
                         target_dim: o.part(target_key).map_or(0, |p| p.len()),
+                        state_dim: o.state.len(),
                         frames: Vec::new(),
                         actions: Vec::new(),
                         targets: Vec::new(),
+                        states: Vec::new(),
                         successes: Vec::new(),
                     })
                     .collect();
@@ -42,6 +44,7 @@ pub fn collect_expert(
                     .part(target_key)
                     .with_context(|| format!("no observation part {target_key:?}"))?;
                 episode.targets.extend_from_slice(target);
+                episode.states.extend_from_slice(&observation.state);
                 episode.successes.push(*success);
             }
             if t == steps {

@@ -1,15 +1,17 @@
 //! One episode held in memory: T + 1 observations and the T actions between them.
 
 /// Frames are uint8 HWC, stacked in time; `targets` holds the low-dimensional probe target of every
-/// observation (REFERENCE.md §4: position and object state).
+/// observation (REFERENCE.md §4: position and object state) and `states` the States baseline's input.
 #[derive(Clone, Debug)]
 pub struct Episode {
     pub image_size: usize,
     pub action_dim: usize,
     pub target_dim: usize,
+    pub state_dim: usize,
     pub frames: Vec<u8>,
     pub actions: Vec<f32>,
     pub targets: Vec<f32>,
+    pub states: Vec<f32>,
     pub successes: Vec<bool>,
 }
 
@@ -34,6 +36,10 @@ impl Episode {
 
     pub fn target(&self, t: usize) -> &[f32] {
         &self.targets[t * self.target_dim..(t + 1) * self.target_dim]
+    }
+
+    pub fn state(&self, t: usize) -> &[f32] {
+        &self.states[t * self.state_dim..(t + 1) * self.state_dim]
     }
 
     /// Success at any step, the paper's episode success.

@@ -1,9 +1,15 @@
-//! Demonstration data: episodes, their collection from an expert, and transition sampling.
+//! Demonstration data: episodes, their plans and generation, the episode store, and sampling.
 
 mod collect;
 mod episode;
+mod generate;
+mod plan;
 mod sampler;
+mod store;
 
 pub use collect::collect_expert;
 pub use episode::Episode;
+pub use generate::generate;
+pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
+pub use store::{write_atomic, DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -106,9 +106,11 @@ mod tests {
             image_size: 1,
             action_dim: 2,
             target_dim: 1,
+            state_dim: 1,
             frames: (0..=len).flat_map(|t| [t as u8; 3]).collect(),
             actions: (0..len).flat_map(|t| [t as f32, -(t as f32)]).collect(),
             targets: (0..=len).map(|t| 10.0 * t as f32).collect(),
+            states: (0..=len).map(|t| -(t as f32)).collect(),
             successes: vec![false; len + 1],
         }
     }

@@ -3,11 +3,13 @@
 mod assets;
 mod camera;
 mod point_mass;
+mod registry;
 mod vec_env;
 
 pub use assets::asset_dir;
 pub use camera::{Camera, RenderSettings};
 pub use point_mass::PointMass;
+pub use registry::{setup, EnvSetup};
 pub use vec_env::{EnvFactory, VecEnv};
 
 use anyhow::Result;
@@ -18,6 +20,8 @@ use anyhow::Result;
 pub struct Observation {
     pub pixels: Vec<u8>,
     pub parts: Vec<(&'static str, Vec<f32>)>,
+    /// [`Env::state`] at this step: the States baseline's input.
+    pub state: Vec<f32>,
 }
 
 impl Observation {

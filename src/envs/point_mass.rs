@@ -7,6 +7,7 @@ use anyhow::{bail, Context, Result};
 use mujoco_rs::prelude::*;
 use std::sync::Arc;
 
+/// The reference's image size; configs may render smaller images for CPU-scale runs.
 pub const IMAGE_SIZE: usize = 84;
 pub const TIMESTEP: f64 = 0.05;
 pub const EPISODE_STEPS: usize = 100;
@@ -24,10 +25,15 @@ pub struct PointMass {
 
 impl PointMass {
     pub fn new(settings: RenderSettings) -> Result<PointMass> {
+        PointMass::with_image_size(settings, IMAGE_SIZE)
+    }
+
+    /// A point mass rendering `image_size`² frames from the same camera.
+    pub fn with_image_size(settings: RenderSettings, image_size: usize) -> Result<PointMass> {
         let path = asset_dir(MODEL)?.join(MODEL);
         let mut model = MjModel::from_xml(&path)
             .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", path.display()))?;
-        settings.apply(&mut model, IMAGE_SIZE, IMAGE_SIZE);
+        settings.apply(&mut model, image_size, image_size);
         let target_geom = model
             .geom("target")
             .context("point_mass.xml has no `target` geom")?
@@ -44,7 +50,7 @@ impl PointMass {
             .camera("fixed")
             .context("point_mass.xml has no `fixed` camera")?
             .id;
-        let camera = Camera::fixed(&model, camera_id, IMAGE_SIZE, IMAGE_SIZE)?;
+        let camera = Camera::fixed(&model, camera_id, image_size, image_size)?;
         let data = MjData::new(Arc::new(model));
         Ok(PointMass {
             data,
@@ -123,6 +129,7 @@ impl Env for PointMass {
                 ("success", vec![self.success() as u8 as f32]),
                 ("goal", as_f32(self.goal)),
             ],
+            state: self.state(),
         })
     }
 

@@ -1,0 +1,328 @@
+//! The episode store: a dataset directory with one directory of `.npy` arrays per episode.
+//!
+//! ```text
+//! <dataset>/dataset.json            what was generated: env, shapes, the plan's hash
+//! <dataset>/index.json              every episode: dir, length, context, seed, success, sha256 per file
+//! <dataset>/episodes/000042/        pixels.npy (T+1, H, W, 3) uint8, actions.npy (T, A) float32,
+//!                                   states.npy (T+1, S), targets.npy (T+1, D), success.npy (T+1,) uint8,
+//!                                   meta.json (this episode's index entry)
+//! ```
+//! An episode is written into a hidden temporary directory and renamed into place, so it is either
+//! whole or absent; the index is rebuilt from the episodes' `meta.json` files and replaced atomically.
+
+use super::Episode;
+use crate::artifacts::{hex, TensorSpec};
+use anyhow::{bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub const FORMAT: u32 = 1;
+const EPISODES: &str = "episodes";
+
+/// What a dataset holds; a resumed generation must match it exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetInfo {
+    pub format: u32,
+    pub env: String,
+    pub image_size: usize,
+    pub action_dim: usize,
+    pub state_dim: usize,
+    pub target_dim: usize,
+    /// Episodes in the plan.
+    pub episodes: usize,
+    /// sha256 of the plan (every episode's context and seed).
+    pub plan_hash: String,
+}
+
+/// One episode's index entry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeEntry {
+    /// Position in the plan; also the directory name.
+    pub id: usize,
+    pub dir: String,
+    /// Transitions (T); the episode has T + 1 observations.
+    pub length: usize,
+    pub context_id: u64,
+    pub context: Vec<f64>,
+    pub seed: u64,
+    /// Success at any step (failed demonstrations are kept and flagged).
+    pub success: bool,
+    /// sha256 of every array file, by file name.
+    pub sha256: BTreeMap<String, String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Index {
+    pub info: DatasetInfo,
+    pub episodes: Vec<EpisodeEntry>,
+}
+
+pub struct Store {
+    pub dir: PathBuf,
+    pub info: DatasetInfo,
+}
+
+/// The arrays of one episode, in file order.
+fn arrays(episode: &Episode) -> Vec<(&'static str, TensorSpec, Vec<u8>)> {
+    let t = episode.len() as i64;
+    let spec = |name: &str, shape: Vec<i64>, dtype: &str| TensorSpec {
+        name: name.into(),
+        shape,
+        dtype: dtype.into(),
+    };
+    let floats = |v: &[f32]| crate::runtime::bytes_of(v).to_vec();
+    let size = episode.image_size as i64;
+    vec![
+        (
+            "pixels.npy",
+            spec("pixels", vec![t + 1, size, size, 3], "uint8"),
+            episode.frames.clone(),
+        ),
+        (
+            "actions.npy",
+            spec("actions", vec![t, episode.action_dim as i64], "float32"),
+            floats(&episode.actions),
+        ),
+        (
+            "states.npy",
+            spec("states", vec![t + 1, episode.state_dim as i64], "float32"),
+            floats(&episode.states),
+        ),
+        (
+            "targets.npy",
+            spec("targets", vec![t + 1, episode.target_dim as i64], "float32"),
+            floats(&episode.targets),
+        ),
+        (
+            "success.npy",
+            spec("success", vec![t + 1], "uint8"),
+            episode.successes.iter().map(|&s| s as u8).collect(),
+        ),
+    ]
+}
+
+impl Store {
+    /// Opens `dir` for writing, creating it, or checks that an existing dataset there has `info`.
+    pub fn create(dir: &Path, info: DatasetInfo) -> Result<Store> {
+        let path = dir.join("dataset.json");
+        if path.exists() {
+            let existing: DatasetInfo = read_json(&path)?;
+            ensure!(
+                existing == info,
+                "{} holds a dataset generated from another plan ({} episodes of {}, plan {}); \
+                 delete it or choose another output directory",
+                dir.display(),
+                existing.episodes,
+                existing.env,
+                &existing.plan_hash[..12.min(existing.plan_hash.len())]
+            );
+        } else {
+            std::fs::create_dir_all(dir.join(EPISODES))
+                .with_context(|| format!("creating {}", dir.display()))?;
+            write_atomic(&path, &serde_json::to_vec_pretty(&info)?)?;
+        }
+        Ok(Store {
+            dir: dir.to_path_buf(),
+            info,
+        })
+    }
+
+    /// Opens a finished dataset: reads its index and checks that every episode's files are there
+    /// with the sizes their headers promise (a cheap check; [`Store::load`] verifies checksums).
+    pub fn open(dir: &Path) -> Result<(Store, Index)> {
+        let index_path = dir.join("index.json");
+        ensure!(
+            index_path.exists(),
+            "{} is not a finished dataset (no index.json); run `idx generate` for it",
+            dir.display()
+        );
+        let index: Index = read_json(&index_path)?;
+        ensure!(
+            index.info.format == FORMAT,
+            "{}: dataset format {}, this idx reads format {FORMAT}; regenerate it",
+            index_path.display(),
+            index.info.format
+        );
+        let store = Store {
+            dir: dir.to_path_buf(),
+            info: index.info.clone(),
+        };
+        Ok((store, index))
+    }
+
+    fn episode_dir(&self, id: usize) -> PathBuf {
+        self.dir.join(EPISODES).join(format!("{id:06}"))
+    }
+
+    /// Ids of the episodes already written whole.
+    pub fn written(&self) -> Result<Vec<usize>> {
+        Ok(self.entries()?.into_iter().map(|entry| entry.id).collect())
+    }
+
+    /// The entries of every episode on disk, read from their `meta.json`, in id order.
+    fn entries(&self) -> Result<Vec<EpisodeEntry>> {
+        let dir = self.dir.join(EPISODES);
+        let mut entries = Vec::new();
+        for item in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+            let path = item?.path();
+            let name = path.file_name().unwrap_or_default().to_string_lossy();
+            if name.starts_with('.') {
+                // A temporary directory left by an interrupted write: never part of the dataset.
+                std::fs::remove_dir_all(&path)
+                    .with_context(|| format!("removing {}", path.display()))?;
+                continue;
+            }
+            entries.push(read_json::<EpisodeEntry>(&path.join("meta.json"))?);
+        }
+        entries.sort_by_key(|e| e.id);
+        Ok(entries)
+    }
+
+    /// Writes one episode atomically: every file into a temporary directory, then one rename.
+    pub fn write(
+        &self,
+        id: usize,
+        context_id: u64,
+        context: &[f64],
+        seed: u64,
+        episode: &Episode,
+    ) -> Result<EpisodeEntry> {
+        let final_dir = self.episode_dir(id);
+        let tmp = self.dir.join(EPISODES).join(format!(".tmp-{id:06}"));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp)?;
+        }
+        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut sha256 = BTreeMap::new();
+        for (file, spec, bytes) in arrays(episode) {
+            let encoded = crate::npy::encode(&spec, &bytes)?;
+            sha256.insert(file.to_string(), hex(&Sha256::digest(&encoded)));
+            write_synced(&tmp.join(file), &encoded)?;
+        }
+        let entry = EpisodeEntry {
+            id,
+            dir: format!("{EPISODES}/{id:06}"),
+            length: episode.len(),
+            context_id,
+            context: context.to_vec(),
+            seed,
+            success: episode.succeeded(),
+            sha256,
+        };
+        write_synced(&tmp.join("meta.json"), &serde_json::to_vec_pretty(&entry)?)?;
+        // The files are synced; the directory entry is synced once, by `finish`. An episode whose
+        // rename a power cut loses is simply generated again.
+        std::fs::rename(&tmp, &final_dir)
+            .with_context(|| format!("moving {} into place", final_dir.display()))?;
+        Ok(entry)
+    }
+
+    /// Writes index.json from the episodes on disk; fails unless every planned episode is there.
+    pub fn finish(&self) -> Result<Index> {
+        let episodes = self.entries()?;
+        sync_dir(&self.dir.join(EPISODES))?;
+        ensure!(
+            episodes.len() == self.info.episodes,
+            "{}: {} of {} episodes written",
+            self.dir.display(),
+            episodes.len(),
+            self.info.episodes
+        );
+        let index = Index {
+            info: self.info.clone(),
+            episodes,
+        };
+        write_atomic(
+            &self.dir.join("index.json"),
+            &serde_json::to_vec_pretty(&index)?,
+        )?;
+        Ok(index)
+    }
+
+    /// Reads one episode, verifying every file against the index's checksum.
+    pub fn load(&self, entry: &EpisodeEntry) -> Result<Episode> {
+        let dir = self.dir.join(&entry.dir);
+        let mut arrays = BTreeMap::new();
+        for (file, expected) in &entry.sha256 {
+            let path = dir.join(file);
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            let actual = hex(&Sha256::digest(&bytes));
+            if &actual != expected {
+                bail!(
+                    "{}: checksum mismatch (index.json says sha256 {}, the file has {}); the file \
+                     is corrupt or truncated: regenerate the dataset",
+                    path.display(),
+                    expected,
+                    actual
+                );
+            }
+            arrays.insert(
+                file.as_str(),
+                crate::npy::decode(&bytes, &path.display().to_string())?,
+            );
+        }
+        let get = |file: &str| {
+            arrays
+                .get(file)
+                .with_context(|| format!("{}: no {file}", dir.display()))
+        };
+        let pixels = get("pixels.npy")?;
+        let actions = get("actions.npy")?;
+        let states = get("states.npy")?;
+        let targets = get("targets.npy")?;
+        let episode = Episode {
+            image_size: self.info.image_size,
+            action_dim: actions.shape[1],
+            target_dim: targets.shape[1],
+            state_dim: states.shape[1],
+            frames: pixels.data.clone(),
+            actions: actions.to_f32()?,
+            targets: targets.to_f32()?,
+            states: states.to_f32()?,
+            successes: get("success.npy")?.data.iter().map(|&s| s != 0).collect(),
+        };
+        ensure!(
+            episode.len() == entry.length && pixels.shape[0] == entry.length + 1,
+            "{}: {} transitions on disk, the index says {}",
+            dir.display(),
+            episode.len(),
+            entry.length
+        );
+        Ok(episode)
+    }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_slice(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let mut file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    file.write_all(bytes)
+        .and_then(|_| file.sync_all())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn sync_dir(dir: &Path) -> Result<()> {
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("syncing {}", dir.display()))
+}
+
+/// Replaces `path` with `bytes` so that readers see the old file or the new one, never a mix.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    write_synced(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    if let Some(parent) = path.parent() {
+        sync_dir(parent)?;
+    }
+    Ok(())
+}

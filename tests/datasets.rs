@@ -1,0 +1,206 @@
+//! `idx generate` and the episode store, through the real binary: byte-identical datasets for any
+//! thread count, resume after SIGKILL, checksums that catch corruption, and the README's Python
+//! snippet reading an episode.
+
+use idx::data::Store;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const CONFIG: &str = "\
+name: datasets_test
+seed: 3
+env:
+  name: point_mass
+  image_size: 32
+  action_dim: 2
+  target_dim: 2
+  state_dim: 2
+data:
+  pretrain_episodes: 24
+  finetune_episodes: 4
+  finetune_seeds: 1
+  eval_contexts: 4
+eval:
+  num_envs: 2
+";
+
+fn write_config(dir: &Path, text: &str) -> PathBuf {
+    let path = dir.join("config.yaml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn generate(config: &Path, out: &Path, threads: usize) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
+    command
+        .arg("generate")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .arg("--threads")
+        .arg(threads.to_string());
+    command
+}
+
+fn run(mut command: Command) {
+    let output = command.output().unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn index_bytes(out: &Path, dataset: &str) -> Vec<u8> {
+    std::fs::read(out.join(dataset).join("index.json")).unwrap()
+}
+
+const DATASETS: [&str; 4] = ["pretrain", "pretrain-eval", "finetune-0", "finetune-0-eval"];
+
+#[test]
+fn datasets_are_byte_identical_across_thread_counts_and_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_config(tmp.path(), CONFIG);
+    let outs: Vec<PathBuf> = ["one", "two", "two_again"]
+        .iter()
+        .map(|name| tmp.path().join(name))
+        .collect();
+    for (out, threads) in outs.iter().zip([1, 2, 2]) {
+        run(generate(&config, out, threads));
+    }
+    for dataset in DATASETS {
+        let reference = index_bytes(&outs[0], dataset);
+        for out in &outs[1..] {
+            assert!(
+                index_bytes(out, dataset) == reference,
+                "{dataset}: index.json (with every file's sha256) differs in {}",
+                out.display()
+            );
+        }
+    }
+    let (store, index) = Store::open(&outs[0].join("pretrain")).unwrap();
+    assert_eq!(index.episodes.len(), 24);
+    let episode = store.load(&index.episodes[0]).unwrap();
+    assert_eq!(episode.len(), 100);
+    assert_eq!(episode.frames.len(), 101 * 32 * 32 * 3);
+    // The point mass's States input is its position, which is also the probe target.
+    assert_eq!(episode.states, episode.targets);
+    let successes = index.episodes.iter().filter(|e| e.success).count();
+    eprintln!("expert success {successes}/24 (failed demonstrations are kept, flagged)");
+    assert!(successes >= 12, "the expert should solve most episodes");
+}
+
+#[test]
+fn a_killed_generation_resumes_to_the_uninterrupted_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_config(
+        tmp.path(),
+        &CONFIG.replace("pretrain_episodes: 24", "pretrain_episodes: 60"),
+    );
+    let (killed, whole) = (tmp.path().join("killed"), tmp.path().join("whole"));
+    let mut child = generate(&config, &killed, 1).spawn().unwrap();
+    let episodes = killed.join("pretrain").join("episodes");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let count = std::fs::read_dir(&episodes).map_or(0, |d| d.count());
+        if count >= 6 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "generation made no progress"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL: no chance to clean up
+    child.wait().unwrap();
+    assert!(
+        !killed.join("pretrain").join("index.json").exists(),
+        "the kill should land before the pretraining set is finished"
+    );
+    run(generate(&config, &killed, 2));
+    run(generate(&config, &whole, 2));
+    for dataset in DATASETS {
+        assert!(
+            index_bytes(&killed, dataset) == index_bytes(&whole, dataset),
+            "{dataset}: the resumed dataset differs from an uninterrupted one"
+        );
+    }
+}
+
+#[test]
+fn corrupt_and_truncated_files_are_named_and_the_rest_stays_readable() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_config(tmp.path(), CONFIG);
+    let out = tmp.path().join("data");
+    run(generate(&config, &out, 2));
+    let (store, index) = Store::open(&out.join("pretrain")).unwrap();
+    let pixels = out
+        .join("pretrain")
+        .join(&index.episodes[1].dir)
+        .join("pixels.npy");
+    let mut bytes = std::fs::read(&pixels).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40; // one flipped bit in the last frame
+    std::fs::write(&pixels, &bytes).unwrap();
+    let actions = out
+        .join("pretrain")
+        .join(&index.episodes[2].dir)
+        .join("actions.npy");
+    let bytes = std::fs::read(&actions).unwrap();
+    std::fs::write(&actions, &bytes[..bytes.len() - 5]).unwrap();
+
+    for (entry, file) in [
+        (&index.episodes[1], &pixels),
+        (&index.episodes[2], &actions),
+    ] {
+        let err = format!("{:#}", store.load(entry).unwrap_err());
+        assert!(err.contains(&file.display().to_string()), "{err}");
+        assert!(err.contains("checksum mismatch"), "{err}");
+    }
+    for entry in index.episodes.iter().skip(3) {
+        store.load(entry).unwrap();
+    }
+    store.load(&index.episodes[0]).unwrap();
+}
+
+/// The README's snippet, run as written except for the dataset path.
+#[test]
+fn the_readme_python_snippet_reads_an_episode() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let start = readme
+        .find("<!-- read-episode -->")
+        .expect("README marks its Python snippet");
+    let block = &readme[start..];
+    let code = block
+        .split("```python\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .unwrap();
+    assert!(code.lines().count() <= 5, "the snippet has at most 5 lines");
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_config(tmp.path(), CONFIG);
+    let out = tmp.path().join("data");
+    run(generate(&config, &out, 2));
+    let dataset = out.join("pretrain");
+    let script = format!(
+        "{}\nassert pixels.shape == (101, 32, 32, 3) and pixels.dtype == np.uint8, pixels.shape\n\
+         assert actions.shape == (100, 2), actions.shape\nprint('ok', pixels.shape, actions.shape)\n",
+        code.replace(
+            "runs/point_mass/data/pretrain",
+            &dataset.display().to_string()
+        )
+    );
+    let output = Command::new(root.join(".venv/bin/python"))
+        .arg("-c")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(String::from_utf8_lossy(&output.stdout).starts_with("ok"));
+}
