@@ -1,5 +1,5 @@
 # idx: two commands set up a fresh Debian machine (as root) and do everything else:
-#   make demo   # installs, exports, builds, then trains ID on a small synthetic batch
+#   make demo   # installs, exports, builds, then runs configs/demo.yaml end to end (point mass)
 #   make test   # installs, exports, builds, then runs every test and lint
 # Each step is idempotent: stamps and file dependencies skip work that is already done.
 
@@ -67,7 +67,7 @@ $(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 	cargo build --release --locked
 
 demo: setup export build
-	$(IDX) train-synthetic configs/demo.yaml --objective id
+	$(IDX) run configs/demo.yaml --out runs/demo
 
 test: setup export build
 	$(PY) -m pytest -q jax_export

@@ -1,17 +1,34 @@
-# What `make demo` runs on a 2-core CPU: ID on a small synthetic batch through the Rust runtime.
+# What `make demo` runs on a 2-core CPU (about 10 minutes): the whole pipeline on the real point mass
+# at 48 px — 100 expert episodes, ID pretraining, then ID, Pixels+Aug and States policies finetuned
+# on 5 demonstrations for each of 2 seeds, and 20 evaluation rollouts each. A CPU-scale taste of
+# configs/point_mass.yaml, not the paper's numbers.
 name: demo
 seed: 0
 env:
-  name: synthetic
+  name: point_mass
   image_size: 48
   action_dim: 2
   target_dim: 2
   state_dim: 2
+data:
+  pretrain_episodes: 100
+  finetune_episodes: 10
+  finetune_seeds: 2
+  eval_contexts: 10
 pretrain:
   objectives: [id]
   nsteps: [1]
-  steps: 300
-  batch_size: 32
+  steps: 1000
+  batch_size: 64
   lr: 1.0e-2
+  checkpoint_every: 250
+finetune:
+  representations: [id, pixels_aug, states]
+  episodes: 5
+  steps: 1000
+  batch_size: 64
+  lr: 1.0e-2
+  checkpoint_every: 250
 eval:
-  num_envs: 4
+  num_envs: 10
+  episodes: 20

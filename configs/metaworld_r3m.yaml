@@ -7,6 +7,11 @@ env:
   action_dim: 4
   target_dim: 18
   state_dim: 21
+data:
+  pretrain_episodes: 10000
+  finetune_episodes: 20
+  finetune_contexts: 20
+  finetune_seeds: 5
 pretrain:
   objectives: [id, bc, fd_i, fd_e, cont]
   nsteps: [1]
@@ -16,8 +21,10 @@ pretrain:
   lr: 1.0e-3
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
+  episodes: 10
   steps: 10000
   batch_size: 256
   lr: 1.0e-3
 eval:
   num_envs: 20
+  episodes: 100

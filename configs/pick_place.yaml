@@ -7,6 +7,10 @@ env:
   action_dim: 4
   target_dim: 18
   state_dim: 18
+data:
+  pretrain_episodes: 1000
+  finetune_episodes: 20
+  finetune_seeds: 5
 pretrain:
   objectives: [id, bc, fd_i, fd_e, cont]
   nsteps: [1]
@@ -16,8 +20,10 @@ pretrain:
   lr: 1.0e-3
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
+  episodes: 5
   steps: 10000
   batch_size: 256
   lr: 1.0e-3
 eval:
   num_envs: 20
+  episodes: 100

@@ -1,23 +1,34 @@
-# Tiny shapes that still run every real component; used by the tests.
+# Tiny shapes that still run every real component: `idx run` on the real point mass (48 px), every
+# stage and representation; the learning and parity tests also use its shapes with synthetic batches
+# (smoke_nstep.yaml adds the n-step ones).
 name: smoke
 seed: 0
 env:
-  name: synthetic
+  name: point_mass
   image_size: 48
   action_dim: 2
   target_dim: 2
   state_dim: 2
+data:
+  pretrain_episodes: 8
+  finetune_episodes: 4
+  finetune_seeds: 2
+  eval_contexts: 4
 pretrain:
   objectives: [id, bc, fd_i, fd_e, cont]
-  nsteps: [1, 2]
-  steps: 300
+  nsteps: [1]
+  steps: 150
   batch_size: 16
   # The reference scales lr by batch / 256; at batch 16 that would crawl, so the smoke run raises it.
   lr: 3.0e-2
+  checkpoint_every: 50
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
-  steps: 300
+  episodes: 2
+  steps: 150
   batch_size: 16
   lr: 3.0e-2
+  checkpoint_every: 50
 eval:
   num_envs: 4
+  episodes: 4

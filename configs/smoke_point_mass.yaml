@@ -18,6 +18,7 @@ eval:
   num_envs: 4
 finetune:
   representations: [id]
+  episodes: 2
   steps: 300
   batch_size: 16
   lr: 3.0e-2

@@ -91,15 +91,27 @@ pub struct PretrainConfig {
     #[serde(default)]
     pub batch_overrides: BTreeMap<Objective, u32>,
     pub lr: f32,
+    /// Steps between checkpoints, from which `idx run --resume` continues.
+    #[serde(default = "thousand")]
+    pub checkpoint_every: u64,
+}
+
+fn thousand() -> u64 {
+    1000
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct FinetuneConfig {
     pub representations: Vec<Representation>,
+    /// Demonstrations per finetuning dataset that train the policy: the first `episodes` of the
+    /// `data.finetune_episodes` generated (a nested, seeded subset).
+    pub episodes: usize,
     pub steps: u64,
     pub batch_size: u32,
     pub lr: f32,
+    #[serde(default = "thousand")]
+    pub checkpoint_every: u64,
 }
 
 /// The datasets a run generates (REFERENCE.md §2, the paper's Table 2).
@@ -112,6 +124,10 @@ pub struct DataConfig {
     pub episodes_per_context: usize,
     /// Episodes generated per finetuning seed (one context each): the largest size of Table 2.
     pub finetune_episodes: usize,
+    /// Contexts per finetuning dataset: 1 (point mass, pick-place: one goal) or, for Meta-World's
+    /// task splits, one episode per task seed.
+    #[serde(default = "one")]
+    pub finetune_contexts: usize,
     /// Finetuning datasets, with dataset seeds 10⁶ + 0, 1, ….
     pub finetune_seeds: usize,
     /// Held-out contexts of the pretraining validation split (the reference's min(20, contexts)).
@@ -133,7 +149,15 @@ fn twenty() -> usize {
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalConfig {
+    /// Environments stepped in lockstep, with one batched policy call per step.
     pub num_envs: u32,
+    /// Rollouts per finetuned policy (the paper: 100, kitchen 50).
+    #[serde(default = "hundred")]
+    pub episodes: usize,
+}
+
+fn hundred() -> usize {
+    100
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -207,6 +231,7 @@ impl Config {
                 ("data.episodes_per_context", data.episodes_per_context),
                 ("data.finetune_episodes", data.finetune_episodes),
                 ("data.finetune_seeds", data.finetune_seeds),
+                ("data.finetune_contexts", data.finetune_contexts),
                 ("data.eval_contexts", data.eval_contexts),
             ] {
                 if value == 0 {
@@ -222,6 +247,18 @@ impl Config {
                     format!(
                         "is {}, which does not divide data.pretrain_episodes ({})",
                         data.episodes_per_context, data.pretrain_episodes
+                    ),
+                )?;
+            }
+            if !data
+                .finetune_episodes
+                .is_multiple_of(data.finetune_contexts)
+            {
+                fail(
+                    "data.finetune_contexts",
+                    format!(
+                        "is {}, which does not divide data.finetune_episodes ({})",
+                        data.finetune_contexts, data.finetune_episodes
                     ),
                 )?;
             }
@@ -259,12 +296,32 @@ impl Config {
                 )?;
             }
             check_schedule(&fail, "pretrain", pretrain.steps, pretrain.lr)?;
+            if pretrain.checkpoint_every == 0 {
+                fail("pretrain.checkpoint_every", "must be at least 1".into())?;
+            }
         }
         if let Some(finetune) = &self.finetune {
             if finetune.batch_size == 0 {
                 fail("finetune.batch_size", "must be at least 1".into())?;
             }
             check_schedule(&fail, "finetune", finetune.steps, finetune.lr)?;
+            if finetune.checkpoint_every == 0 {
+                fail("finetune.checkpoint_every", "must be at least 1".into())?;
+            }
+            if let Some(data) = &self.data {
+                if finetune.episodes == 0 || finetune.episodes > data.finetune_episodes {
+                    fail(
+                        "finetune.episodes",
+                        format!(
+                            "is {}, but must lie in 1..={} (data.finetune_episodes)",
+                            finetune.episodes, data.finetune_episodes
+                        ),
+                    )?;
+                }
+            }
+        }
+        if self.eval.episodes == 0 {
+            fail("eval.episodes", "must be at least 1".into())?;
         }
         Ok(())
     }
@@ -402,6 +459,7 @@ pretrain:
   lr: 1.0e-2
 finetune:
   representations: [id, states]
+  episodes: 2
   steps: 300
   batch_size: 16
   lr: 1.0e-2

@@ -5,14 +5,17 @@
 
 pub mod artifacts;
 pub mod bench;
+pub mod checkpoint;
 pub mod commands;
 pub mod config;
 pub mod data;
 pub mod envs;
+pub mod interrupt;
 pub mod jax_reference;
 pub mod npy;
 pub mod progress;
 pub mod project_files;
+pub mod run;
 pub mod runtime;
 pub mod seeded;
 pub mod train;

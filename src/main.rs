@@ -36,6 +36,22 @@ enum Command {
         #[arg(long)]
         steps: Option<u64>,
     },
+    /// Run a config end to end: generate data, pretrain, finetune, evaluate, summarize.
+    Run {
+        config: PathBuf,
+        /// Run directory (default: runs/<config name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted stage from its last checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Worker threads for simulation (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Stop after the pretraining stage.
+        #[arg(long)]
+        pretrain_only: bool,
+    },
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
         config: PathBuf,
@@ -93,6 +109,23 @@ fn main() -> Result<()> {
             objective,
             steps,
         } => idx::commands::train_synthetic(&config, &artifacts_dir, cli.device, objective, steps),
+        Command::Run {
+            config,
+            out,
+            resume,
+            threads,
+            pretrain_only,
+        } => {
+            let options = idx::run::RunOptions {
+                out,
+                resume,
+                threads,
+                device: cli.device,
+                artifacts_dir,
+                pretrain_only,
+            };
+            idx::run::run(&config, &options).map(|_| ())
+        }
         Command::Generate {
             config,
             out,

@@ -14,6 +14,8 @@ use std::path::Path;
 
 /// Distinct batches in the tiny dataset, cycled.
 const DATASET_BATCHES: u64 = 32;
+/// Training steps per objective.
+const STEPS: u64 = 300;
 
 fn mean(xs: &[f32]) -> f32 {
     xs.iter().sum::<f32>() / xs.len() as f32
@@ -33,7 +35,7 @@ fn train(objective: &str, metric: &str) -> (Vec<f32>, Vec<f32>, u32) {
     let pretrain = config.pretrain.as_ref().unwrap();
     let schedule = Schedule {
         lr: pretrain.lr,
-        total_steps: pretrain.steps,
+        total_steps: STEPS,
     };
     let client = Client::open(Device::Cpu).unwrap();
     let dataset: Vec<_> = (0..DATASET_BATCHES)
@@ -46,7 +48,7 @@ fn train(objective: &str, metric: &str) -> (Vec<f32>, Vec<f32>, u32) {
         .collect();
     let mut learner = Learner::new(&artifacts, &client, set, config.seed, schedule).unwrap();
     let (mut losses, mut metrics) = (Vec::new(), Vec::new());
-    for step in 0..pretrain.steps {
+    for step in 0..STEPS {
         let m = learner
             .step(&dataset[(step % DATASET_BATCHES) as usize])
             .unwrap();

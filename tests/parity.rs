@@ -19,13 +19,15 @@ fn root() -> &'static Path {
 }
 
 fn check_objective(objective: &str, nstep: u32) {
-    let config = Config::load(&root().join("configs/smoke.yaml")).unwrap();
+    // smoke.yaml holds the 1-step shapes, smoke_nstep.yaml the n-step ones.
+    let file = if nstep == 1 { "smoke" } else { "smoke_nstep" };
+    let config = Config::load(&root().join(format!("configs/{file}.yaml"))).unwrap();
     let artifacts = Artifacts::open(&root().join("artifacts")).unwrap();
     let key = config
         .shape_keys()
         .into_iter()
         .find(|k| k.objective == objective && k.nstep == nstep)
-        .unwrap_or_else(|| panic!("smoke.yaml exports no {objective} n={nstep}"));
+        .unwrap_or_else(|| panic!("{file}.yaml exports no {objective} n={nstep}"));
     let set = artifacts.shape_set(&key).unwrap();
     let batches: Vec<_> = (0..STEPS as u64)
         .map(|k| synthetic_batch(&set.batch, 100 + k).unwrap())

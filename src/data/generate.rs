@@ -49,6 +49,11 @@ pub fn generate(
         let count = (threads * ENVS_PER_THREAD).min(todo.len());
         let envs = VecEnv::new(setup.factory.clone(), count, threads)?;
         for group in todo.chunks(count) {
+            anyhow::ensure!(
+                !crate::interrupt::requested(),
+                "{}: interrupted; the episodes written so far are kept, and a rerun continues",
+                plan.name
+            );
             let wanted: Vec<(u64, Vec<f64>)> = group
                 .iter()
                 .map(|&id| {

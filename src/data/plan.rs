@@ -3,7 +3,7 @@
 //! A dataset of C contexts × P episodes draws, per context, a task id (which fixes the context) and
 //! an initial-state seed; its validation split revisits the first min(20, C) contexts with fresh
 //! initial-state seeds, max(P / 2, 1) episodes each. Pretraining uses the run seed; finetuning
-//! dataset i uses seed 10⁶ + i and one context.
+//! dataset i uses seed 10⁶ + i (one context, or Meta-World's 20 task seeds of one episode).
 
 use crate::artifacts::hex;
 use crate::config::DataConfig;
@@ -103,9 +103,9 @@ pub fn plans(data: &DataConfig, seed: u64, context_of: fn(u64) -> Vec<f64>) -> V
         let (train, eval) = split(
             &format!("finetune-{i}"),
             finetune_seed(i),
-            1,
-            data.finetune_episodes,
-            1,
+            data.finetune_contexts,
+            data.finetune_episodes / data.finetune_contexts,
+            data.finetune_contexts,
             context_of,
         );
         out.extend([train, eval]);

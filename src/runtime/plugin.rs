@@ -48,12 +48,13 @@ impl Device {
     }
 }
 
-/// A loaded plugin. The library stays loaded for as long as the `Plugin` lives.
+/// A loaded plugin. The library is never unloaded: it registers exit handlers, which would
+/// otherwise point into unmapped code when the process exits (a segfault after a clean run).
 pub struct Plugin {
     pub(crate) api: *const ffi::PJRT_Api,
     pub path: PathBuf,
     pub version: (i32, i32),
-    _library: libloading::Library,
+    _library: std::mem::ManuallyDrop<libloading::Library>,
 }
 
 // The PJRT API table is immutable and its functions are thread-safe.
@@ -136,7 +137,7 @@ impl Plugin {
             api,
             path: path.to_path_buf(),
             version,
-            _library: library,
+            _library: std::mem::ManuallyDrop::new(library),
         };
         if let Some(initialize) = plugin.api().PJRT_Plugin_Initialize {
             let mut args = args!(PJRT_Plugin_Initialize_Args);

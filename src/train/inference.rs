@@ -11,6 +11,8 @@ pub struct Inference {
     client: Client,
     /// The graph's last input: the pixels or observations of `infer_batch` samples.
     pub input: TensorSpec,
+    /// Its single output: embeddings or actions, (batch, width).
+    pub output: TensorSpec,
 }
 
 impl Inference {
@@ -26,7 +28,13 @@ impl Inference {
             .last()
             .context("an inference graph has an input")?
             .clone();
+        let output = spec
+            .outputs
+            .first()
+            .context("an inference graph has an output")?
+            .clone();
         Ok(Inference {
+            output,
             executable: artifacts.compile(client, set, graph)?,
             client: client.clone(),
             input,
@@ -36,6 +44,11 @@ impl Inference {
     /// Rows of the graph's batch.
     pub fn batch(&self) -> usize {
         self.input.shape[0] as usize
+    }
+
+    /// Values per row of the output.
+    pub fn output_width(&self) -> usize {
+        self.output.shape[1..].iter().product::<i64>() as usize
     }
 
     /// Runs the graph on `params` (borrowed) and one input batch, returning its flat f32 output.

@@ -1,10 +1,12 @@
 //! An objective-agnostic learner: the exported init / train_step / eval_step of one shape set, with
 //! the training state held on the device.
 
-use crate::artifacts::{Artifacts, ShapeSet};
+use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
+use crate::checkpoint;
 use crate::runtime::{Buffer, Client, Executable};
 use crate::seeded::jax_key_data;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
+use std::path::Path;
 
 /// One step's metrics, named as the manifest lists them.
 #[derive(Clone, Debug)]
@@ -124,10 +126,77 @@ impl Learner {
         &self.state[..self.set.num_params]
     }
 
+    /// Writes the whole state (params and optimizer) as a checkpoint in `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let arrays = self
+            .state
+            .iter()
+            .map(|b| b.to_bytes())
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        checkpoint::save(
+            dir,
+            &self.set.shape.key(),
+            self.steps_done,
+            self.set.num_params,
+            &state_specs(&self.set)?,
+            &arrays,
+        )
+    }
+
+    /// Replaces the state with the checkpoint in `dir`, continuing from its step.
+    pub fn restore(&mut self, dir: &Path) -> Result<()> {
+        self.state = upload_state(&self.client, &self.set, dir, self.set.num_state)?;
+        self.steps_done = checkpoint::load(dir, &self.set.shape.key())?.layout.step;
+        Ok(())
+    }
+
     fn metrics(&self, graph: &str, buffer: &Buffer) -> Result<Metrics> {
         Ok(Metrics {
             names: self.set.graph(graph)?.metrics.clone(),
             values: buffer.to_f32()?,
         })
     }
+}
+
+/// The state's arrays in flat order: train_step's leading inputs.
+fn state_specs(set: &ShapeSet) -> Result<Vec<TensorSpec>> {
+    Ok(set.graph("train_step")?.inputs[..set.num_state].to_vec())
+}
+
+/// The first `count` arrays of the checkpoint in `dir`, uploaded, after checking they are laid out
+/// as `set`'s state.
+fn upload_state(client: &Client, set: &ShapeSet, dir: &Path, count: usize) -> Result<Vec<Buffer>> {
+    let saved = checkpoint::load(dir, &set.shape.key())?;
+    let expected = state_specs(set)?;
+    for (want, got) in expected.iter().zip(&saved.specs) {
+        ensure!(
+            want.name == got.name && want.shape == got.shape && want.dtype == got.dtype,
+            "{}: array {} is {:?} {}, the manifest says {} {:?} {}; re-run the stage",
+            dir.display(),
+            got.name,
+            got.shape,
+            got.dtype,
+            want.name,
+            want.shape,
+            want.dtype
+        );
+    }
+    ensure!(
+        saved.specs.len() == expected.len(),
+        "{}: {} arrays, the manifest's state has {}",
+        dir.display(),
+        saved.specs.len(),
+        expected.len()
+    );
+    expected
+        .iter()
+        .zip(&saved.arrays)
+        .take(count)
+        .map(|(spec, bytes)| Ok(client.upload(bytes, spec.element_type()?, &spec.shape)?))
+        .collect()
+}
+
+/// The parameters of a trained learner, from its checkpoint, for encode / act.
+pub fn load_params(client: &Client, set: &ShapeSet, dir: &Path) -> Result<Vec<Buffer>> {
+    upload_state(client, set, dir, set.num_params)
 }

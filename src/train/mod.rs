@@ -7,5 +7,5 @@ mod synthetic;
 
 pub use host_batch::{HostArray, HostBatch};
 pub use inference::Inference;
-pub use learner::{Learner, Metrics, Schedule};
+pub use learner::{load_params, Learner, Metrics, Schedule};
 pub use synthetic::synthetic_batch;

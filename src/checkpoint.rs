@@ -1,0 +1,170 @@
+//! Checkpoints: a learner's flat state as safetensors, plus a JSON sidecar describing the layout,
+//! so Python loads them with `safetensors.numpy.load_file` and knows which arrays are parameters.
+//!
+//! ```text
+//! checkpoint.safetensors   every state array under its manifest name (params/…, mu/…, nu/…, step)
+//! checkpoint.json          shape key, step, the flat order, how many leading arrays are params
+//! ```
+//! Both files are replaced atomically, the safetensors file first; the sidecar names the step and
+//! the safetensors file's sha256, so a pair from two different saves is detected.
+
+use crate::artifacts::{hex, TensorSpec};
+use crate::data::write_atomic;
+use anyhow::{bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Layout {
+    /// The shape set (`id-px84-a2-…`) whose graphs this state belongs to.
+    pub shape_key: String,
+    /// Training steps done.
+    pub step: u64,
+    /// Array names in the graphs' flat order.
+    pub order: Vec<String>,
+    /// The first `num_params` arrays are the parameters that encode / act take.
+    pub num_params: usize,
+    pub safetensors_sha256: String,
+}
+
+pub struct Checkpoint {
+    pub layout: Layout,
+    /// Raw little-endian bytes of each array, in `layout.order`.
+    pub arrays: Vec<Vec<u8>>,
+    pub specs: Vec<TensorSpec>,
+}
+
+fn safetensors_dtype(dtype: &str) -> Result<&'static str> {
+    Ok(match dtype {
+        "float32" => "F32",
+        "int32" => "I32",
+        "uint32" => "U32",
+        "uint8" => "U8",
+        other => bail!("no safetensors dtype for {other:?}"),
+    })
+}
+
+#[derive(Serialize, Deserialize)]
+struct TensorInfo {
+    dtype: String,
+    shape: Vec<i64>,
+    data_offsets: [usize; 2],
+}
+
+pub fn paths(dir: &Path) -> (PathBuf, PathBuf) {
+    (
+        dir.join("checkpoint.safetensors"),
+        dir.join("checkpoint.json"),
+    )
+}
+
+/// Whether `dir` holds a checkpoint.
+pub fn exists(dir: &Path) -> bool {
+    paths(dir).1.exists()
+}
+
+/// Saves `arrays` (laid out as `specs`) as the checkpoint of `step` in `dir`.
+pub fn save(
+    dir: &Path,
+    shape_key: &str,
+    step: u64,
+    num_params: usize,
+    specs: &[TensorSpec],
+    arrays: &[Vec<u8>],
+) -> Result<()> {
+    ensure!(specs.len() == arrays.len(), "one array per spec");
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut header = BTreeMap::new();
+    let mut offset = 0;
+    for (spec, bytes) in specs.iter().zip(arrays) {
+        let info = TensorInfo {
+            dtype: safetensors_dtype(&spec.dtype)?.into(),
+            shape: spec.shape.clone(),
+            data_offsets: [offset, offset + bytes.len()],
+        };
+        offset += bytes.len();
+        header.insert(spec.name.clone(), serde_json::to_value(info)?);
+    }
+    let mut metadata = BTreeMap::new();
+    metadata.insert("shape_key".to_string(), shape_key.to_string());
+    metadata.insert("step".to_string(), step.to_string());
+    header.insert("__metadata__".into(), serde_json::to_value(metadata)?);
+    let mut json = serde_json::to_vec(&header)?;
+    // The header is padded with spaces to a multiple of 8, as the format recommends.
+    json.resize(json.len().div_ceil(8) * 8, b' ');
+    let mut file = Vec::with_capacity(8 + json.len() + offset);
+    file.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    file.extend_from_slice(&json);
+    for bytes in arrays {
+        file.extend_from_slice(bytes);
+    }
+    let layout = Layout {
+        shape_key: shape_key.into(),
+        step,
+        order: specs.iter().map(|s| s.name.clone()).collect(),
+        num_params,
+        safetensors_sha256: hex(&Sha256::digest(&file)),
+    };
+    let (tensors, sidecar) = paths(dir);
+    write_atomic(&tensors, &file)?;
+    write_atomic(&sidecar, &serde_json::to_vec_pretty(&layout)?)?;
+    Ok(())
+}
+
+/// Loads the checkpoint in `dir`, checking it against the sidecar and against `expected_key`.
+pub fn load(dir: &Path, expected_key: &str) -> Result<Checkpoint> {
+    let (tensors, sidecar) = paths(dir);
+    let text = std::fs::read(&sidecar).with_context(|| format!("reading {}", sidecar.display()))?;
+    let layout: Layout =
+        serde_json::from_slice(&text).with_context(|| format!("parsing {}", sidecar.display()))?;
+    ensure!(
+        layout.shape_key == expected_key,
+        "{} holds a {} checkpoint, not {expected_key}",
+        dir.display(),
+        layout.shape_key
+    );
+    let file = std::fs::read(&tensors).with_context(|| format!("reading {}", tensors.display()))?;
+    let actual = hex(&Sha256::digest(&file));
+    ensure!(
+        actual == layout.safetensors_sha256,
+        "{}: checksum mismatch with {} (sha256 {actual}, expected {}); the checkpoint is corrupt",
+        tensors.display(),
+        sidecar.display(),
+        layout.safetensors_sha256
+    );
+    let header_len = u64::from_le_bytes(file[..8].try_into()?) as usize;
+    let header: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(&file[8..8 + header_len])?;
+    let data = &file[8 + header_len..];
+    let mut arrays = Vec::new();
+    let mut specs = Vec::new();
+    for name in &layout.order {
+        let info: TensorInfo = serde_json::from_value(
+            header
+                .get(name)
+                .with_context(|| format!("{}: no tensor {name}", tensors.display()))?
+                .clone(),
+        )?;
+        let [start, end] = info.data_offsets;
+        arrays.push(data[start..end].to_vec());
+        specs.push(TensorSpec {
+            name: name.clone(),
+            shape: info.shape,
+            dtype: match info.dtype.as_str() {
+                "F32" => "float32",
+                "I32" => "int32",
+                "U32" => "uint32",
+                "U8" => "uint8",
+                other => bail!("{}: unsupported dtype {other}", tensors.display()),
+            }
+            .into(),
+        });
+    }
+    Ok(Checkpoint {
+        layout,
+        arrays,
+        specs,
+    })
+}

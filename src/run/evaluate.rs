@@ -1,0 +1,106 @@
+//! Policy rollouts: K environments step in lockstep with one batched policy call per step (the
+//! frozen encoder's `encode`, then the head's `act`), dropout off and actions clipped to [-1, 1].
+//! An episode succeeds if it is solved at any step.
+
+use crate::envs::{Observation, VecEnv};
+use crate::runtime::{bytes_of, Buffer};
+use crate::train::Inference;
+use anyhow::{ensure, Result};
+
+/// What the policy's `act` graph reads.
+pub enum PolicyInput {
+    /// Features of a frozen encoder: its `encode` graph and parameters.
+    Encoded(Box<Inference>, Vec<Buffer>),
+    Pixels,
+    States,
+}
+
+pub struct Policy<'a> {
+    pub input: PolicyInput,
+    pub act: Inference,
+    pub params: &'a [Buffer],
+}
+
+impl Policy<'_> {
+    /// Actions for a batch of observations (one per environment).
+    pub fn actions(&self, observed: &[(Observation, bool)]) -> Result<Vec<Vec<f32>>> {
+        let obs: Vec<u8> = match &self.input {
+            PolicyInput::Encoded(encode, encoder) => {
+                let pixels: Vec<u8> = observed
+                    .iter()
+                    .flat_map(|(o, _)| o.pixels.clone())
+                    .collect();
+                bytes_of(&encode.run(encoder, &pixels)?).to_vec()
+            }
+            PolicyInput::Pixels => observed
+                .iter()
+                .flat_map(|(o, _)| o.pixels.clone())
+                .collect(),
+            PolicyInput::States => observed
+                .iter()
+                .flat_map(|(o, _)| bytes_of(&o.state).to_vec())
+                .collect(),
+        };
+        let actions = self.act.run(self.params, &obs)?;
+        let width = self.act.output_width();
+        Ok(actions
+            .chunks(width)
+            .map(|a| a.iter().map(|x| x.clamp(-1.0, 1.0)).collect())
+            .collect())
+    }
+}
+
+/// One rollout's result.
+#[derive(Clone, Debug)]
+pub struct Rollout {
+    pub seed: u64,
+    pub success: bool,
+    /// The first step at which the task was solved, if it was.
+    pub first_success: Option<usize>,
+}
+
+/// Rolls `policy` out from every (seed, context) in `starts`, in groups of the pool's size.
+pub fn evaluate(
+    policy: &Policy,
+    envs: &VecEnv,
+    starts: &[(u64, Vec<f64>)],
+    max_steps: usize,
+) -> Result<Vec<Rollout>> {
+    ensure!(
+        policy.act.batch() == envs.len,
+        "the act graph takes {} observations, but {} environments step together",
+        policy.act.batch(),
+        envs.len
+    );
+    let mut out = Vec::with_capacity(starts.len());
+    for group in starts.chunks(envs.len) {
+        // A short last group is padded with copies of its first start; their results are dropped.
+        let mut padded = group.to_vec();
+        padded.resize(envs.len, group[0].clone());
+        envs.reset(&padded)?;
+        let mut first_success = vec![None; envs.len];
+        for step in 0..=max_steps {
+            let observed = envs.observe()?;
+            for (first, (_, success)) in first_success.iter_mut().zip(&observed) {
+                if *success && first.is_none() {
+                    *first = Some(step);
+                }
+            }
+            if step == max_steps || first_success.iter().all(Option::is_some) {
+                break;
+            }
+            envs.step(&policy.actions(&observed)?)?;
+        }
+        out.extend(
+            group
+                .iter()
+                .zip(first_success)
+                .map(|((seed, _), first)| Rollout {
+                    seed: *seed,
+                    success: first.is_some(),
+                    first_success: first,
+                }),
+        );
+    }
+    Ok(out)
+}

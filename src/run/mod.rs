@@ -1,0 +1,465 @@
+//! `idx run`: a config to success rates. Stages: generate (or reuse) the datasets, pretrain each
+//! encoder, finetune a policy per representation and finetuning seed, evaluate it in simulation,
+//! and summarize. Finished stages are skipped on a rerun; `--resume` continues an interrupted one.
+//!
+//! ```text
+//! runs/<name>/config.yaml                      the resolved config
+//!             data/<dataset>/                  episode stores (see `data::Store`)
+//!             pretrain/<objective>-n<k>/       train.csv val.csv checkpoint.* probe_*.npy done.json
+//!             finetune/<representation>/seed-<i>/   train.csv val.csv checkpoint.* done.json
+//!                                              eval.csv eval.json
+//!             summary.json
+//! ```
+
+mod csv_log;
+mod evaluate;
+mod policy_data;
+mod summary;
+mod train_loop;
+
+pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
+pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
+pub use summary::{summarize, RepresentationSummary, SeedResult};
+pub use train_loop::{train, Done, Stage};
+
+use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
+use crate::config::{Config, Objective, Representation};
+use crate::data::{Episode, Store, TransitionSampler};
+use crate::envs::{EnvSetup, VecEnv};
+use crate::runtime::{Client, Device};
+use crate::seeded::SplitMix64;
+use crate::train::{load_params, Inference, Learner, Schedule};
+use anyhow::{bail, ensure, Context, Result};
+use std::path::{Path, PathBuf};
+
+pub struct RunOptions {
+    pub out: Option<PathBuf>,
+    pub resume: bool,
+    pub threads: Option<usize>,
+    pub device: Device,
+    pub artifacts_dir: PathBuf,
+    /// Stop after pretraining.
+    pub pretrain_only: bool,
+}
+
+/// A seed for `stream` at `step`, a pure function of both: resumed stages see the same batches.
+pub fn step_seed(base: u64, stream: u64, step: u64) -> u64 {
+    let mut rng = SplitMix64::new(base ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93));
+    rng.next_u64() ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+struct Run {
+    config: Config,
+    artifacts: Artifacts,
+    client: Client,
+    dir: PathBuf,
+    resume: bool,
+    threads: usize,
+    setup: EnvSetup,
+}
+
+pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<RepresentationSummary>> {
+    let (config, artifacts) = crate::commands::open(config_path, &options.artifacts_dir)?;
+    let data = config.data.clone().with_context(|| {
+        format!(
+            "{}: `idx run` needs a `data` section (what to generate)",
+            config.path.display()
+        )
+    })?;
+    check_stages(&config)?;
+    let dir = options
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::commands::default_run_dir(&config));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let resolved = serde_yaml::to_string(&config)?;
+    let resolved_path = dir.join("config.yaml");
+    match std::fs::read_to_string(&resolved_path) {
+        Ok(existing) if existing != resolved => bail!(
+            "{} holds a run of another config ({}); choose another --out or delete it",
+            dir.display(),
+            resolved_path.display()
+        ),
+        Ok(_) => {}
+        Err(_) => crate::data::write_atomic(&resolved_path, resolved.as_bytes())?,
+    }
+    crate::interrupt::install();
+    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+    let threads = options
+        .threads
+        .unwrap_or_else(crate::commands::default_threads);
+    for plan in crate::data::plans(&data, config.seed, setup.context_of) {
+        crate::data::generate(
+            &dir.join("data").join(&plan.name),
+            &plan,
+            &config.env,
+            &setup,
+            threads,
+        )?;
+    }
+    let run = Run {
+        client: Client::open(options.device)?,
+        config,
+        artifacts,
+        dir,
+        resume: options.resume,
+        threads,
+        setup,
+    };
+    run.pretrain_all()?;
+    if options.pretrain_only {
+        return Ok(Vec::new());
+    }
+    run.finetune_all()?;
+    let summary = summarize(&run.dir, &run.config)?;
+    summary::print_table(&summary);
+    Ok(summary)
+}
+
+/// Every finetuned representation needs its encoder pretrained.
+fn check_stages(config: &Config) -> Result<()> {
+    let Some(finetune) = &config.finetune else {
+        return Ok(());
+    };
+    for representation in &finetune.representations {
+        if let Some(objective) = encoder_of(*representation) {
+            let pretrained = config
+                .pretrain
+                .as_ref()
+                .is_some_and(|p| p.objectives.contains(&objective));
+            ensure!(
+                pretrained,
+                "{}: finetune.representations has {} but pretrain.objectives does not",
+                config.path.display(),
+                objective.name()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The pretraining objective behind a representation, if it has one.
+pub fn encoder_of(representation: Representation) -> Option<Objective> {
+    Some(match representation {
+        Representation::Id => Objective::Id,
+        Representation::Bc => Objective::Bc,
+        Representation::FdI => Objective::FdI,
+        Representation::FdE => Objective::FdE,
+        Representation::Cont => Objective::Cont,
+        Representation::PixelsAug | Representation::States => return None,
+    })
+}
+
+pub fn representation_name(representation: Representation) -> &'static str {
+    match representation {
+        Representation::PixelsAug => "pixels_aug",
+        Representation::States => "states",
+        other => encoder_of(other).expect("pretrained").name(),
+    }
+}
+
+/// The directory of one pretraining stage.
+pub fn pretrain_dir(run_dir: &Path, key: &ShapeKey) -> PathBuf {
+    run_dir
+        .join("pretrain")
+        .join(format!("{}-n{}", key.objective, key.nstep))
+}
+
+pub fn finetune_dir(run_dir: &Path, representation: Representation, seed_index: usize) -> PathBuf {
+    run_dir
+        .join("finetune")
+        .join(representation_name(representation))
+        .join(format!("seed-{seed_index}"))
+}
+
+impl Run {
+    fn load(&self, dataset: &str, limit: Option<usize>) -> Result<Vec<Episode>> {
+        let (store, index) = Store::open(&self.dir.join("data").join(dataset))?;
+        let success_only = self.config.data.as_ref().is_some_and(|d| d.success_only);
+        let episodes = index
+            .episodes
+            .iter()
+            .take(limit.unwrap_or(usize::MAX))
+            .filter(|e| e.success || !success_only)
+            .map(|e| store.load(e))
+            .collect::<Result<Vec<_>>>()?;
+        ensure!(
+            !episodes.is_empty(),
+            "{dataset}: no episodes to train on (data.success_only drops failed ones)"
+        );
+        Ok(episodes)
+    }
+
+    fn pretrain_keys(&self) -> Vec<ShapeKey> {
+        let objectives: Vec<&str> = self
+            .config
+            .pretrain
+            .iter()
+            .flat_map(|p| p.objectives.iter().map(|o| o.name()))
+            .collect();
+        self.config
+            .shape_keys()
+            .into_iter()
+            .filter(|k| objectives.contains(&k.objective.as_str()))
+            .collect()
+    }
+
+    fn pretrain_all(&self) -> Result<()> {
+        let Some(pretrain) = &self.config.pretrain else {
+            return Ok(());
+        };
+        let keys = self.pretrain_keys();
+        if keys
+            .iter()
+            .all(|k| train_loop::done_path(&pretrain_dir(&self.dir, k)).exists())
+        {
+            eprintln!("pretraining: every stage done, skipped");
+            return Ok(());
+        }
+        let train_episodes = self.load("pretrain", None)?;
+        let val_episodes = self.load("pretrain-eval", None)?;
+        let train_sampler = TransitionSampler::new(&train_episodes)?;
+        let val_sampler = TransitionSampler::new(&val_episodes)?;
+        for (stream, key) in keys.iter().enumerate() {
+            let set = self.artifacts.shape_set(key)?;
+            let dir = pretrain_dir(&self.dir, key);
+            let schedule = Schedule {
+                lr: pretrain.lr,
+                total_steps: pretrain.steps,
+            };
+            let seed = self.config.seed;
+            let mut learner = Learner::new(&self.artifacts, &self.client, set, seed, schedule)?;
+            let stage = Stage {
+                dir: dir.clone(),
+                label: format!("pretrain {}-n{}", key.objective, key.nstep),
+                steps: pretrain.steps,
+                checkpoint_every: pretrain.checkpoint_every,
+                resume: self.resume,
+            };
+            let stream = stream as u64;
+            train(
+                &stage,
+                &mut learner,
+                &mut |step| {
+                    let mut rng = SplitMix64::new(step_seed(seed, 2 * stream, step));
+                    train_sampler.sample(&set.batch, &mut rng)
+                },
+                &mut |step| {
+                    let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
+                    val_sampler.sample(&set.batch, &mut rng)
+                },
+            )?;
+            self.write_probe(set, &dir, &learner, &val_episodes[0])?;
+        }
+        Ok(())
+    }
+
+    /// Encodings of a fixed batch of validation frames by the trained encoder, so that anyone can
+    /// check a reloaded checkpoint against them.
+    fn write_probe(
+        &self,
+        set: &ShapeSet,
+        dir: &Path,
+        learner: &Learner,
+        episode: &Episode,
+    ) -> Result<()> {
+        let encode = Inference::new(&self.artifacts, &self.client, set, "encode")?;
+        let k = encode.batch();
+        let frame_bytes = episode.frame(0).len();
+        let mut frames = Vec::with_capacity(k * frame_bytes);
+        for t in 0..k {
+            frames.extend_from_slice(episode.frame(t.min(episode.len())));
+        }
+        let features = encode_frames(&encode, learner.params(), &frames)?;
+        let pixels_spec = crate::artifacts::TensorSpec {
+            name: "pixels".into(),
+            shape: encode.input.shape.clone(),
+            dtype: "uint8".into(),
+        };
+        let mut encodings = encode.output.clone();
+        encodings.name = "encodings".into();
+        let features = crate::runtime::bytes_of(&features).to_vec();
+        for (file, spec, bytes) in [
+            ("probe_pixels.npy", &pixels_spec, frames),
+            ("probe_encodings.npy", &encodings, features),
+        ] {
+            crate::data::write_atomic(&dir.join(file), &crate::npy::encode(spec, &bytes)?)?;
+        }
+        Ok(())
+    }
+
+    fn head_set(&self, representation: Representation) -> Result<&ShapeSet> {
+        let objective = match representation {
+            Representation::PixelsAug => "pixels_aug",
+            Representation::States => "states",
+            _ => "finetune_bc",
+        };
+        let key = self
+            .config
+            .shape_keys()
+            .into_iter()
+            .find(|k| k.objective == objective)
+            .context("the config's finetuning shapes")?;
+        self.artifacts.shape_set(&key)
+    }
+
+    fn finetune_all(&self) -> Result<()> {
+        let (Some(finetune), Some(data)) = (&self.config.finetune, &self.config.data) else {
+            return Ok(());
+        };
+        let envs = VecEnv::new(
+            self.setup.factory.clone(),
+            self.config.eval.num_envs as usize,
+            self.threads,
+        )?;
+        for seed_index in 0..data.finetune_seeds {
+            let pending: Vec<Representation> = finetune
+                .representations
+                .iter()
+                .copied()
+                .filter(|&r| {
+                    !finetune_dir(&self.dir, r, seed_index)
+                        .join("eval.json")
+                        .exists()
+                })
+                .collect();
+            if pending.is_empty() {
+                continue;
+            }
+            let name = format!("finetune-{seed_index}");
+            let train_episodes = self.load(&name, Some(finetune.episodes))?;
+            let val_episodes = self.load(&format!("{name}-eval"), None)?;
+            for representation in pending {
+                self.finetune_one(
+                    representation,
+                    seed_index,
+                    &train_episodes,
+                    &val_episodes,
+                    &envs,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    fn finetune_one(
+        &self,
+        representation: Representation,
+        seed_index: usize,
+        train_episodes: &[Episode],
+        val_episodes: &[Episode],
+        envs: &VecEnv,
+    ) -> Result<()> {
+        let finetune = self
+            .config
+            .finetune
+            .as_ref()
+            .expect("checked by the caller");
+        let dir = finetune_dir(&self.dir, representation, seed_index);
+        let head = self.head_set(representation)?;
+        let (input, train_rows, val_rows) = match encoder_of(representation) {
+            Some(objective) => {
+                let encoder_set = self
+                    .artifacts
+                    .shape_set(&self.config.pretrain_key(objective)?)?;
+                let params = load_params(
+                    &self.client,
+                    encoder_set,
+                    &pretrain_dir(&self.dir, &encoder_set.shape),
+                )?;
+                let encode = Inference::new(&self.artifacts, &self.client, encoder_set, "encode")?;
+                let train_rows = feature_rows(train_episodes, &encode, &params)?;
+                let val_rows = feature_rows(val_episodes, &encode, &params)?;
+                (
+                    PolicyInput::Encoded(Box::new(encode), params),
+                    train_rows,
+                    val_rows,
+                )
+            }
+            None if representation == Representation::PixelsAug => (
+                PolicyInput::Pixels,
+                pixel_rows(train_episodes),
+                pixel_rows(val_episodes),
+            ),
+            None => (
+                PolicyInput::States,
+                state_rows(train_episodes),
+                state_rows(val_episodes),
+            ),
+        };
+        let seed = self.config.seed ^ crate::data::finetune_seed(seed_index);
+        let schedule = Schedule {
+            lr: finetune.lr,
+            total_steps: finetune.steps,
+        };
+        let mut learner = Learner::new(&self.artifacts, &self.client, head, seed, schedule)?;
+        let stage = Stage {
+            dir: dir.clone(),
+            label: format!(
+                "finetune {} seed {seed_index}",
+                representation_name(representation)
+            ),
+            steps: finetune.steps,
+            checkpoint_every: finetune.checkpoint_every,
+            resume: self.resume,
+        };
+        train(
+            &stage,
+            &mut learner,
+            &mut |step| {
+                let mut rng = SplitMix64::new(step_seed(seed, 0, step));
+                train_rows.sample(&head.batch, &mut rng)
+            },
+            &mut |step| {
+                let mut rng = SplitMix64::new(step_seed(seed, 1, step));
+                val_rows.sample(&head.batch, &mut rng)
+            },
+        )?;
+
+        // Evaluation on the finetuning contexts, from fresh seeded initial states.
+        let policy = Policy {
+            input,
+            act: Inference::new(&self.artifacts, &self.client, head, "act")?,
+            params: learner.params(),
+        };
+        let contexts = self.contexts(&format!("finetune-{seed_index}"), finetune.episodes)?;
+        let mut seeds = SplitMix64::new(step_seed(self.config.seed, 7, seed_index as u64));
+        let starts: Vec<(u64, Vec<f64>)> = (0..self.config.eval.episodes)
+            .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
+            .collect();
+        let rollouts = evaluate(&policy, envs, &starts, self.setup.max_steps)?;
+        let columns = ["episode", "seed", "success", "first_success_step"].map(String::from);
+        let mut log = csv_log::CsvLog::open(&dir.join("eval.csv"), &columns, None)?;
+        for (episode, rollout) in rollouts.iter().enumerate() {
+            let first = rollout.first_success.map_or(-1.0, |s| s as f64);
+            let success = if rollout.success { 1.0 } else { 0.0 };
+            let row = [episode as f64, rollout.seed as f64, success, first];
+            log.row(learner.steps_done, &row)?;
+        }
+        let result = SeedResult {
+            seed_index,
+            episodes: rollouts.len(),
+            successes: rollouts.iter().filter(|r| r.success).count(),
+        };
+        eprintln!(
+            "evaluate {} seed {seed_index}: success {}/{}",
+            representation_name(representation),
+            result.successes,
+            result.episodes
+        );
+        crate::data::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)?;
+        Ok(())
+    }
+
+    /// The distinct contexts among a dataset's first `limit` episodes, in order.
+    fn contexts(&self, dataset: &str, limit: usize) -> Result<Vec<Vec<f64>>> {
+        let (_, index) = Store::open(&self.dir.join("data").join(dataset))?;
+        let mut contexts: Vec<Vec<f64>> = Vec::new();
+        for entry in index.episodes.iter().take(limit) {
+            if !contexts.contains(&entry.context) {
+                contexts.push(entry.context.clone());
+            }
+        }
+        Ok(contexts)
+    }
+}

@@ -1,0 +1,87 @@
+//! `summary.json` and the printed table: success per representation, with the mean and standard
+//! error over finetuning seeds (the paper's mean ± standard error over seeds and contexts).
+
+use super::{finetune_dir, representation_name};
+use crate::config::Config;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One finetuned policy's evaluation (`eval.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SeedResult {
+    pub seed_index: usize,
+    pub episodes: usize,
+    pub successes: usize,
+}
+
+impl SeedResult {
+    pub fn rate(&self) -> f64 {
+        self.successes as f64 / self.episodes.max(1) as f64
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RepresentationSummary {
+    pub representation: String,
+    /// Mean over seeds of each seed's success rate.
+    pub success_mean: f64,
+    /// Standard error of that mean over seeds (0 with one seed).
+    pub success_stderr: f64,
+    pub episodes: usize,
+    pub seeds: Vec<SeedResult>,
+}
+
+/// Reads every evaluation of the run and writes `summary.json`.
+pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSummary>> {
+    let (Some(finetune), Some(data)) = (&config.finetune, &config.data) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for &representation in &finetune.representations {
+        let mut seeds = Vec::new();
+        for seed_index in 0..data.finetune_seeds {
+            let path = finetune_dir(run_dir, representation, seed_index).join("eval.json");
+            let text =
+                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            seeds.push(serde_json::from_slice::<SeedResult>(&text)?);
+        }
+        let rates: Vec<f64> = seeds.iter().map(SeedResult::rate).collect();
+        let n = rates.len() as f64;
+        let mean = rates.iter().sum::<f64>() / n;
+        let stderr = if rates.len() > 1 {
+            (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
+        } else {
+            0.0
+        };
+        out.push(RepresentationSummary {
+            representation: representation_name(representation).into(),
+            success_mean: mean,
+            success_stderr: stderr,
+            episodes: seeds.iter().map(|s| s.episodes).sum(),
+            seeds,
+        });
+    }
+    crate::data::write_atomic(
+        &run_dir.join("summary.json"),
+        &serde_json::to_vec_pretty(&out)?,
+    )?;
+    Ok(out)
+}
+
+pub fn print_table(summary: &[RepresentationSummary]) {
+    println!(
+        "{:<12} {:>8} {:>8} {:>6} {:>9}",
+        "repr", "success", "stderr", "seeds", "episodes"
+    );
+    for row in summary {
+        println!(
+            "{:<12} {:>8.3} {:>8.3} {:>6} {:>9}",
+            row.representation,
+            row.success_mean,
+            row.success_stderr,
+            row.seeds.len(),
+            row.episodes
+        );
+    }
+}

@@ -1,0 +1,135 @@
+//! One training stage (pretraining an encoder, or finetuning a policy): the exported train step in a
+//! loop, with train.csv every 10 steps, val.csv every 100, checkpoints, resume, and a clean stop on
+//! SIGINT or a non-finite loss that leaves the last good checkpoint in place.
+
+use super::csv_log::CsvLog;
+use crate::checkpoint;
+use crate::runtime::Buffer;
+use crate::train::{HostBatch, Learner};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+const TRAIN_LOG_EVERY: u64 = 10;
+const VAL_EVERY: u64 = 100;
+
+/// What a finished stage records in its `done.json`.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct Done {
+    pub steps: u64,
+    pub wall_seconds: f64,
+    pub final_loss: f32,
+}
+
+pub struct Stage {
+    pub dir: PathBuf,
+    pub label: String,
+    pub steps: u64,
+    pub checkpoint_every: u64,
+    pub resume: bool,
+}
+
+pub fn done_path(dir: &Path) -> PathBuf {
+    dir.join("done.json")
+}
+
+/// Trains `learner` to `stage.steps`, or restores it if the stage already finished. `train_batch`
+/// and `val_batch` give the batch of a step; they must depend on the step alone, so that a resumed
+/// stage sees exactly the batches an uninterrupted one would.
+pub fn train(
+    stage: &Stage,
+    learner: &mut Learner,
+    train_batch: &mut dyn FnMut(u64) -> Result<HostBatch>,
+    val_batch: &mut dyn FnMut(u64) -> Result<HostBatch>,
+) -> Result<()> {
+    std::fs::create_dir_all(&stage.dir)
+        .with_context(|| format!("creating {}", stage.dir.display()))?;
+    if done_path(&stage.dir).exists() {
+        learner.restore(&stage.dir)?;
+        eprintln!(
+            "{}: done, skipped ({} steps)",
+            stage.label, learner.steps_done
+        );
+        return Ok(());
+    }
+    let mut resume_from = None;
+    if checkpoint::exists(&stage.dir) {
+        if !stage.resume {
+            bail!(
+                "{}: an earlier run stopped part-way ({} holds a checkpoint); pass --resume to \
+                 continue from it, or delete the directory to start the stage again",
+                stage.label,
+                stage.dir.display()
+            );
+        }
+        learner.restore(&stage.dir)?;
+        resume_from = Some(learner.steps_done);
+        eprintln!(
+            "{}: resuming from the checkpoint at step {}",
+            stage.label, learner.steps_done
+        );
+    }
+    let train_names = learner.set.graph("train_step")?.metrics.clone();
+    let val_names = learner.set.graph("eval_step")?.metrics.clone();
+    let mut train_columns = train_names.clone();
+    train_columns.push("steps_per_second".into());
+    let mut train_log = CsvLog::open(&stage.dir.join("train.csv"), &train_columns, resume_from)?;
+    let mut val_log = CsvLog::open(&stage.dir.join("val.csv"), &val_names, resume_from)?;
+
+    let client = learner.client().clone();
+    let bar = crate::progress::bar(stage.steps, &stage.label, "steps");
+    bar.set_position(learner.steps_done);
+    let start = Instant::now();
+    let (mut window_start, mut window_steps) = (Instant::now(), 0u64);
+    let mut loss = f32::NAN;
+    while learner.steps_done < stage.steps {
+        let step = learner.steps_done + 1;
+        let batch: Vec<Buffer> = train_batch(step)?.upload(&client)?;
+        let metrics = learner.step(&batch).map_err(|e| {
+            let last = checkpoint::load(&stage.dir, &learner.set.shape.key())
+                .map(|c| format!("the last good checkpoint (step {}) is kept", c.layout.step))
+                .unwrap_or_else(|_| "no checkpoint was written yet".into());
+            e.context(format!("{}: stopped at step {step}; {last}", stage.label))
+        })?;
+        loss = metrics.loss();
+        window_steps += 1;
+        if step.is_multiple_of(TRAIN_LOG_EVERY) || step == stage.steps {
+            let rate = window_steps as f64 / window_start.elapsed().as_secs_f64();
+            let mut row: Vec<f64> = metrics.values.iter().map(|&v| v as f64).collect();
+            row.push(rate);
+            train_log.row(step, &row)?;
+            (window_start, window_steps) = (Instant::now(), 0);
+            bar.set_message(format!("loss {loss:.4}"));
+        }
+        if step.is_multiple_of(VAL_EVERY) || step == stage.steps {
+            let val = learner.evaluate(&val_batch(step)?.upload(&client)?)?;
+            let row: Vec<f64> = val.values.iter().map(|&v| v as f64).collect();
+            val_log.row(step, &row)?;
+        }
+        bar.inc(1);
+        let interrupted = crate::interrupt::requested();
+        if step.is_multiple_of(stage.checkpoint_every) || step == stage.steps || interrupted {
+            learner.save(&stage.dir)?;
+        }
+        if interrupted {
+            bar.abandon();
+            bail!(
+                "{}: interrupted at step {step}; the checkpoint is saved, continue with --resume",
+                stage.label
+            );
+        }
+    }
+    bar.finish_and_clear();
+    let done = Done {
+        steps: learner.steps_done,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        final_loss: loss,
+    };
+    crate::data::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
+    eprintln!(
+        "{}: {} steps in {:.1} s, final loss {:.4}",
+        stage.label, done.steps, done.wall_seconds, loss
+    );
+    Ok(())
+}

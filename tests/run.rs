@@ -1,0 +1,247 @@
+//! `idx run` end to end through the real binary: every stage and representation on the smoke config
+//! (real point-mass data), then exact resume after SIGINT and after SIGKILL.
+
+use idx::artifacts::Artifacts;
+use idx::config::{Config, Objective};
+use idx::runtime::{Client, Device};
+use idx::train::{load_params, Inference};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn idx_run(config: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
+    command
+        .current_dir(root())
+        .arg("run")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(extra);
+    command
+}
+
+fn succeed(mut command: Command) -> Output {
+    let output = command.output().unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// (step, loss) of every row of a train.csv.
+fn losses(path: &Path) -> Vec<(u64, f64)> {
+    column(path, "loss")
+}
+
+/// (step, value) of one column of a CSV log.
+fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = header.iter().position(|c| *c == name).unwrap();
+    lines
+        .map(|line| {
+            let cells: Vec<&str> = line.split(',').collect();
+            (cells[0].parse().unwrap(), cells[column].parse().unwrap())
+        })
+        .collect()
+}
+
+fn mean(values: &[(u64, f64)]) -> f64 {
+    values.iter().map(|(_, v)| v).sum::<f64>() / values.len() as f64
+}
+
+#[test]
+fn smoke_config_runs_every_stage_and_representation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let config_path = root().join("configs/smoke.yaml");
+    let output = succeed(idx_run(&config_path, &out, &[]));
+    let table = String::from_utf8_lossy(&output.stdout);
+    eprintln!("{table}");
+    let config = Config::load(&config_path).unwrap();
+    assert!(out.join("config.yaml").exists());
+
+    // Pretraining: finite, falling losses; the checkpoint reloads to the same encodings.
+    let artifacts = Artifacts::open(&root().join("artifacts")).unwrap();
+    let client = Client::open(Device::Cpu).unwrap();
+    // The loss each objective trains its encoder with. FD-e's total is dominated by its stop-gradient
+    // debug policy head, so its reconstruction term is checked; Cont's InfoNCE stays at ln 16 on 8
+    // near-identical point-mass episodes in 150 steps (the encoder must tell frames apart by a
+    // 1-pixel mass), so its stop-gradient target probe is checked instead.
+    for (objective, metric) in [
+        (Objective::Id, "loss"),
+        (Objective::Bc, "loss"),
+        (Objective::FdI, "loss"),
+        (Objective::FdE, "rec_loss"),
+        (Objective::Cont, "target_loss"),
+    ] {
+        let key = config.pretrain_key(objective).unwrap();
+        let dir = idx::run::pretrain_dir(&out, &key);
+        for file in ["train.csv", "val.csv", "done.json", "checkpoint.json"] {
+            assert!(dir.join(file).exists(), "{}: no {file}", dir.display());
+        }
+        assert!(losses(&dir.join("train.csv"))
+            .iter()
+            .all(|(_, l)| l.is_finite()));
+        let rows = column(&dir.join("train.csv"), metric);
+        assert_eq!(rows.last().unwrap().0, 150);
+        let (first, last) = (mean(&rows[..3]), mean(&rows[rows.len() - 3..]));
+        eprintln!(
+            "pretrain {}: {metric} {first:.4} -> {last:.4}",
+            key.objective
+        );
+        assert!(last < first, "{}: {metric} did not fall", key.objective);
+
+        let set = artifacts.shape_set(&key).unwrap();
+        let params = load_params(&client, set, &dir).unwrap();
+        let encode = Inference::new(&artifacts, &client, set, "encode").unwrap();
+        let read =
+            |file: &str| idx::npy::decode(&std::fs::read(dir.join(file)).unwrap(), file).unwrap();
+        let pixels = read("probe_pixels.npy");
+        let saved = read("probe_encodings.npy");
+        let again = encode.run(&params, &pixels.data).unwrap();
+        assert_eq!(
+            idx::runtime::bytes_of(&again),
+            saved.data.as_slice(),
+            "{}: the reloaded checkpoint encodes differently",
+            key.objective
+        );
+    }
+
+    // Finetuning and evaluation: every representation and seed.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let rows = summary.as_array().unwrap();
+    assert_eq!(rows.len(), 7);
+    for row in rows {
+        let name = row["representation"].as_str().unwrap();
+        let success = row["success_mean"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&success), "{name}: success {success}");
+        assert_eq!(row["episodes"].as_u64(), Some(8), "{name}");
+        for seed in 0..2 {
+            let dir = out.join("finetune").join(name).join(format!("seed-{seed}"));
+            let rows = losses(&dir.join("train.csv"));
+            let (first, last) = (mean(&rows[..3]), mean(&rows[rows.len() - 3..]));
+            assert!(
+                rows.iter().all(|(_, l)| l.is_finite()) && last < first,
+                "finetune {name} seed {seed}: loss {first} -> {last}"
+            );
+            let eval = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+            assert_eq!(eval.lines().count(), 1 + 4, "{name}: 4 evaluation episodes");
+        }
+    }
+    assert!(table.contains("pixels_aug") && table.contains("states"));
+
+    // A rerun finds every stage done and changes nothing.
+    let before = std::fs::read(out.join("summary.json")).unwrap();
+    let output = succeed(idx_run(&config_path, &out, &[]));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("done, skipped"));
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
+}
+
+/// Pretraining ID alone, 120 steps with a checkpoint every 20.
+fn resume_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/smoke.yaml"))
+        .unwrap()
+        .replace("objectives: [id, bc, fd_i, fd_e, cont]", "objectives: [id]")
+        .replace(
+            "  steps: 150\n  batch_size: 16\n  # The",
+            "  steps: 120\n  batch_size: 16\n  # The",
+        )
+        .replace(
+            "  checkpoint_every: 50\nfinetune:",
+            "  checkpoint_every: 20\nfinetune:",
+        )
+        .replace(
+            "representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]",
+            "representations: [id]",
+        );
+    let path = dir.join("resume.yaml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Starts a pretraining run and stops it with `signal` once its log passes step 50.
+fn interrupt(config: &Path, out: &Path, signal: &str) -> Output {
+    let child = idx_run(config, out, &["--pretrain-only"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = out.join("pretrain").join("id-n1").join("train.csv");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    loop {
+        let rows = std::fs::read_to_string(&log).map_or(0, |t| t.lines().count());
+        if rows > 6 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "pretraining made no progress"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let status = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(child.id().to_string())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    assert!(!output.status.success(), "the run should stop early");
+    output
+}
+
+#[test]
+fn interrupted_pretraining_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = resume_config(tmp.path());
+    let stage = |out: &Path| out.join("pretrain").join("id-n1");
+    let whole = tmp.path().join("whole");
+    succeed(idx_run(&config, &whole, &["--pretrain-only"]));
+    let reference = std::fs::read(stage(&whole).join("checkpoint.safetensors")).unwrap();
+    let reference_steps: Vec<u64> = losses(&stage(&whole).join("train.csv"))
+        .iter()
+        .map(|r| r.0)
+        .collect();
+    assert_eq!(
+        reference_steps,
+        (1..=12).map(|i| 10 * i).collect::<Vec<_>>()
+    );
+
+    for signal in ["INT", "KILL"] {
+        let out = tmp.path().join(signal);
+        let stopped = interrupt(&config, &out, signal);
+        if signal == "INT" {
+            let message = String::from_utf8_lossy(&stopped.stderr);
+            assert!(message.contains("--resume"), "{message}");
+        }
+        assert!(!stage(&out).join("done.json").exists());
+        // Without --resume the stage refuses to start over silently.
+        let refused = idx_run(&config, &out, &["--pretrain-only"])
+            .output()
+            .unwrap();
+        assert!(!refused.status.success());
+        assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+        succeed(idx_run(&config, &out, &["--pretrain-only", "--resume"]));
+        let resumed = std::fs::read(stage(&out).join("checkpoint.safetensors")).unwrap();
+        assert!(
+            resumed == reference,
+            "after SIG{signal}, the resumed parameters differ from an uninterrupted run"
+        );
+        let steps: Vec<u64> = losses(&stage(&out).join("train.csv"))
+            .iter()
+            .map(|r| r.0)
+            .collect();
+        assert_eq!(
+            steps, reference_steps,
+            "after SIG{signal}: log rows lost or duplicated"
+        );
+    }
+}
