@@ -85,6 +85,41 @@ enum Bench {
         #[arg(long, default_value_t = 3)]
         steps: usize,
     },
+    /// Rollout episodes/s: one batched policy call per step for all environments, against one call
+    /// per environment per step.
+    Eval {
+        /// The config whose environments, image size and eval.num_envs to use.
+        #[arg(long, default_value = "configs/point_mass.yaml")]
+        config: PathBuf,
+        /// The same shapes exported with eval.num_envs: 1.
+        #[arg(long, default_value = "configs/point_mass_single_env.yaml")]
+        single_config: PathBuf,
+        /// Alternating (batched, one call per env) pairs.
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Groups of num_envs episodes per side in each pair.
+        #[arg(long, default_value_t = 1)]
+        groups: usize,
+    },
+    /// Transition batches/s from an episode store: in memory, streamed warm, streamed cold.
+    Sampler {
+        /// Where to write the synthetic store (reused if present).
+        #[arg(long, default_value = "target/bench-store")]
+        dir: PathBuf,
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        #[arg(long, default_value_t = 250)]
+        length: usize,
+        #[arg(long, default_value_t = 120)]
+        image_size: usize,
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Batches timed per measurement.
+        #[arg(long, default_value_t = 20)]
+        batches: usize,
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+    },
     /// Point-mass physics and rendering: frames/s with the reference's render settings (shadows and
     /// reflections on) against idx's fast defaults, alternating, and expert steps/s without pixels.
     PointMass {
@@ -140,6 +175,44 @@ fn main() -> Result<()> {
                     steps,
                 },
         } => idx::bench::train_step(&config, &artifacts_dir, cli.device, objective, pairs, steps),
+        Command::Bench {
+            bench:
+                Bench::Eval {
+                    config,
+                    single_config,
+                    pairs,
+                    groups,
+                },
+        } => idx::bench::eval(
+            &config,
+            &single_config,
+            &artifacts_dir,
+            cli.device,
+            pairs,
+            groups,
+        ),
+        Command::Bench {
+            bench:
+                Bench::Sampler {
+                    dir,
+                    episodes,
+                    length,
+                    image_size,
+                    batch,
+                    batches,
+                    pairs,
+                },
+        } => idx::bench::sampler(
+            &dir,
+            &idx::bench::SamplerBench {
+                episodes,
+                length,
+                image_size,
+                batch,
+                batches,
+                pairs,
+            },
+        ),
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),

@@ -204,3 +204,96 @@ fn the_readme_python_snippet_reads_an_episode() {
     );
     assert!(String::from_utf8_lossy(&output.stdout).starts_with("ok"));
 }
+
+/// The stored actions are the ones that produced the next observation (REFERENCE.md §5's
+/// off-by-one): replaying them from the episode's seed and context reproduces every stored state.
+/// And the streamed store (pixels read from disk) samples exactly what the in-memory episodes do,
+/// with o' = o_{min(t+n, T)}.
+#[test]
+fn stored_transitions_line_up_and_stream_like_memory() {
+    use idx::artifacts::TensorSpec;
+    use idx::data::{StreamedStore, TransitionSampler};
+    use idx::envs::{Env, PointMass, RenderSettings};
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_config(tmp.path(), CONFIG);
+    let out = tmp.path().join("data");
+    run(generate(&config, &out, 2));
+    let (store, index) = Store::open(&out.join("pretrain")).unwrap();
+    let episodes: Vec<_> = index
+        .episodes
+        .iter()
+        .map(|e| store.load(e).unwrap())
+        .collect();
+
+    let mut env = PointMass::with_image_size(RenderSettings::default(), 32).unwrap();
+    for (entry, episode) in index.episodes.iter().zip(&episodes).take(3) {
+        env.reset(entry.seed, &entry.context).unwrap();
+        assert_eq!(env.state(), episode.state(0));
+        assert_eq!(env.observe().unwrap().pixels, episode.frame(0));
+        for t in 0..episode.len() {
+            env.step(episode.action(t)).unwrap();
+            assert_eq!(
+                env.state(),
+                episode.state(t + 1),
+                "episode {}: step {t}",
+                entry.id
+            );
+        }
+        assert_eq!(env.observe().unwrap().pixels, episode.frame(episode.len()));
+    }
+
+    let streamed = StreamedStore::open(&store, &index.episodes).unwrap();
+    let spec = |name: &str, shape: Vec<i64>, dtype: &str| TensorSpec {
+        name: name.into(),
+        shape,
+        dtype: dtype.into(),
+    };
+    let specs = vec![
+        spec("obs", vec![4, 32, 32, 3], "uint8"),
+        spec("next_obs", vec![4, 32, 32, 3], "uint8"),
+        spec("action", vec![4, 2, 3], "float32"),
+        spec("target", vec![4, 2], "float32"),
+    ];
+    let picks = [(0, 0), (1, 50), (2, 98), (3, 99)];
+    let from_memory = TransitionSampler::new(&episodes)
+        .unwrap()
+        .gather(&specs, &picks)
+        .unwrap();
+    let from_disk = TransitionSampler::new(&streamed)
+        .unwrap()
+        .gather(&specs, &picks)
+        .unwrap();
+    for (a, b) in from_memory.0.iter().zip(&from_disk.0) {
+        assert_eq!(a.bytes, b.bytes, "{}", a.spec.name);
+    }
+    let frame = 32 * 32 * 3;
+    for (i, &(e, t)) in picks.iter().enumerate() {
+        let next = &from_disk.0[1].bytes[i * frame..(i + 1) * frame];
+        assert_eq!(
+            next,
+            episodes[e].frame((t + 3).min(100)),
+            "o' of ({e}, {t})"
+        );
+    }
+    let mut rng = idx::seeded::SplitMix64::new(5);
+    let a = TransitionSampler::new(&streamed)
+        .unwrap()
+        .sample(&specs, &mut rng)
+        .unwrap();
+    let mut rng = idx::seeded::SplitMix64::new(5);
+    let b = TransitionSampler::new(&episodes)
+        .unwrap()
+        .sample(&specs, &mut rng)
+        .unwrap();
+    assert_eq!(a.0[0].bytes, b.0[0].bytes);
+
+    // Truncation is caught when the store is opened for streaming.
+    let pixels = out
+        .join("pretrain")
+        .join(&index.episodes[5].dir)
+        .join("pixels.npy");
+    let bytes = std::fs::read(&pixels).unwrap();
+    std::fs::write(&pixels, &bytes[..bytes.len() - 100]).unwrap();
+    let err = StreamedStore::open(&store, &index.episodes).err().unwrap();
+    assert!(format!("{err:#}").contains("truncated"), "{err:#}");
+}

@@ -115,6 +115,29 @@ fn smoke_config_runs_every_stage_and_representation() {
         );
     }
 
+    // Checkpoints read from Python as the README says: safetensors plus the layout sidecar.
+    let stage = idx::run::pretrain_dir(&out, &config.pretrain_key(Objective::Id).unwrap());
+    let script = "import json, sys\n\
+        from safetensors.numpy import load_file\n\
+        arrays = load_file(sys.argv[1] + '/checkpoint.safetensors')\n\
+        layout = json.load(open(sys.argv[1] + '/checkpoint.json'))\n\
+        assert sorted(arrays) == sorted(layout['order']), 'names'\n\
+        assert int(arrays['step']) == layout['step'] == 150, arrays['step']\n\
+        params = layout['order'][:layout['num_params']]\n\
+        assert all(n.startswith('params/') for n in params), params[:3]\n\
+        print('ok', len(params))\n";
+    let python = Command::new(root().join(".venv/bin/python"))
+        .arg("-c")
+        .arg(script)
+        .arg(&stage)
+        .output()
+        .unwrap();
+    assert!(
+        python.status.success(),
+        "{}",
+        String::from_utf8_lossy(&python.stderr)
+    );
+
     // Finetuning and evaluation: every representation and seed.
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
@@ -244,4 +267,88 @@ fn interrupted_pretraining_resumes_exactly() {
             "after SIG{signal}: log rows lost or duplicated"
         );
     }
+}
+
+/// Replaces every pretraining action with NaN, keeping the checksums valid (so only the loss can
+/// notice).
+fn poison_actions(out: &Path) {
+    let dataset = out.join("data").join("pretrain");
+    let index_path = dataset.join("index.json");
+    let mut index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
+    for entry in index["episodes"].as_array_mut().unwrap() {
+        let dir = dataset.join(entry["dir"].as_str().unwrap());
+        let path = dir.join("actions.npy");
+        let array = idx::npy::decode(&std::fs::read(&path).unwrap(), "actions").unwrap();
+        let spec = idx::artifacts::TensorSpec {
+            name: "actions".into(),
+            shape: array.shape.iter().map(|&d| d as i64).collect(),
+            dtype: "float32".into(),
+        };
+        let nans = vec![f32::NAN; array.data.len() / 4];
+        let bytes = idx::npy::encode(&spec, idx::runtime::bytes_of(&nans)).unwrap();
+        std::fs::write(&path, &bytes).unwrap();
+        entry["sha256"]["actions.npy"] = idx::data::sha256_hex(&bytes).into();
+        std::fs::write(dir.join("meta.json"), entry.to_string()).unwrap();
+    }
+    std::fs::write(&index_path, index.to_string()).unwrap();
+}
+
+#[test]
+fn a_nan_loss_stops_the_stage_and_keeps_the_last_good_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = resume_config(tmp.path());
+    let out = tmp.path().join("run");
+    interrupt(&config, &out, "INT");
+    let stage = out.join("pretrain").join("id-n1");
+    let good: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(stage.join("checkpoint.json")).unwrap()).unwrap();
+    let good_step = good["step"].as_u64().unwrap();
+    let good_bytes = std::fs::read(stage.join("checkpoint.safetensors")).unwrap();
+    poison_actions(&out);
+
+    let output = idx_run(&config, &out, &["--pretrain-only", "--resume"])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let message = String::from_utf8_lossy(&output.stderr);
+    let expected = format!("stopped at step {}", good_step + 1);
+    assert!(message.contains(&expected), "{message}");
+    assert!(message.contains("non-finite"), "{message}");
+    assert!(
+        message.contains(&format!("last good checkpoint (step {good_step}) is kept")),
+        "{message}"
+    );
+    assert_eq!(
+        std::fs::read(stage.join("checkpoint.safetensors")).unwrap(),
+        good_bytes,
+        "the good checkpoint must survive the NaN"
+    );
+    assert!(!stage.join("done.json").exists());
+}
+
+/// A full disk at checkpoint time (the temporary file is a link to /dev/full, which answers every
+/// write with ENOSPC): the stage fails with a message naming the file, and the previous checkpoint
+/// is untouched.
+#[test]
+fn a_full_disk_fails_cleanly_and_keeps_the_previous_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = resume_config(tmp.path());
+    let out = tmp.path().join("run");
+    interrupt(&config, &out, "INT");
+    let stage = out.join("pretrain").join("id-n1");
+    let before = std::fs::read(stage.join("checkpoint.safetensors")).unwrap();
+    let sidecar = std::fs::read(stage.join("checkpoint.json")).unwrap();
+    std::os::unix::fs::symlink("/dev/full", stage.join(".checkpoint.safetensors.tmp")).unwrap();
+
+    let output = idx_run(&config, &out, &["--pretrain-only", "--resume"])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let message = String::from_utf8_lossy(&output.stderr);
+    assert!(message.contains("checkpoint.safetensors.tmp"), "{message}");
+    assert!(message.to_lowercase().contains("no space left"), "{message}");
+    assert_eq!(std::fs::read(stage.join("checkpoint.safetensors")).unwrap(), before);
+    assert_eq!(std::fs::read(stage.join("checkpoint.json")).unwrap(), sidecar);
+    assert!(!stage.join("done.json").exists());
 }

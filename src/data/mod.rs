@@ -5,6 +5,7 @@ mod episode;
 mod generate;
 mod plan;
 mod sampler;
+mod source;
 mod store;
 
 pub use collect::collect_expert;
@@ -12,4 +13,5 @@ pub use episode::Episode;
 pub use generate::generate;
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
-pub use store::{write_atomic, DatasetInfo, EpisodeEntry, Index, Store, FORMAT};
+pub use source::{EpisodeSource, StreamedStore};
+pub use store::{sha256_hex, write_atomic, DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -4,24 +4,22 @@
 //! past the episode's end with its last action, and o' repeats the last frame. Transitions are drawn
 //! i.i.d. uniformly; the paper's tf.data pipeline used a 10,000-transition windowed shuffle instead.
 
-use super::Episode;
+use super::EpisodeSource;
 use crate::artifacts::TensorSpec;
 use crate::seeded::SplitMix64;
 use crate::train::{HostArray, HostBatch};
 use anyhow::{bail, ensure, Result};
 
 pub struct TransitionSampler<'a> {
-    episodes: &'a [Episode],
+    episodes: &'a dyn EpisodeSource,
     /// (episode, t) of every transition.
     index: Vec<(usize, usize)>,
 }
 
 impl<'a> TransitionSampler<'a> {
-    pub fn new(episodes: &'a [Episode]) -> Result<TransitionSampler<'a>> {
-        let index: Vec<(usize, usize)> = episodes
-            .iter()
-            .enumerate()
-            .flat_map(|(e, ep)| (0..ep.len()).map(move |t| (e, t)))
+    pub fn new(episodes: &'a dyn EpisodeSource) -> Result<TransitionSampler<'a>> {
+        let index: Vec<(usize, usize)> = (0..episodes.num_episodes())
+            .flat_map(|e| (0..episodes.len(e)).map(move |t| (e, t)))
             .collect();
         ensure!(!index.is_empty(), "the dataset has no transitions");
         Ok(TransitionSampler { episodes, index })
@@ -47,19 +45,19 @@ impl<'a> TransitionSampler<'a> {
             .map(|spec| {
                 let nstep = spec.shape.get(2).copied().unwrap_or(1) as usize;
                 match spec.name.as_str() {
-                    "obs" => HostArray::new(spec, self.frames(picks, 0)),
+                    "obs" => HostArray::new(spec, self.frames(picks, 0)?),
                     "next_obs" => {
                         let n = specs
                             .iter()
                             .find(|s| s.name == "action")
                             .map_or(1, |a| a.shape.get(2).copied().unwrap_or(1));
-                        HostArray::new(spec, self.frames(picks, n as usize))
+                        HostArray::new(spec, self.frames(picks, n as usize)?)
                     }
                     "action" => HostArray::from_f32(spec, &self.actions(picks, nstep)),
                     "target" => {
                         let values: Vec<f32> = picks
                             .iter()
-                            .flat_map(|&(e, t)| self.episodes[e].target(t).to_vec())
+                            .flat_map(|&(e, t)| self.episodes.target(e, t).to_vec())
                             .collect();
                         HostArray::from_f32(spec, &values)
                     }
@@ -71,24 +69,24 @@ impl<'a> TransitionSampler<'a> {
     }
 
     /// o_{min(t + ahead, T)} for every pick.
-    fn frames(&self, picks: &[(usize, usize)], ahead: usize) -> Vec<u8> {
-        picks
-            .iter()
-            .flat_map(|&(e, t)| {
-                let episode = &self.episodes[e];
-                episode.frame((t + ahead).min(episode.len())).to_vec()
-            })
-            .collect()
+    fn frames(&self, picks: &[(usize, usize)], ahead: usize) -> Result<Vec<u8>> {
+        let mut out = Vec::new();
+        for &(e, t) in picks {
+            let last = self.episodes.len(e);
+            self.episodes
+                .frame_into(e, (t + ahead).min(last), &mut out)?;
+        }
+        Ok(out)
     }
 
     /// (B, A, n) stacks a_t..a_{t+n-1}, padded with the episode's last action, in A-major order.
     fn actions(&self, picks: &[(usize, usize)], nstep: usize) -> Vec<f32> {
         let mut out = Vec::new();
         for &(e, t) in picks {
-            let episode = &self.episodes[e];
-            for a in 0..episode.action_dim {
+            let last = self.episodes.len(e) - 1;
+            for a in 0..self.episodes.action_dim() {
                 for k in 0..nstep {
-                    out.push(episode.action((t + k).min(episode.len() - 1))[a]);
+                    out.push(self.episodes.action(e, (t + k).min(last))[a]);
                 }
             }
         }
@@ -99,6 +97,7 @@ impl<'a> TransitionSampler<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Episode;
 
     /// A 1-pixel-image episode of `len` transitions whose frame t has value t and action t is (t, -t).
     fn episode(len: usize) -> Episode {
@@ -139,7 +138,7 @@ mod tests {
 
     #[test]
     fn n_step_stacks_pad_with_the_last_action_and_repeat_the_last_frame() {
-        let episodes = [episode(5)];
+        let episodes = vec![episode(5)];
         let sampler = TransitionSampler::new(&episodes).unwrap();
         assert_eq!(sampler.num_transitions(), 5);
         let batch = sampler.gather(&specs(2, 3), &[(0, 1), (0, 4)]).unwrap();
@@ -155,17 +154,26 @@ mod tests {
 
     #[test]
     fn sampling_is_uniform_over_transitions_and_seeded() {
-        let episodes = [episode(2), episode(6)];
+        // Two episodes of 2 and 6 transitions; each transition's target is unique.
+        let mut episodes = vec![episode(2), episode(6)];
+        episodes[1].targets.iter_mut().for_each(|x| *x += 1000.0);
         let sampler = TransitionSampler::new(&episodes).unwrap();
-        let specs = specs(4000, 1);
+        let specs = specs(8000, 1);
         let a = sampler.sample(&specs, &mut SplitMix64::new(1)).unwrap();
         let b = sampler.sample(&specs, &mut SplitMix64::new(1)).unwrap();
         assert_eq!(a.0[0].bytes, b.0[0].bytes);
-        // o_t = 5 exists only in the long episode: 1 of the 8 transitions.
-        let fives = a.0[0].bytes.chunks(3).filter(|p| p[0] == 5).count() as f64 / 4000.0;
-        assert!(
-            (fives - 1.0 / 8.0).abs() < 0.03,
-            "o_t = 5 drawn with frequency {fives}"
-        );
+        let mut counts = std::collections::BTreeMap::new();
+        for target in floats(&a.0[3]) {
+            *counts.entry(target as i64).or_insert(0.0f64) += 1.0;
+        }
+        assert_eq!(counts.len(), 8, "every transition is drawn: {counts:?}");
+        // Chi-square against uniform over the 8 transitions (not over episodes, which would give
+        // the short episode's transitions 3x the weight): 7 degrees of freedom, p = 0.001 at 24.32.
+        let expected: f64 = 8000.0 / 8.0;
+        let chi2: f64 = counts
+            .values()
+            .map(|c| (c - expected).powi(2) / expected)
+            .sum();
+        assert!(chi2 < 24.32, "chi-square {chi2:.2} over {counts:?}");
     }
 }

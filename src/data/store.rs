@@ -198,7 +198,7 @@ impl Store {
         let mut sha256 = BTreeMap::new();
         for (file, spec, bytes) in arrays(episode) {
             let encoded = crate::npy::encode(&spec, &bytes)?;
-            sha256.insert(file.to_string(), hex(&Sha256::digest(&encoded)));
+            sha256.insert(file.to_string(), sha256_hex(&encoded));
             write_synced(&tmp.join(file), &encoded)?;
         }
         let entry = EpisodeEntry {
@@ -243,13 +243,25 @@ impl Store {
 
     /// Reads one episode, verifying every file against the index's checksum.
     pub fn load(&self, entry: &EpisodeEntry) -> Result<Episode> {
+        self.read(entry, true)
+    }
+
+    /// Reads one episode without its pixels (an empty `frames`), verifying the files it reads.
+    pub fn load_without_pixels(&self, entry: &EpisodeEntry) -> Result<Episode> {
+        self.read(entry, false)
+    }
+
+    fn read(&self, entry: &EpisodeEntry, with_pixels: bool) -> Result<Episode> {
         let dir = self.dir.join(&entry.dir);
         let mut arrays = BTreeMap::new();
         for (file, expected) in &entry.sha256 {
+            if file == "pixels.npy" && !with_pixels {
+                continue;
+            }
             let path = dir.join(file);
             let bytes =
                 std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-            let actual = hex(&Sha256::digest(&bytes));
+            let actual = sha256_hex(&bytes);
             if &actual != expected {
                 bail!(
                     "{}: checksum mismatch (index.json says sha256 {}, the file has {}); the file \
@@ -269,23 +281,36 @@ impl Store {
                 .get(file)
                 .with_context(|| format!("{}: no {file}", dir.display()))
         };
-        let pixels = get("pixels.npy")?;
         let actions = get("actions.npy")?;
         let states = get("states.npy")?;
         let targets = get("targets.npy")?;
+        let frames = match with_pixels {
+            true => {
+                let pixels = get("pixels.npy")?;
+                ensure!(
+                    pixels.shape[0] == entry.length + 1,
+                    "{}: {} frames on disk, the index says {}",
+                    dir.display(),
+                    pixels.shape[0],
+                    entry.length + 1
+                );
+                pixels.data.clone()
+            }
+            false => Vec::new(),
+        };
         let episode = Episode {
             image_size: self.info.image_size,
             action_dim: actions.shape[1],
             target_dim: targets.shape[1],
             state_dim: states.shape[1],
-            frames: pixels.data.clone(),
+            frames,
             actions: actions.to_f32()?,
             targets: targets.to_f32()?,
             states: states.to_f32()?,
             successes: get("success.npy")?.data.iter().map(|&s| s != 0).collect(),
         };
         ensure!(
-            episode.len() == entry.length && pixels.shape[0] == entry.length + 1,
+            episode.len() == entry.length,
             "{}: {} transitions on disk, the index says {}",
             dir.display(),
             episode.len(),
@@ -293,6 +318,11 @@ impl Store {
         );
         Ok(episode)
     }
+}
+
+/// The checksum the index records for a file's bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {

@@ -8,22 +8,37 @@ use crate::train::Inference;
 use anyhow::{ensure, Result};
 
 /// What the policy's `act` graph reads.
-pub enum PolicyInput {
+pub enum PolicyInput<'a> {
     /// Features of a frozen encoder: its `encode` graph and parameters.
-    Encoded(Box<Inference>, Vec<Buffer>),
+    Encoded(&'a Inference, &'a [Buffer]),
     Pixels,
     States,
 }
 
 pub struct Policy<'a> {
-    pub input: PolicyInput,
-    pub act: Inference,
+    pub input: PolicyInput<'a>,
+    pub act: &'a Inference,
     pub params: &'a [Buffer],
 }
 
 impl Policy<'_> {
-    /// Actions for a batch of observations (one per environment).
+    /// Actions for the observations of every environment, in calls of the graphs' batch size: one
+    /// call for all of them when the batch is the pool's size, one per environment when it is 1.
     pub fn actions(&self, observed: &[(Observation, bool)]) -> Result<Vec<Vec<f32>>> {
+        let k = self.act.batch();
+        ensure!(
+            observed.len().is_multiple_of(k),
+            "{} observations for a policy batch of {k}",
+            observed.len()
+        );
+        let mut out = Vec::with_capacity(observed.len());
+        for chunk in observed.chunks(k) {
+            out.extend(self.call(chunk)?);
+        }
+        Ok(out)
+    }
+
+    fn call(&self, observed: &[(Observation, bool)]) -> Result<Vec<Vec<f32>>> {
         let obs: Vec<u8> = match &self.input {
             PolicyInput::Encoded(encode, encoder) => {
                 let pixels: Vec<u8> = observed
@@ -67,8 +82,8 @@ pub fn evaluate(
     max_steps: usize,
 ) -> Result<Vec<Rollout>> {
     ensure!(
-        policy.act.batch() == envs.len,
-        "the act graph takes {} observations, but {} environments step together",
+        envs.len.is_multiple_of(policy.act.batch()),
+        "the act graph takes {} observations, which does not divide the {} environments",
         policy.act.batch(),
         envs.len
     );

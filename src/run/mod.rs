@@ -240,11 +240,11 @@ impl Run {
             train(
                 &stage,
                 &mut learner,
-                &mut |step| {
+                &|step| {
                     let mut rng = SplitMix64::new(step_seed(seed, 2 * stream, step));
                     train_sampler.sample(&set.batch, &mut rng)
                 },
-                &mut |step| {
+                &|step| {
                     let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
                     val_sampler.sample(&set.batch, &mut rng)
                 },
@@ -357,25 +357,23 @@ impl Run {
             .expect("checked by the caller");
         let dir = finetune_dir(&self.dir, representation, seed_index);
         let head = self.head_set(representation)?;
-        let (input, train_rows, val_rows) = match encoder_of(representation) {
+        let encoder = match encoder_of(representation) {
             Some(objective) => {
-                let encoder_set = self
+                let set = self
                     .artifacts
                     .shape_set(&self.config.pretrain_key(objective)?)?;
-                let params = load_params(
-                    &self.client,
-                    encoder_set,
-                    &pretrain_dir(&self.dir, &encoder_set.shape),
-                )?;
-                let encode = Inference::new(&self.artifacts, &self.client, encoder_set, "encode")?;
-                let train_rows = feature_rows(train_episodes, &encode, &params)?;
-                let val_rows = feature_rows(val_episodes, &encode, &params)?;
-                (
-                    PolicyInput::Encoded(Box::new(encode), params),
-                    train_rows,
-                    val_rows,
-                )
+                let params = load_params(&self.client, set, &pretrain_dir(&self.dir, &set.shape))?;
+                let encode = Inference::new(&self.artifacts, &self.client, set, "encode")?;
+                Some((encode, params))
             }
+            None => None,
+        };
+        let (input, train_rows, val_rows) = match &encoder {
+            Some((encode, params)) => (
+                PolicyInput::Encoded(encode, params),
+                feature_rows(train_episodes, encode, params)?,
+                feature_rows(val_episodes, encode, params)?,
+            ),
             None if representation == Representation::PixelsAug => (
                 PolicyInput::Pixels,
                 pixel_rows(train_episodes),
@@ -406,20 +404,21 @@ impl Run {
         train(
             &stage,
             &mut learner,
-            &mut |step| {
+            &|step| {
                 let mut rng = SplitMix64::new(step_seed(seed, 0, step));
                 train_rows.sample(&head.batch, &mut rng)
             },
-            &mut |step| {
+            &|step| {
                 let mut rng = SplitMix64::new(step_seed(seed, 1, step));
                 val_rows.sample(&head.batch, &mut rng)
             },
         )?;
 
         // Evaluation on the finetuning contexts, from fresh seeded initial states.
+        let act = Inference::new(&self.artifacts, &self.client, head, "act")?;
         let policy = Policy {
             input,
-            act: Inference::new(&self.artifacts, &self.client, head, "act")?,
+            act: &act,
             params: learner.params(),
         };
         let contexts = self.contexts(&format!("finetune-{seed_index}"), finetune.episodes)?;

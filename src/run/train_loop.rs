@@ -9,9 +9,12 @@ use crate::train::{HostBatch, Learner};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::Receiver;
 use std::time::Instant;
 
 const TRAIN_LOG_EVERY: u64 = 10;
+/// Batches sampled ahead on a background thread while the device runs the current step.
+const PREFETCH: usize = 4;
 const VAL_EVERY: u64 = 100;
 
 /// What a finished stage records in its `done.json`.
@@ -30,18 +33,25 @@ pub struct Stage {
     pub resume: bool,
 }
 
+struct Logs {
+    train: CsvLog,
+    val: CsvLog,
+}
+
 pub fn done_path(dir: &Path) -> PathBuf {
     dir.join("done.json")
 }
 
-/// Trains `learner` to `stage.steps`, or restores it if the stage already finished. `train_batch`
-/// and `val_batch` give the batch of a step; they must depend on the step alone, so that a resumed
-/// stage sees exactly the batches an uninterrupted one would.
+/// A step's batch; it must depend on the step alone, so that a resumed stage sees exactly the
+/// batches an uninterrupted one would (and so that it can be sampled ahead, on another thread).
+pub type BatchFn<'a> = &'a (dyn Fn(u64) -> Result<HostBatch> + Sync);
+
+/// Trains `learner` to `stage.steps`, or restores it if the stage already finished.
 pub fn train(
     stage: &Stage,
     learner: &mut Learner,
-    train_batch: &mut dyn FnMut(u64) -> Result<HostBatch>,
-    val_batch: &mut dyn FnMut(u64) -> Result<HostBatch>,
+    train_batch: BatchFn,
+    val_batch: BatchFn,
 ) -> Result<()> {
     std::fs::create_dir_all(&stage.dir)
         .with_context(|| format!("creating {}", stage.dir.display()))?;
@@ -74,18 +84,62 @@ pub fn train(
     let val_names = learner.set.graph("eval_step")?.metrics.clone();
     let mut train_columns = train_names.clone();
     train_columns.push("steps_per_second".into());
-    let mut train_log = CsvLog::open(&stage.dir.join("train.csv"), &train_columns, resume_from)?;
-    let mut val_log = CsvLog::open(&stage.dir.join("val.csv"), &val_names, resume_from)?;
+    let train_log = CsvLog::open(&stage.dir.join("train.csv"), &train_columns, resume_from)?;
+    let val_log = CsvLog::open(&stage.dir.join("val.csv"), &val_names, resume_from)?;
 
-    let client = learner.client().clone();
     let bar = crate::progress::bar(stage.steps, &stage.label, "steps");
     bar.set_position(learner.steps_done);
     let start = Instant::now();
+    let first = learner.steps_done + 1;
+    let mut logs = Logs {
+        train: train_log,
+        val: val_log,
+    };
+    let loss = std::thread::scope(|scope| {
+        let (sender, batches) = std::sync::mpsc::sync_channel(PREFETCH);
+        scope.spawn(move || {
+            for step in first..=stage.steps {
+                // A closed channel means the loop stopped, so sampling stops too.
+                if sender.send(train_batch(step)).is_err() {
+                    return;
+                }
+            }
+        });
+        let result = run_steps(stage, learner, &batches, val_batch, &mut logs, &bar);
+        // Dropping the receiver unblocks the sampling thread, so the scope can join it.
+        drop(batches);
+        result
+    })?;
+    bar.finish_and_clear();
+    let done = Done {
+        steps: learner.steps_done,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        final_loss: loss,
+    };
+    crate::data::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
+    eprintln!(
+        "{}: {} steps in {:.1} s, final loss {:.4}",
+        stage.label, done.steps, done.wall_seconds, loss
+    );
+    Ok(())
+}
+
+/// The steps themselves, on batches from the sampling thread; returns the last loss.
+fn run_steps(
+    stage: &Stage,
+    learner: &mut Learner,
+    batches: &Receiver<Result<HostBatch>>,
+    val_batch: BatchFn,
+    logs: &mut Logs,
+    bar: &indicatif::ProgressBar,
+) -> Result<f32> {
+    let client = learner.client().clone();
     let (mut window_start, mut window_steps) = (Instant::now(), 0u64);
     let mut loss = f32::NAN;
     while learner.steps_done < stage.steps {
         let step = learner.steps_done + 1;
-        let batch: Vec<Buffer> = train_batch(step)?.upload(&client)?;
+        let sampled = batches.recv().context("the batch sampler stopped")??;
+        let batch: Vec<Buffer> = sampled.upload(&client)?;
         let metrics = learner.step(&batch).map_err(|e| {
             let last = checkpoint::load(&stage.dir, &learner.set.shape.key())
                 .map(|c| format!("the last good checkpoint (step {}) is kept", c.layout.step))
@@ -98,14 +152,14 @@ pub fn train(
             let rate = window_steps as f64 / window_start.elapsed().as_secs_f64();
             let mut row: Vec<f64> = metrics.values.iter().map(|&v| v as f64).collect();
             row.push(rate);
-            train_log.row(step, &row)?;
+            logs.train.row(step, &row)?;
             (window_start, window_steps) = (Instant::now(), 0);
             bar.set_message(format!("loss {loss:.4}"));
         }
         if step.is_multiple_of(VAL_EVERY) || step == stage.steps {
             let val = learner.evaluate(&val_batch(step)?.upload(&client)?)?;
             let row: Vec<f64> = val.values.iter().map(|&v| v as f64).collect();
-            val_log.row(step, &row)?;
+            logs.val.row(step, &row)?;
         }
         bar.inc(1);
         let interrupted = crate::interrupt::requested();
@@ -120,16 +174,5 @@ pub fn train(
             );
         }
     }
-    bar.finish_and_clear();
-    let done = Done {
-        steps: learner.steps_done,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        final_loss: loss,
-    };
-    crate::data::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
-    eprintln!(
-        "{}: {} steps in {:.1} s, final loss {:.4}",
-        stage.label, done.steps, done.wall_seconds, loss
-    );
-    Ok(())
+    Ok(loss)
 }

@@ -14,6 +14,12 @@ use anyhow::{bail, Result};
 use std::path::Path;
 use std::time::Instant;
 
+mod eval;
+mod sampler;
+
+pub use eval::eval;
+pub use sampler::{sampler, SamplerBench};
+
 pub fn median(values: &[f64]) -> f64 {
     let mut sorted = values.to_vec();
     sorted.sort_by(|a, b| a.total_cmp(b));
