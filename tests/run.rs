@@ -347,8 +347,17 @@ fn a_full_disk_fails_cleanly_and_keeps_the_previous_checkpoint() {
     assert!(!output.status.success());
     let message = String::from_utf8_lossy(&output.stderr);
     assert!(message.contains("checkpoint.safetensors.tmp"), "{message}");
-    assert!(message.to_lowercase().contains("no space left"), "{message}");
-    assert_eq!(std::fs::read(stage.join("checkpoint.safetensors")).unwrap(), before);
-    assert_eq!(std::fs::read(stage.join("checkpoint.json")).unwrap(), sidecar);
+    assert!(
+        message.to_lowercase().contains("no space left"),
+        "{message}"
+    );
+    assert_eq!(
+        std::fs::read(stage.join("checkpoint.safetensors")).unwrap(),
+        before
+    );
+    assert_eq!(
+        std::fs::read(stage.join("checkpoint.json")).unwrap(),
+        sidecar
+    );
     assert!(!stage.join("done.json").exists());
 }
