@@ -106,19 +106,8 @@ enum Bench {
         /// Where to write the synthetic store (reused if present).
         #[arg(long, default_value = "target/bench-store")]
         dir: PathBuf,
-        #[arg(long, default_value_t = 100)]
-        episodes: usize,
-        #[arg(long, default_value_t = 250)]
-        length: usize,
-        #[arg(long, default_value_t = 120)]
-        image_size: usize,
-        #[arg(long, default_value_t = 256)]
-        batch: usize,
-        /// Batches timed per measurement.
-        #[arg(long, default_value_t = 20)]
-        batches: usize,
-        #[arg(long, default_value_t = 5)]
-        pairs: usize,
+        #[command(flatten)]
+        sizes: idx::bench::SamplerBench,
     },
     /// Point-mass physics and rendering: frames/s with the reference's render settings (shadows and
     /// reflections on) against idx's fast defaults, alternating, and expert steps/s without pixels.
@@ -192,27 +181,8 @@ fn main() -> Result<()> {
             groups,
         ),
         Command::Bench {
-            bench:
-                Bench::Sampler {
-                    dir,
-                    episodes,
-                    length,
-                    image_size,
-                    batch,
-                    batches,
-                    pairs,
-                },
-        } => idx::bench::sampler(
-            &dir,
-            &idx::bench::SamplerBench {
-                episodes,
-                length,
-                image_size,
-                batch,
-                batches,
-                pairs,
-            },
-        ),
+            bench: Bench::Sampler { dir, sizes },
+        } => idx::bench::sampler(&dir, &sizes),
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),

@@ -12,12 +12,23 @@ use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::Instant;
 
+#[derive(Clone, Debug, clap::Args)]
 pub struct SamplerBench {
+    /// Episodes in the synthetic store.
+    #[arg(long, default_value_t = 100)]
     pub episodes: usize,
+    /// Transitions per episode.
+    #[arg(long, default_value_t = 250)]
     pub length: usize,
+    #[arg(long, default_value_t = 120)]
     pub image_size: usize,
+    #[arg(long, default_value_t = 256)]
     pub batch: usize,
+    /// Batches timed per measurement.
+    #[arg(long, default_value_t = 20)]
     pub batches: usize,
+    /// Measurement rounds (in memory, warm, cold each).
+    #[arg(long, default_value_t = 5)]
     pub pairs: usize,
 }
 
