@@ -136,6 +136,14 @@ pub struct DataConfig {
     /// Train only on successful demonstrations; failures are always stored, flagged.
     #[serde(default)]
     pub success_only: bool,
+    /// Pretraining sets with more pixel data than this (GB) are streamed from disk during training
+    /// instead of being loaded into memory.
+    #[serde(default = "eight")]
+    pub in_memory_gb: f64,
+}
+
+fn eight() -> f64 {
+    8.0
 }
 
 fn one() -> usize {

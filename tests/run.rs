@@ -169,10 +169,12 @@ fn smoke_config_runs_every_stage_and_representation() {
     assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
 }
 
-/// Pretraining ID alone, 120 steps with a checkpoint every 20.
+/// Pretraining ID alone, 120 steps with a checkpoint every 20, streaming its data from disk
+/// (`in_memory_gb: 0`; the smoke run above samples from memory).
 fn resume_config(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("configs/smoke.yaml"))
         .unwrap()
+        .replace("  eval_contexts: 4\n", "  eval_contexts: 4\n  in_memory_gb: 0\n")
         .replace("objectives: [id, bc, fd_i, fd_e, cont]", "objectives: [id]")
         .replace(
             "  steps: 150\n  batch_size: 16\n  # The",

@@ -24,7 +24,7 @@ pub use train_loop::{train, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
 use crate::config::{Config, Objective, Representation};
-use crate::data::{Episode, Store, TransitionSampler};
+use crate::data::{Episode, EpisodeEntry, EpisodeSource, Store, StreamedStore, TransitionSampler};
 use crate::envs::{EnvSetup, VecEnv};
 use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
@@ -173,21 +173,47 @@ pub fn finetune_dir(run_dir: &Path, representation: Representation, seed_index: 
 }
 
 impl Run {
-    fn load(&self, dataset: &str, limit: Option<usize>) -> Result<Vec<Episode>> {
+    /// The store of `dataset` and the entries of its first `limit` episodes that training uses.
+    fn entries(&self, dataset: &str, limit: Option<usize>) -> Result<(Store, Vec<EpisodeEntry>)> {
         let (store, index) = Store::open(&self.dir.join("data").join(dataset))?;
         let success_only = self.config.data.as_ref().is_some_and(|d| d.success_only);
-        let episodes = index
+        let entries: Vec<EpisodeEntry> = index
             .episodes
-            .iter()
+            .into_iter()
             .take(limit.unwrap_or(usize::MAX))
             .filter(|e| e.success || !success_only)
-            .map(|e| store.load(e))
-            .collect::<Result<Vec<_>>>()?;
+            .collect();
         ensure!(
-            !episodes.is_empty(),
+            !entries.is_empty(),
             "{dataset}: no episodes to train on (data.success_only drops failed ones)"
         );
-        Ok(episodes)
+        Ok((store, entries))
+    }
+
+    fn load(&self, dataset: &str, limit: Option<usize>) -> Result<Vec<Episode>> {
+        let (store, entries) = self.entries(dataset, limit)?;
+        entries.iter().map(|e| store.load(e)).collect()
+    }
+
+    /// A pretraining dataset in memory, or streamed from disk if its pixels exceed
+    /// `data.in_memory_gb`.
+    fn source(&self, dataset: &str) -> Result<Box<dyn EpisodeSource>> {
+        let (store, entries) = self.entries(dataset, None)?;
+        let frame = store.info.image_size.pow(2) * 3;
+        let bytes: usize = entries.iter().map(|e| (e.length + 1) * frame).sum();
+        let limit = self.config.data.as_ref().map_or(8.0, |d| d.in_memory_gb);
+        if bytes as f64 > limit * 1e9 {
+            eprintln!(
+                "{dataset}: {:.1} GB of pixels, more than data.in_memory_gb = {limit}: streaming from disk",
+                bytes as f64 / 1e9
+            );
+            return Ok(Box::new(StreamedStore::open(&store, &entries)?));
+        }
+        let episodes: Vec<Episode> = entries
+            .iter()
+            .map(|e| store.load(e))
+            .collect::<Result<_>>()?;
+        Ok(Box::new(episodes))
     }
 
     fn pretrain_keys(&self) -> Vec<ShapeKey> {
@@ -216,10 +242,10 @@ impl Run {
             eprintln!("pretraining: every stage done, skipped");
             return Ok(());
         }
-        let train_episodes = self.load("pretrain", None)?;
-        let val_episodes = self.load("pretrain-eval", None)?;
-        let train_sampler = TransitionSampler::new(&train_episodes)?;
-        let val_sampler = TransitionSampler::new(&val_episodes)?;
+        let train_episodes = self.source("pretrain")?;
+        let val_episodes = self.source("pretrain-eval")?;
+        let train_sampler = TransitionSampler::new(train_episodes.as_ref())?;
+        let val_sampler = TransitionSampler::new(val_episodes.as_ref())?;
         for (stream, key) in keys.iter().enumerate() {
             let set = self.artifacts.shape_set(key)?;
             let dir = pretrain_dir(&self.dir, key);
@@ -249,7 +275,7 @@ impl Run {
                     val_sampler.sample(&set.batch, &mut rng)
                 },
             )?;
-            self.write_probe(set, &dir, &learner, &val_episodes[0])?;
+            self.write_probe(set, &dir, &learner, val_episodes.as_ref())?;
         }
         Ok(())
     }
@@ -261,14 +287,13 @@ impl Run {
         set: &ShapeSet,
         dir: &Path,
         learner: &Learner,
-        episode: &Episode,
+        episodes: &dyn EpisodeSource,
     ) -> Result<()> {
         let encode = Inference::new(&self.artifacts, &self.client, set, "encode")?;
-        let k = encode.batch();
-        let frame_bytes = episode.frame(0).len();
-        let mut frames = Vec::with_capacity(k * frame_bytes);
-        for t in 0..k {
-            frames.extend_from_slice(episode.frame(t.min(episode.len())));
+        // The first frames of the first validation episode.
+        let mut frames = Vec::new();
+        for t in 0..encode.batch() {
+            episodes.frame_into(0, t.min(episodes.len(0)), &mut frames)?;
         }
         let features = encode_frames(&encode, learner.params(), &frames)?;
         let pixels_spec = crate::artifacts::TensorSpec {
