@@ -7,8 +7,9 @@ use crate::runtime::{Client, ElementType, Executable};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 pub const MANIFEST_FORMAT: u32 = 1;
 pub const EXPORT_HINT: &str = "run `make export` (it exports every shape that configs/*.yaml need; \
@@ -120,6 +121,8 @@ pub struct Manifest {
 pub struct Artifacts {
     pub dir: PathBuf,
     pub manifest: Manifest,
+    /// Executables compiled so far, by (client, shape set, graph): a run compiles each graph once.
+    compiled: Mutex<HashMap<(usize, String, String), Arc<Executable>>>,
 }
 
 impl Artifacts {
@@ -141,6 +144,7 @@ impl Artifacts {
         let artifacts = Artifacts {
             dir: dir.to_path_buf(),
             manifest,
+            compiled: Mutex::new(HashMap::new()),
         };
         artifacts.check_sources()?;
         Ok(artifacts)
@@ -198,8 +202,27 @@ impl Artifacts {
         Ok(set)
     }
 
+    /// The graph compiled for `client`, compiling it on first use.
+    pub fn compile(&self, client: &Client, set: &ShapeSet, graph: &str) -> Result<Arc<Executable>> {
+        // The cached executable holds its client alive, so the address cannot be reused meanwhile.
+        let key = (
+            Arc::as_ptr(&client.inner) as usize,
+            set.shape.key(),
+            graph.to_string(),
+        );
+        if let Some(hit) = self.compiled.lock().expect("not poisoned").get(&key) {
+            return Ok(hit.clone());
+        }
+        let executable = Arc::new(self.compile_uncached(client, set, graph)?);
+        self.compiled
+            .lock()
+            .expect("not poisoned")
+            .insert(key, executable.clone());
+        Ok(executable)
+    }
+
     /// Reads a graph's module for `device` and compiles it.
-    pub fn compile(&self, client: &Client, set: &ShapeSet, graph: &str) -> Result<Executable> {
+    fn compile_uncached(&self, client: &Client, set: &ShapeSet, graph: &str) -> Result<Executable> {
         let spec = set.graph(graph)?;
         let file = spec.files.get(client.device.name()).with_context(|| {
             format!(

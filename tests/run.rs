@@ -174,7 +174,10 @@ fn smoke_config_runs_every_stage_and_representation() {
 fn resume_config(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("configs/smoke.yaml"))
         .unwrap()
-        .replace("  eval_contexts: 4\n", "  eval_contexts: 4\n  in_memory_gb: 0\n")
+        .replace(
+            "  eval_contexts: 4\n",
+            "  eval_contexts: 4\n  in_memory_gb: 0\n",
+        )
         .replace("objectives: [id, bc, fd_i, fd_e, cont]", "objectives: [id]")
         .replace(
             "  steps: 150\n  batch_size: 16\n  # The",

@@ -5,9 +5,10 @@ use super::HostArray;
 use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
 use crate::runtime::{Buffer, Client, Executable};
 use anyhow::{Context, Result};
+use std::sync::Arc;
 
 pub struct Inference {
-    executable: Executable,
+    executable: Arc<Executable>,
     client: Client,
     /// The graph's last input: the pixels or observations of `infer_batch` samples.
     pub input: TensorSpec,

@@ -7,6 +7,7 @@ use crate::runtime::{Buffer, Client, Executable};
 use crate::seeded::jax_key_data;
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
+use std::sync::Arc;
 
 /// One step's metrics, named as the manifest lists them.
 #[derive(Clone, Debug)]
@@ -38,8 +39,8 @@ pub struct Schedule {
 pub struct Learner {
     pub set: ShapeSet,
     client: Client,
-    train: Executable,
-    eval: Executable,
+    train: Arc<Executable>,
+    eval: Arc<Executable>,
     /// params, Adam mu, Adam nu, step: the manifest's state order. Donated to every train step.
     state: Vec<Buffer>,
     rng: Buffer,
