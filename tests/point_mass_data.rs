@@ -77,17 +77,9 @@ fn inverse_dynamics_learns_on_point_mass_expert_data() {
     let demo_plan: Vec<(u64, Vec<f64>)> = (0..8).map(|i| (500 + i, goal.clone())).collect();
     let demos = collect_expert(&envs, &demo_plan, 100, 84, "position").unwrap();
     let encode = Inference::new(&artifacts, &client, set, "encode").unwrap();
-    let k = encode.batch();
-    let frame_bytes = 84 * 84 * 3;
     let mut features = Vec::new(); // per episode, (T + 1) x 64
     for episode in &demos {
-        let mut rows = Vec::new();
-        for chunk in episode.frames.chunks(k * frame_bytes) {
-            let mut input = chunk.to_vec();
-            input.resize(k * frame_bytes, 0); // pad the last chunk; its extra rows are dropped
-            let out = encode.run(learner.params(), &input).unwrap();
-            rows.extend_from_slice(&out[..chunk.len() / frame_bytes * 64]);
-        }
+        let rows = idx::run::encode_frames(&encode, learner.params(), &episode.frames).unwrap();
         assert_eq!(rows.len(), (episode.len() + 1) * 64);
         assert!(
             rows.iter().all(|x| x.is_finite() && x.abs() < 1.0),

@@ -118,11 +118,8 @@ pub fn sampler(dir: &Path, bench: &SamplerBench) -> Result<()> {
         dir.display()
     );
     let streamed = StreamedStore::open(&store, &index.episodes)?;
-    let in_memory: Vec<Episode> = index
-        .episodes
-        .iter()
-        .map(|e| store.load(e))
-        .collect::<Result<_>>()
+    let in_memory = store
+        .load_all(&index.episodes)
         .context("loading the store into memory")?;
     let spec = |name: &str, shape: Vec<i64>, dtype: &str| TensorSpec {
         name: name.into(),

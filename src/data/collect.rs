@@ -15,10 +15,7 @@ pub fn collect_expert(
 ) -> Result<Vec<Episode>> {
     let mut out = Vec::with_capacity(episodes.len());
     for group in episodes.chunks(envs.len) {
-        // A last, short group is padded with copies of its first episode, which are then dropped.
-        let mut padded = group.to_vec();
-        padded.resize(envs.len, group[0].clone());
-        envs.reset(&padded)?;
+        envs.reset_padded(group)?;
         let mut recording: Vec<Episode> = Vec::new();
         for (t, observed) in (0..=steps).map(|t| (t, envs.observe())) {
             let observed = observed?;

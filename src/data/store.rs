@@ -246,6 +246,11 @@ impl Store {
         self.read(entry, true)
     }
 
+    /// Reads every episode of `entries`, verified, in order.
+    pub fn load_all(&self, entries: &[EpisodeEntry]) -> Result<Vec<Episode>> {
+        entries.iter().map(|entry| self.load(entry)).collect()
+    }
+
     /// Reads one episode without its pixels (an empty `frames`), verifying the files it reads.
     pub fn load_without_pixels(&self, entry: &EpisodeEntry) -> Result<Episode> {
         self.read(entry, false)

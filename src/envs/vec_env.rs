@@ -99,6 +99,21 @@ impl VecEnv {
         Ok(())
     }
 
+    /// Resets up to `len` environments to `episodes`; the rest repeat the first episode, so that a
+    /// last, short group of a longer list still steps every environment. Callers drop those extra
+    /// results.
+    pub fn reset_padded(&self, episodes: &[(u64, Vec<f64>)]) -> Result<()> {
+        anyhow::ensure!(
+            !episodes.is_empty() && episodes.len() <= self.len,
+            "{} episodes for {} environments",
+            episodes.len(),
+            self.len
+        );
+        let mut padded = episodes.to_vec();
+        padded.resize(self.len, episodes[0].clone());
+        self.reset(&padded)
+    }
+
     pub fn step(&self, actions: &[Vec<f32>]) -> Result<()> {
         self.check_len(actions.len())?;
         self.gather(|range| Command::Step(actions[range].to_vec()))?;

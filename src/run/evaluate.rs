@@ -89,10 +89,7 @@ pub fn evaluate(
     );
     let mut out = Vec::with_capacity(starts.len());
     for group in starts.chunks(envs.len) {
-        // A short last group is padded with copies of its first start; their results are dropped.
-        let mut padded = group.to_vec();
-        padded.resize(envs.len, group[0].clone());
-        envs.reset(&padded)?;
+        envs.reset_padded(group)?;
         let mut first_success = vec![None; envs.len];
         for step in 0..=max_steps {
             let observed = envs.observe()?;

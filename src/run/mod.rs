@@ -192,7 +192,7 @@ impl Run {
 
     fn load(&self, dataset: &str, limit: Option<usize>) -> Result<Vec<Episode>> {
         let (store, entries) = self.entries(dataset, limit)?;
-        entries.iter().map(|e| store.load(e)).collect()
+        store.load_all(&entries)
     }
 
     /// A pretraining dataset in memory, or streamed from disk if its pixels exceed
@@ -209,11 +209,7 @@ impl Run {
             );
             return Ok(Box::new(StreamedStore::open(&store, &entries)?));
         }
-        let episodes: Vec<Episode> = entries
-            .iter()
-            .map(|e| store.load(e))
-            .collect::<Result<_>>()?;
-        Ok(Box::new(episodes))
+        Ok(Box::new(store.load_all(&entries)?))
     }
 
     fn pretrain_keys(&self) -> Vec<ShapeKey> {

@@ -146,8 +146,9 @@ impl Learner {
 
     /// Replaces the state with the checkpoint in `dir`, continuing from its step.
     pub fn restore(&mut self, dir: &Path) -> Result<()> {
-        self.state = upload_state(&self.client, &self.set, dir, self.set.num_state)?;
-        self.steps_done = checkpoint::load(dir, &self.set.shape.key())?.layout.step;
+        let saved = checkpoint::load(dir, &self.set.shape.key())?;
+        self.state = upload_state(&self.client, &self.set, dir, &saved, self.set.num_state)?;
+        self.steps_done = saved.layout.step;
         Ok(())
     }
 
@@ -164,10 +165,15 @@ fn state_specs(set: &ShapeSet) -> Result<Vec<TensorSpec>> {
     Ok(set.graph("train_step")?.inputs[..set.num_state].to_vec())
 }
 
-/// The first `count` arrays of the checkpoint in `dir`, uploaded, after checking they are laid out
-/// as `set`'s state.
-fn upload_state(client: &Client, set: &ShapeSet, dir: &Path, count: usize) -> Result<Vec<Buffer>> {
-    let saved = checkpoint::load(dir, &set.shape.key())?;
+/// The first `count` arrays of `saved` (the checkpoint in `dir`), uploaded, after checking they are
+/// laid out as `set`'s state.
+fn upload_state(
+    client: &Client,
+    set: &ShapeSet,
+    dir: &Path,
+    saved: &checkpoint::Checkpoint,
+    count: usize,
+) -> Result<Vec<Buffer>> {
     let expected = state_specs(set)?;
     for (want, got) in expected.iter().zip(&saved.specs) {
         ensure!(
@@ -199,5 +205,6 @@ fn upload_state(client: &Client, set: &ShapeSet, dir: &Path, count: usize) -> Re
 
 /// The parameters of a trained learner, from its checkpoint, for encode / act.
 pub fn load_params(client: &Client, set: &ShapeSet, dir: &Path) -> Result<Vec<Buffer>> {
-    upload_state(client, set, dir, set.num_params)
+    let saved = checkpoint::load(dir, &set.shape.key())?;
+    upload_state(client, set, dir, &saved, set.num_params)
 }
