@@ -14,7 +14,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda export build demo test lint bench bindings clean
+.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -37,12 +37,14 @@ $(STAMPS)/apt:
 # PyPI wheels: GitHub releases cannot be downloaded here.
 $(STAMPS)/mujoco: $(STAMPS)/venv
 	@mkdir -p $(DEPS)/wheels $(MUJOCO_LIB) $(ASSETS)
-	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52
+	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52 metaworld==3.1.1
 	$(PY) -c 'import glob, zipfile; zipfile.ZipFile(glob.glob("$(DEPS)/wheels/mujoco-3.17.0-*.whl")[0]).extract("mujoco/libmujoco.so.3.17.0", "$(DEPS)")'
 	mv $(DEPS)/mujoco/libmujoco.so.3.17.0 $(MUJOCO_LIB)/
 	ln -sf libmujoco.so.3.17.0 $(MUJOCO_LIB)/libmujoco.so
 	$(PY) -c 'import glob, zipfile; z = zipfile.ZipFile(glob.glob("$(DEPS)/wheels/dm_control-1.0.52-*.whl")[0]); \
 	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n == "dm_control/suite/point_mass.xml" or n.startswith("dm_control/suite/common/")]'
+	$(PY) -c 'import glob, zipfile; z = zipfile.ZipFile(glob.glob("$(DEPS)/wheels/metaworld-3.1.1-*.whl")[0]); \
+	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n.startswith("metaworld/assets/")]'
 	@touch $@
 
 # The pinned Python environment: jax, the exporter's libraries and the CPU PJRT plugin.
@@ -51,6 +53,23 @@ $(STAMPS)/venv: jax_export/requirements.txt $(STAMPS)/apt
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check -r jax_export/requirements.txt
 	@touch $@
+
+# The metaworld oracle (tests/metaworld_oracle.rs): metaworld 3.1.1 as published, in a venv of its
+# own because it pins mujoco 3.3.0, and the same venv with MuJoCo 3.17.0, the library idx links.
+ORACLE_VENV := $(DEPS)/oracle-venv
+oracle-venv: $(STAMPS)/oracle
+$(STAMPS)/oracle: tests/oracle/requirements.txt $(STAMPS)/apt
+	@mkdir -p $(STAMPS)
+	@test -x $(ORACLE_VENV)/bin/python || python3 -m venv $(ORACLE_VENV)
+	$(ORACLE_VENV)/bin/python -m pip install -q --disable-pip-version-check -r tests/oracle/requirements.txt
+	@test -x $(ORACLE_VENV)-mujoco317/bin/python || python3 -m venv $(ORACLE_VENV)-mujoco317
+	$(ORACLE_VENV)-mujoco317/bin/python -m pip install -q --disable-pip-version-check -r tests/oracle/requirements.txt
+	$(ORACLE_VENV)-mujoco317/bin/python -m pip install -q --disable-pip-version-check --no-deps mujoco==3.17.0
+	@touch $@
+
+# The fidelity table of the README: 100 seeded expert episodes per task on each side.
+oracle: setup $(STAMPS)/oracle build
+	IDX_ORACLE_EPISODES=100 cargo test --release --locked --test metaworld_oracle -- --nocapture
 
 # The CUDA plugin and the CUDA libraries it loads at run time, for `--device cuda` on an NVIDIA GPU.
 setup-cuda: setup
@@ -69,7 +88,7 @@ $(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 demo: setup export build
 	$(IDX) run configs/demo.yaml --out runs/demo
 
-test: setup export build
+test: setup $(STAMPS)/oracle export build
 	$(PY) -m pytest -q jax_export
 	cargo test --release --locked
 	$(MAKE) lint

@@ -109,6 +109,19 @@ enum Bench {
         #[command(flatten)]
         sizes: idx::bench::SamplerBench,
     },
+    /// Rendered Meta-World env-steps/s on 1 thread and on every core, against the same scene and
+    /// settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
+    Render {
+        /// A ported Meta-World task, e.g. pick-place or door-open.
+        #[arg(long, default_value = "pick-place")]
+        env: String,
+        /// Interleaved repeats of (1 thread, all threads, Python).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Env-steps per environment in each repeat.
+        #[arg(long, default_value_t = 100)]
+        steps: usize,
+    },
     /// Point-mass physics and rendering: frames/s with the reference's render settings (shadows and
     /// reflections on) against idx's fast defaults, alternating, and expert steps/s without pixels.
     PointMass {
@@ -122,6 +135,12 @@ enum Bench {
 }
 
 fn main() -> Result<()> {
+    // One llvmpipe rasterizer thread per EGL context: idx renders on a worker per core, and Mesa's
+    // default of a thread per core in every context oversubscribes them (`idx bench render`:
+    // 2 workers give 1.07x one worker with the default, 1.55x with this). Set before any thread.
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        std::env::set_var("LP_NUM_THREADS", "1");
+    }
     let cli = Cli::parse();
     let artifacts_dir = cli
         .artifacts
@@ -183,6 +202,14 @@ fn main() -> Result<()> {
         Command::Bench {
             bench: Bench::Sampler { dir, sizes },
         } => idx::bench::sampler(&dir, &sizes),
+        Command::Bench {
+            bench:
+                Bench::Render {
+                    env,
+                    repeats,
+                    steps,
+                },
+        } => idx::bench::render(&env, repeats, steps, idx::commands::default_threads()),
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),

@@ -5,13 +5,21 @@
 
 use idx::artifacts::Artifacts;
 use idx::config::{Config, Objective};
-use idx::data::{collect_expert, TransitionSampler};
+use idx::data::{collect_expert, Recording, TransitionSampler};
 use idx::envs::{Env, EnvFactory, PointMass, RenderSettings, VecEnv};
 use idx::runtime::{Client, Device};
 use idx::seeded::SplitMix64;
 use idx::train::{HostArray, HostBatch, Inference, Learner, Schedule};
 use std::path::Path;
 use std::sync::Arc;
+
+const RECORDING: Recording = Recording {
+    steps: 100,
+    image_size: 84,
+    action_dim: 2,
+    target_key: "position",
+    stop_on_success: false,
+};
 
 #[test]
 fn inverse_dynamics_learns_on_point_mass_expert_data() {
@@ -29,7 +37,7 @@ fn inverse_dynamics_learns_on_point_mass_expert_data() {
     let plan: Vec<(u64, Vec<f64>)> = (0..8)
         .map(|i| (i, PointMass::sample_goal(&mut rng)))
         .collect();
-    let episodes = collect_expert(&envs, &plan, 100, 84, "position").unwrap();
+    let episodes = collect_expert(&envs, &plan, RECORDING).unwrap();
     assert_eq!(episodes.len(), 8);
     assert!(
         episodes.iter().all(|e| e.len() == 100 && e.succeeded()),
@@ -75,7 +83,7 @@ fn inverse_dynamics_learns_on_point_mass_expert_data() {
     // encoder (no crops), then BC on the features.
     let goal = plan[0].1.clone();
     let demo_plan: Vec<(u64, Vec<f64>)> = (0..8).map(|i| (500 + i, goal.clone())).collect();
-    let demos = collect_expert(&envs, &demo_plan, 100, 84, "position").unwrap();
+    let demos = collect_expert(&envs, &demo_plan, RECORDING).unwrap();
     let encode = Inference::new(&artifacts, &client, set, "encode").unwrap();
     let mut features = Vec::new(); // per episode, (T + 1) x 64
     for episode in &demos {

@@ -15,9 +15,11 @@ use std::path::Path;
 use std::time::Instant;
 
 mod eval;
+mod render;
 mod sampler;
 
 pub use eval::eval;
+pub use render::render;
 pub use sampler::{sampler, SamplerBench};
 
 pub fn median(values: &[f64]) -> f64 {

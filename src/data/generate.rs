@@ -4,7 +4,7 @@
 //! dataset is the same for any thread count. Episodes already on disk are skipped, which makes an
 //! interrupted generation resume where it stopped.
 
-use super::{collect_expert, DatasetInfo, DatasetPlan, Index, Store, FORMAT};
+use super::{collect_expert, DatasetInfo, DatasetPlan, Index, Recording, Store, FORMAT};
 use crate::config::EnvConfig;
 use crate::envs::{EnvSetup, VecEnv};
 use anyhow::{ensure, Result};
@@ -61,13 +61,14 @@ pub fn generate(
                     (planned.seed, planned.context.clone())
                 })
                 .collect();
-            let episodes = collect_expert(
-                &envs,
-                &wanted,
-                setup.max_steps,
-                env.image_size as usize,
-                setup.target_key,
-            )?;
+            let recording = Recording {
+                steps: setup.max_steps,
+                image_size: env.image_size as usize,
+                action_dim: env.action_dim as usize,
+                target_key: setup.target_key,
+                stop_on_success: setup.stop_on_success,
+            };
+            let episodes = collect_expert(&envs, &wanted, recording)?;
             for (&id, episode) in group.iter().zip(&episodes) {
                 let planned = &plan.episodes[id];
                 ensure!(

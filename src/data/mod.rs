@@ -8,7 +8,7 @@ mod sampler;
 mod source;
 mod store;
 
-pub use collect::collect_expert;
+pub use collect::{collect_expert, Recording};
 pub use episode::Episode;
 pub use generate::generate;
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};

@@ -2,6 +2,7 @@
 
 mod assets;
 mod camera;
+pub mod metaworld;
 mod point_mass;
 mod registry;
 mod vec_env;

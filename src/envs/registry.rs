@@ -1,5 +1,6 @@
 //! The environments a config can name, with what the data pipeline needs to know about each.
 
+use super::metaworld::{self, MetaWorld, Pixels, StateKeys};
 use super::{Env, EnvFactory, PointMass, RenderSettings};
 use crate::config::{EnvConfig, EnvName};
 use crate::seeded::SplitMix64;
@@ -11,9 +12,17 @@ pub struct EnvSetup {
     pub factory: EnvFactory,
     /// The observation part that pretraining's probe head predicts (REFERENCE.md §4).
     pub target_key: &'static str,
+    /// Agent steps per episode, at most.
     pub max_steps: usize,
+    /// Episodes end at their first success (Meta-World), else they run `max_steps`.
+    pub stop_on_success: bool,
     /// The context (task) of a task id: the reference seeds each context's task from its id.
     pub context_of: fn(u64) -> Vec<f64>,
+}
+
+/// A pick-place context is its object and goal layout, drawn from the task seed.
+fn pick_place_layout(task_id: u64) -> Vec<f64> {
+    metaworld::draw_layout(&metaworld::PICK_PLACE, &mut SplitMix64::new(task_id))
 }
 
 fn point_mass_goal(task_id: u64) -> Vec<f64> {
@@ -46,7 +55,27 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 }),
                 target_key: "position",
                 max_steps: super::point_mass::EPISODE_STEPS,
+                stop_on_success: false,
                 context_of: point_mass_goal,
+            })
+        }
+        EnvName::PickPlace => {
+            check(4, 18, 18)?;
+            let pixels = Pixels {
+                settings,
+                image_size: env.image_size as usize,
+                hide_goal: true,
+            };
+            Ok(EnvSetup {
+                factory: Arc::new(move || {
+                    let env =
+                        MetaWorld::new("pick-place", Some(pixels), StateKeys::PositionObject)?;
+                    Ok(Box::new(env) as Box<dyn Env>)
+                }),
+                target_key: "position_object",
+                max_steps: metaworld::AGENT_STEPS,
+                stop_on_success: true,
+                context_of: pick_place_layout,
             })
         }
         EnvName::Synthetic => {
@@ -54,7 +83,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         }
         other => bail!(
             "env {other:?} is not ported to Rust yet (issue 3 lists the remaining environments); \
-             point_mass runs today"
+             point_mass and pick_place run today"
         ),
     }
 }

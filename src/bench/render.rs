@@ -1,0 +1,113 @@
+//! `idx bench render`: rendered Meta-World env-steps per second, on one thread and on every core,
+//! against the same scene and settings through the Python bindings' `mujoco.Renderer`.
+
+use super::median;
+use crate::envs::metaworld::{self, MetaWorld, Pixels, StateKeys};
+use crate::envs::{Env, EnvFactory, RenderSettings, VecEnv};
+use crate::project_files;
+use crate::seeded::SplitMix64;
+use anyhow::{bail, Context, Result};
+use std::sync::Arc;
+use std::time::Instant;
+
+const PYTHON: &str = ".deps/oracle-venv-mujoco317/bin/python";
+const SCRIPT: &str = "tests/oracle/render_bench.py";
+
+fn pixels(task: &str) -> Pixels {
+    Pixels {
+        settings: RenderSettings::default(),
+        image_size: metaworld::IMAGE_SIZE,
+        hide_goal: task == "pick-place",
+    }
+}
+
+/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each.
+fn lockstep_fps(task: &str, envs: usize, threads: usize, steps: usize) -> Result<f64> {
+    let name = task.to_string();
+    let factory: EnvFactory = Arc::new(move || {
+        let env = MetaWorld::new(&name, Some(pixels(&name)), StateKeys::PositionGoalObject)?;
+        Ok(Box::new(env) as Box<dyn Env>)
+    });
+    let pool = VecEnv::new(factory, envs, threads)?;
+    let spec = metaworld::spec(task)?;
+    let mut rng = SplitMix64::new(0);
+    let starts: Vec<(u64, Vec<f64>)> = (0..envs as u64)
+        .map(|i| (i, metaworld::draw_layout(spec, &mut rng)))
+        .collect();
+    pool.reset(&starts)?;
+    pool.observe()?;
+    let start = Instant::now();
+    for _ in 0..steps {
+        let actions: Vec<Vec<f32>> = (0..envs)
+            .map(|_| (0..4).map(|_| rng.range(-1.0, 1.0)).collect())
+            .collect();
+        pool.step(&actions)?;
+        pool.observe()?;
+    }
+    Ok((envs * steps) as f64 / start.elapsed().as_secs_f64())
+}
+
+fn python_fps(task: &str, frames: usize, repeats: usize) -> Result<(String, Vec<f64>)> {
+    let python = project_files::candidates(PYTHON)
+        .into_iter()
+        .find(|p| p.exists())
+        .with_context(|| format!("{PYTHON} is missing; `make oracle-venv` installs it"))?;
+    let script = project_files::candidates(SCRIPT)
+        .into_iter()
+        .find(|p| p.exists())
+        .with_context(|| format!("{SCRIPT} not found"))?;
+    let spec = metaworld::spec(task)?;
+    let model = metaworld::model_path(spec)?;
+    let mut command = std::process::Command::new(python);
+    // Headless, as idx renders: EGL (the bindings default to GLFW, which needs a display).
+    command.env("MUJOCO_GL", "egl");
+    command.arg(script).arg("--model").arg(model).args([
+        "--frames",
+        &frames.to_string(),
+        "--repeats",
+        &repeats.to_string(),
+    ]);
+    if pixels(task).hide_goal {
+        command.arg("--hide-goal");
+    }
+    let output = command.output().context("running the Python renderer")?;
+    if !output.status.success() {
+        bail!(
+            "the Python renderer failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    #[derive(serde::Deserialize)]
+    struct Reply {
+        mujoco: String,
+        fps: Vec<f64>,
+    }
+    let reply: Reply = serde_json::from_slice(&output.stdout)?;
+    Ok((reply.mujoco, reply.fps))
+}
+
+pub fn render(task: &str, repeats: usize, steps: usize, threads: usize) -> Result<()> {
+    metaworld::spec(task)?;
+    println!(
+        "bench render: {task}, corner2 320x240 cropped to 120x120, shadows/reflections/MSAA off"
+    );
+    // Interleave the sides so that machine noise hits each.
+    let (mut one, mut all, mut python) = (Vec::new(), Vec::new(), Vec::new());
+    let mut version = String::new();
+    for _ in 0..repeats {
+        one.push(lockstep_fps(task, 1, 1, steps)?);
+        all.push(lockstep_fps(task, 2 * threads, threads, steps)?);
+        let (v, fps) = python_fps(task, steps, 1)?;
+        version = v;
+        python.extend(fps);
+    }
+    let (one, all, python) = (median(&one), median(&all), median(&python));
+    println!("idx, 1 thread:        {one:8.1} env-steps/s (median of {repeats})");
+    println!(
+        "idx, {threads} threads:       {all:8.1} env-steps/s ({:.2}x one thread)",
+        all / one
+    );
+    println!("python mujoco {version}: {python:8.1} env-steps/s (mujoco.Renderer, 1 thread)");
+    println!("ratio {:.2}", one / python);
+    Ok(())
+}

@@ -1,0 +1,427 @@
+//! Meta-World (metaworld 3.1.1, goal-observable v3 tasks) in Rust, on the package's own XML
+//! assets, with the reference's wrapper on top (REFERENCE.md §1.2): hand jitter of ±5 cm and one
+//! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
+
+mod door;
+mod pick_place;
+mod rotation;
+mod sawyer;
+mod task;
+
+pub use pick_place::SPEC as PICK_PLACE;
+pub use task::{Obs, TaskSpec};
+
+use super::{asset_dir, Camera, Env, Observation, RenderSettings};
+use crate::seeded::SplitMix64;
+use anyhow::{bail, Context, Result};
+use sawyer::{Sawyer, FRAME_SKIP};
+use task::Task;
+
+/// The reference's `max_path_length`: the reset's random action plus 249 agent steps.
+pub const EPISODE_STEPS: usize = 250;
+/// Agent steps per episode: the reset's random action is the first of the 250.
+pub const AGENT_STEPS: usize = EPISODE_STEPS - 1;
+/// The crop of the 320×240 `corner2` render at the reference's 120 px.
+pub const IMAGE_SIZE: usize = 120;
+const HAND_JITTER: f64 = 0.05;
+/// `action_scale`: an action of 1 moves the mocap 1 cm.
+const ACTION_SCALE: f32 = 0.01;
+const ASSETS: &str = "metaworld/assets";
+/// `_HAND_SPACE`: the bounds the observed hand position is clipped to.
+const HAND_SPACE_LOW: [f64; 3] = [-0.525, 0.348, -0.0525];
+const HAND_SPACE_HIGH: [f64; 3] = [0.525, 1.025, 0.7];
+
+/// The tasks ported so far, by metaworld name.
+pub const TASKS: &[&str] = &[
+    "pick-place",
+    "door-open",
+    "door-close",
+    "door-lock",
+    "door-unlock",
+];
+
+/// Which observation parts make up the States baseline's input (REFERENCE.md §5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StateKeys {
+    /// `position_object`: hand, gripper and objects (pick-place, 18-d).
+    PositionObject,
+    /// `position_goal_object`: hand, gripper, goal and objects (Meta-World and door, 21-d).
+    PositionGoalObject,
+}
+
+impl StateKeys {
+    pub fn dim(self) -> usize {
+        match self {
+            StateKeys::PositionObject => 18,
+            StateKeys::PositionGoalObject => 21,
+        }
+    }
+}
+
+/// How a task renders: `None` skips the renderer (state-only rollouts and tests).
+#[derive(Clone, Copy, Debug)]
+pub struct Pixels {
+    pub settings: RenderSettings,
+    pub image_size: usize,
+    /// Hide every site whose name contains "goal" (the reference's `_nogoal` envs).
+    pub hide_goal: bool,
+}
+
+struct Crop {
+    camera: Camera,
+    size: usize,
+    offset: usize,
+}
+
+pub struct MetaWorld {
+    sawyer: Sawyer,
+    task: Box<dyn Task>,
+    crop: Option<Crop>,
+    state_keys: StateKeys,
+    target: [f64; 3],
+    prev: [f64; 18],
+    obs: Obs,
+    layout: Vec<f64>,
+}
+
+fn build_task(name: &str, sawyer: &Sawyer) -> Result<Box<dyn Task>> {
+    Ok(match name {
+        "pick-place" => Box::new(pick_place::PickPlace::new(sawyer)?),
+        "door-open" => Box::new(door::Hinge::new(sawyer, &door::OPEN)?),
+        "door-close" => Box::new(door::Hinge::new(sawyer, &door::CLOSE)?),
+        "door-lock" => Box::new(door::Lock::new(sawyer, &door::LOCK)?),
+        "door-unlock" => Box::new(door::Lock::new(sawyer, &door::UNLOCK)?),
+        other => bail!(
+            "unknown Meta-World task {other:?}; the ported tasks are {}",
+            TASKS.join(", ")
+        ),
+    })
+}
+
+/// The constants of task `name`.
+pub fn spec(name: &str) -> Result<&'static TaskSpec> {
+    Ok(match name {
+        "pick-place" => &pick_place::SPEC,
+        "door-open" => &door::OPEN,
+        "door-close" => &door::CLOSE,
+        "door-lock" => &door::LOCK,
+        "door-unlock" => &door::UNLOCK,
+        other => bail!(
+            "unknown Meta-World task {other:?}; the ported tasks are {}",
+            TASKS.join(", ")
+        ),
+    })
+}
+
+/// A layout drawn uniformly from the task's reset space, redrawn until the task accepts it: the
+/// context that a task seed fixes.
+pub fn draw_layout(spec: &TaskSpec, rng: &mut SplitMix64) -> Vec<f64> {
+    loop {
+        let layout: Vec<f64> = spec
+            .layout_low
+            .iter()
+            .zip(spec.layout_high)
+            .map(|(lo, hi)| lo + (hi - lo) * rng.uniform_f64())
+            .collect();
+        if (spec.accept)(&layout) {
+            return layout;
+        }
+    }
+}
+
+/// The task's XML under the extracted metaworld assets.
+pub fn model_path(spec: &TaskSpec) -> Result<std::path::PathBuf> {
+    let relative = format!("{ASSETS}/{}", spec.model);
+    Ok(asset_dir(&relative)?.join(relative))
+}
+
+impl MetaWorld {
+    pub fn new(name: &str, pixels: Option<Pixels>, state_keys: StateKeys) -> Result<MetaWorld> {
+        let spec = spec(name)?;
+        let mut sawyer = Sawyer::load(&model_path(spec)?)?;
+        let task = build_task(name, &sawyer)?;
+        let crop = match pixels {
+            Some(p) => Some(corner2_crop(&mut sawyer, p)?),
+            None => None,
+        };
+        let mut env = MetaWorld {
+            sawyer,
+            task,
+            crop,
+            state_keys,
+            target: [0.0; 3],
+            prev: [0.0; 18],
+            obs: [0.0; 39],
+            layout: Vec::new(),
+        };
+        env.sawyer.forward();
+        Ok(env)
+    }
+
+    pub fn spec(&self) -> &'static TaskSpec {
+        self.task.spec()
+    }
+
+    /// The current 39-d observation (clipped after a step, as metaworld returns it).
+    pub fn observation(&self) -> &Obs {
+        &self.obs
+    }
+
+    pub fn target(&self) -> [f64; 3] {
+        self.target
+    }
+
+    /// Whether the task accepts `layout` (pick-place keeps goals ≥ 15 cm from the object).
+    pub fn accepts(&self, layout: &[f64]) -> bool {
+        (self.spec().accept)(layout)
+    }
+
+    /// The scripted policy's action on any observation, as float32 values before clipping.
+    pub fn expert_on(&self, obs: &[f64]) -> [f64; 4] {
+        let mut o = [0.0; 39];
+        o.copy_from_slice(obs);
+        self.task.expert(&o).map(|a| a as f32 as f64)
+    }
+
+    /// A fresh layout for this task from `rng`.
+    pub fn draw_layout(&self, rng: &mut SplitMix64) -> Vec<f64> {
+        draw_layout(self.spec(), rng)
+    }
+
+    /// metaworld's `reset()` with the layout frozen to `layout` and the hand starting from
+    /// `hand_init`: `mj_resetData`, `reset_model`, and an observation whose past equals its present.
+    pub fn reset_to(&mut self, layout: &[f64], hand_init: [f64; 3]) -> Result<()> {
+        let spec = self.spec();
+        if layout.len() != spec.layout_low.len() || layout.iter().any(|x| !x.is_finite()) {
+            bail!(
+                "a {} context is a layout of {} finite numbers, got {layout:?}",
+                spec.name,
+                spec.layout_low.len()
+            );
+        }
+        // metaworld's reset() runs reset_model twice, mj_resetData in between: the first run's
+        // edits to the model (the door's position, the goal site) stay in place while the second
+        // run's hand reset moves the arm, which can touch them.
+        self.sawyer.reset_data();
+        self.task.place(&mut self.sawyer, layout)?;
+        self.sawyer.reset_data();
+        self.sawyer.reset_hand(hand_init);
+        self.target = self.task.place(&mut self.sawyer, layout)?;
+        self.layout = layout.to_vec();
+        let current = self.current();
+        self.prev = current;
+        self.obs = self.compose(&current);
+        Ok(())
+    }
+
+    /// The scripted expert from the current state until success or the episode's end; whether it
+    /// succeeded (at any step, as the reference counts it).
+    pub fn run_expert(&mut self) -> Result<bool> {
+        for _ in 0..AGENT_STEPS {
+            if self.success() {
+                return Ok(true);
+            }
+            let action = self.expert_action();
+            self.step(&action)?;
+        }
+        Ok(self.success())
+    }
+
+    /// metaworld's `step()`: move the mocap by xyz/100 within the hand box, drive the gripper, run
+    /// five physics steps, observe and clip.
+    pub fn step_raw(&mut self, action: [f64; 4]) {
+        let a = action.map(|x| x.clamp(-1.0, 1.0));
+        let spec = self.spec();
+        let mocap = self.sawyer.mocap_pos();
+        // metaworld scales the float32 action in float32 (NumPy 2's scalar promotion).
+        let moved = [0, 1, 2].map(|i| {
+            let delta = (a[i] as f32 * ACTION_SCALE) as f64;
+            (mocap[i] + delta).clamp(spec.hand_low[i], spec.hand_high[i])
+        });
+        self.sawyer.set_mocap(moved);
+        self.sawyer.simulate([a[3], -a[3]], FRAME_SKIP);
+        self.sawyer.forward();
+        let current = self.current();
+        let mut obs = self.compose(&current);
+        self.prev = current;
+        clip_observation(&mut obs, spec);
+        self.obs = obs;
+    }
+
+    /// `_get_curr_obs_combined_no_goal`.
+    fn current(&self) -> [f64; 18] {
+        let mut out = [0.0; 18];
+        out[..3].copy_from_slice(&self.sawyer.hand_pos());
+        out[3] = self.sawyer.gripper_opening();
+        let objects = self.task.objects(&self.sawyer);
+        out[4..4 + objects.len()].copy_from_slice(&objects);
+        out
+    }
+
+    /// `_get_obs` for a goal-observable task: present, past, goal.
+    fn compose(&self, current: &[f64; 18]) -> Obs {
+        let mut obs = [0.0; 39];
+        obs[..18].copy_from_slice(current);
+        obs[18..36].copy_from_slice(&self.prev);
+        obs[36..].copy_from_slice(&self.target);
+        obs
+    }
+
+    fn render(&mut self) -> Result<Vec<u8>> {
+        let Some(crop) = self.crop.as_mut() else {
+            return Ok(Vec::new());
+        };
+        let full = crop.camera.render(&mut self.sawyer.data)?;
+        let (width, height) = (crop.camera.width, crop.camera.height);
+        let (size, offset) = (crop.size, crop.offset);
+        let mut out = Vec::with_capacity(size * size * 3);
+        // The reference read mujoco-py's buffer, bottom row first, and cropped that: row r of
+        // its image is row height-1-r of an upright render. `corner2` looks upright that way.
+        for r in offset..offset + size {
+            let start = ((height - 1 - r) * width + offset) * 3;
+            out.extend_from_slice(&full[start..start + size * 3]);
+        }
+        Ok(out)
+    }
+}
+
+/// The observation space's bounds: the hand box, the gripper in [-1, 1], the goal space.
+fn clip_observation(obs: &mut Obs, spec: &TaskSpec) {
+    for base in [0, 18] {
+        for i in 0..3 {
+            obs[base + i] = obs[base + i].clamp(HAND_SPACE_LOW[i], HAND_SPACE_HIGH[i]);
+        }
+        obs[base + 3] = obs[base + 3].clamp(-1.0, 1.0);
+    }
+    for i in 0..3 {
+        obs[36 + i] = obs[36 + i].clamp(spec.goal_low[i], spec.goal_high[i]);
+    }
+}
+
+/// Camera `corner2` at 320×240 scaled by image_size/120, cropped to rows and columns 80:200
+/// (scaled likewise) of the bottom-row-first image, with goal sites hidden when asked.
+fn corner2_crop(sawyer: &mut Sawyer, pixels: Pixels) -> Result<Crop> {
+    let size = pixels.image_size;
+    if size == 0
+        || !(size * 320).is_multiple_of(IMAGE_SIZE)
+        || !(size * 80).is_multiple_of(IMAGE_SIZE)
+    {
+        bail!(
+            "Meta-World images crop a 320×240 render at 120 px; image_size must make 320·size/120 \
+             and 80·size/120 whole (a multiple of 3, e.g. 48, 84, 120), got {size}"
+        );
+    }
+    let (width, height) = (size * 320 / IMAGE_SIZE, size * 240 / IMAGE_SIZE);
+    let offset = size * 80 / IMAGE_SIZE;
+    if pixels.hide_goal {
+        let goal_sites: Vec<usize> = (0..sawyer.model().ffi().nsite as usize)
+            .filter(|&i| {
+                sawyer
+                    .model()
+                    .id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_SITE, i)
+                    .is_some_and(|n| n.contains("goal"))
+            })
+            .collect();
+        let raw = sawyer.model_raw();
+        for i in goal_sites {
+            // SAFETY: i < nsite; site_rgba has 4 entries per site.
+            unsafe { *raw.site_rgba.add(4 * i + 3) = 0.0 };
+        }
+    }
+    // SAFETY: the renderer only reads the model; apply() writes visual options and colours.
+    let model = unsafe { sawyer.data.model_mut() };
+    pixels.settings.apply(model, width, height);
+    let camera_id = model
+        .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_CAMERA, "corner2")
+        .context("the Meta-World model has no `corner2` camera")?;
+    let camera = Camera::fixed(model, camera_id, width, height)?;
+    Ok(Crop {
+        camera,
+        size,
+        offset,
+    })
+}
+
+impl Env for MetaWorld {
+    fn action_dim(&self) -> usize {
+        4
+    }
+
+    fn max_steps(&self) -> usize {
+        AGENT_STEPS
+    }
+
+    /// The reference's reset: the hand starts within ±5 cm of the task's initial position, and
+    /// one uniform random action follows, both drawn from `seed`; `context` is the layout.
+    fn reset(&mut self, seed: u64, context: &[f64]) -> Result<()> {
+        let spec = self.spec();
+        let outside = context
+            .iter()
+            .zip(spec.layout_low.iter().zip(spec.layout_high))
+            .any(|(x, (lo, hi))| *x < lo - 1e-9 || *x > hi + 1e-9);
+        if context.len() != spec.layout_low.len() || outside {
+            bail!(
+                "a {} context is a layout within {:?}..{:?}, got {context:?}",
+                spec.name,
+                spec.layout_low,
+                spec.layout_high
+            );
+        }
+        let mut rng = SplitMix64::new(seed);
+        let hand = spec
+            .hand_init
+            .map(|h| h + HAND_JITTER * (2.0 * rng.uniform_f64() - 1.0));
+        self.reset_to(context, hand)?;
+        let random = [0; 4].map(|_| 2.0 * rng.uniform_f64() - 1.0);
+        self.step_raw(random);
+        Ok(())
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<()> {
+        if action.len() != 4 || action.iter().any(|a| !a.is_finite()) {
+            bail!("a Meta-World action is 4 finite numbers, got {action:?}");
+        }
+        self.step_raw([0, 1, 2, 3].map(|i| action[i] as f64));
+        Ok(())
+    }
+
+    fn observe(&mut self) -> Result<Observation> {
+        let pixels = self.render()?;
+        let part = |r: std::ops::Range<usize>| self.obs[r].iter().map(|&x| x as f32).collect();
+        Ok(Observation {
+            pixels,
+            parts: vec![
+                ("position", part(0..4)),
+                ("object", part(4..18)),
+                ("position_past", part(18..22)),
+                ("object_past", part(22..36)),
+                ("goal", part(36..39)),
+                ("success", vec![self.success() as u8 as f32]),
+                ("position_object", part(0..18)),
+            ],
+            state: self.state(),
+        })
+    }
+
+    fn success(&self) -> bool {
+        self.task.success(&self.obs, &self.target)
+    }
+
+    /// The scripted policy on the current observation, as float32 and clipped.
+    fn expert_action(&self) -> Vec<f32> {
+        self.task
+            .expert(&self.obs)
+            .iter()
+            .map(|&a| (a as f32).clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    fn state(&self) -> Vec<f32> {
+        let o = &self.obs;
+        let picked: Vec<f64> = match self.state_keys {
+            StateKeys::PositionObject => o[0..18].to_vec(),
+            StateKeys::PositionGoalObject => [&o[0..4], &o[36..39], &o[4..18]].concat(),
+        };
+        picked.iter().map(|&x| x as f32).collect()
+    }
+}

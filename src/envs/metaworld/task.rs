@@ -1,0 +1,60 @@
+//! What differs between Meta-World tasks: reset ranges, object placement, the objects observed,
+//! the success test and the scripted expert (metaworld 3.1.1's `Sawyer*EnvV3` and
+//! `Sawyer*V3Policy` classes).
+
+use super::sawyer::Sawyer;
+use anyhow::Result;
+
+/// The 39-d observation: hand xyz, gripper opening, two object slots (pos + quat xyzw), the same
+/// 18 values one step earlier, and the goal.
+pub type Obs = [f64; 39];
+
+/// A task's constants, as its metaworld constructor sets them.
+pub struct TaskSpec {
+    /// The metaworld name without the version suffix, e.g. "pick-place".
+    pub name: &'static str,
+    /// The model file under `metaworld/assets/`.
+    pub model: &'static str,
+    /// The hand's (and the mocap's) reachable box.
+    pub hand_low: [f64; 3],
+    pub hand_high: [f64; 3],
+    /// `hand_init_pos`: where `_reset_hand` holds the hand before jitter.
+    pub hand_init: [f64; 3],
+    /// `_random_reset_space`: the layout vector (object and/or goal positions) a context fixes.
+    pub layout_low: &'static [f64],
+    pub layout_high: &'static [f64],
+    /// `goal_space`: the bounds the observation's goal is clipped to.
+    pub goal_low: [f64; 3],
+    pub goal_high: [f64; 3],
+    /// Whether a drawn layout is kept (pick-place redraws goals too close to the object).
+    pub accept: fn(&[f64]) -> bool,
+}
+
+pub fn any_layout(_: &[f64]) -> bool {
+    true
+}
+
+pub trait Task: Send {
+    fn spec(&self) -> &'static TaskSpec;
+    /// `reset_model` after `_reset_hand`: place the objects for `layout`, return the target.
+    fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]>;
+    /// `_get_pos_objects` and `_get_quat_objects`, interleaved per object (7 values each).
+    fn objects(&self, sawyer: &Sawyer) -> Vec<f64>;
+    /// `evaluate_state(...)["success"]` on the (clipped) observation.
+    fn success(&self, obs: &Obs, target: &[f64; 3]) -> bool;
+    /// The scripted policy's action for an observation, before clipping.
+    fn expert(&self, obs: &Obs) -> [f64; 4];
+}
+
+/// The policies' `move`: a P controller towards `to`.
+pub fn toward(from: &[f64], to: [f64; 3], p: f64) -> [f64; 3] {
+    [0, 1, 2].map(|i| p * (to[i] - from[i]))
+}
+
+pub fn add(a: &[f64], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+pub fn xyz(v: &[f64]) -> [f64; 3] {
+    [v[0], v[1], v[2]]
+}

@@ -1,0 +1,128 @@
+//! The Meta-World port as an `Env`: rendering (seeded renders repeat, the object shows, the
+//! hidden goal does not), the experts on idx's own seeded episodes, and clear errors for bad
+//! input. Example frames go to docs/frames/ when IDX_SAVE_FRAMES=1.
+
+use idx::envs::metaworld::{MetaWorld, Pixels, StateKeys, TASKS};
+use idx::envs::{Env, RenderSettings};
+use idx::seeded::SplitMix64;
+use std::path::Path;
+
+fn pixels(hide_goal: bool) -> Option<Pixels> {
+    Some(Pixels {
+        settings: RenderSettings::default(),
+        image_size: 120,
+        hide_goal,
+    })
+}
+
+fn frame(env: &mut MetaWorld, layout: &[f64]) -> Vec<u8> {
+    env.reset_to(layout, env.spec().hand_init).unwrap();
+    env.observe().unwrap().pixels
+}
+
+fn differing(a: &[u8], b: &[u8]) -> usize {
+    a.iter().zip(b).filter(|(x, y)| x != y).count()
+}
+
+#[test]
+fn renders_repeat_and_show_the_object_but_not_the_hidden_goal() {
+    let mut env = MetaWorld::new("pick-place", pixels(true), StateKeys::PositionObject).unwrap();
+    let base = [0.0, 0.65, 0.02, -0.05, 0.85, 0.2];
+    let first = frame(&mut env, &base);
+    assert_eq!(first.len(), 120 * 120 * 3);
+    let mut other = MetaWorld::new("pick-place", pixels(true), StateKeys::PositionObject).unwrap();
+    assert_eq!(
+        first,
+        frame(&mut other, &base),
+        "a seeded render must repeat exactly"
+    );
+
+    let moved_object = [0.08, 0.62, 0.02, -0.05, 0.85, 0.2];
+    assert!(
+        differing(&first, &frame(&mut env, &moved_object)) > 50,
+        "moving the puck must change the image"
+    );
+    let moved_goal = [0.0, 0.65, 0.02, 0.08, 0.88, 0.1];
+    assert_eq!(
+        differing(&first, &frame(&mut env, &moved_goal)),
+        0,
+        "moving only the hidden goal must not change the image"
+    );
+    // The same move shows when the goal is visible, so the check above can fail.
+    let mut visible =
+        MetaWorld::new("pick-place", pixels(false), StateKeys::PositionObject).unwrap();
+    let a = frame(&mut visible, &base);
+    assert!(differing(&a, &frame(&mut visible, &moved_goal)) > 20);
+}
+
+#[test]
+fn experts_solve_seeded_episodes() {
+    // Door-open's scripted policy succeeds in about 75% of episodes in metaworld too (README).
+    for (task, at_least) in [
+        ("pick-place", 9),
+        ("door-close", 9),
+        ("door-lock", 9),
+        ("door-unlock", 9),
+        ("door-open", 5),
+    ] {
+        let mut env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
+        let mut successes = 0;
+        for i in 0..10 {
+            let layout = env.draw_layout(&mut SplitMix64::new(i));
+            env.reset(100 + i, &layout).unwrap();
+            successes += usize::from(env.run_expert().unwrap());
+        }
+        assert!(
+            successes >= at_least,
+            "{task}: the expert solved {successes}/10"
+        );
+    }
+}
+
+#[test]
+fn bad_input_gets_a_clear_error() {
+    let unknown = MetaWorld::new("pick-plaice", None, StateKeys::PositionObject)
+        .err()
+        .unwrap();
+    let message = format!("{unknown:#}");
+    assert!(
+        message.contains("pick-plaice") && message.contains("pick-place"),
+        "{message}"
+    );
+
+    let mut env = MetaWorld::new("pick-place", None, StateKeys::PositionObject).unwrap();
+    let layout = env.draw_layout(&mut SplitMix64::new(0));
+    env.reset(0, &layout).unwrap();
+    let short = env.step(&[0.0, 0.0, 0.0]).unwrap_err();
+    assert!(format!("{short}").contains("4 finite numbers"), "{short}");
+    let nan = env.step(&[0.0, f32::NAN, 0.0, 0.0]).unwrap_err();
+    assert!(format!("{nan}").contains("4 finite numbers"), "{nan}");
+    let outside = env.reset(0, &[5.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
+    assert!(format!("{outside}").contains("layout within"), "{outside}");
+    // The env is still usable after refusing bad input.
+    env.step(&[0.1, 0.0, 0.0, 1.0]).unwrap();
+}
+
+/// With IDX_SAVE_FRAMES=1, writes one seeded frame per ported task to docs/frames/ as PPM.
+#[test]
+fn example_frames() {
+    let Ok(_) = std::env::var("IDX_SAVE_FRAMES") else {
+        return;
+    };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames");
+    std::fs::create_dir_all(&dir).unwrap();
+    for task in TASKS {
+        let hide = *task == "pick-place";
+        let mut env = MetaWorld::new(task, pixels(hide), StateKeys::PositionGoalObject).unwrap();
+        let layout = env.draw_layout(&mut SplitMix64::new(3));
+        env.reset(3, &layout).unwrap();
+        for _ in 0..30 {
+            let action = env.expert_action();
+            env.step(&action).unwrap();
+        }
+        let pixels = env.observe().unwrap().pixels;
+        let mut ppm = b"P6\n120 120\n255\n".to_vec();
+        ppm.extend_from_slice(&pixels);
+        std::fs::write(dir.join(format!("{task}.ppm")), ppm).unwrap();
+    }
+}

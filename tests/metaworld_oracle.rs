@@ -1,0 +1,318 @@
+//! The Meta-World fidelity harness: the Rust port against metaworld 3.1.1 itself, run by
+//! `tests/oracle/metaworld_oracle.py` in a process and venv of its own (two MuJoCo libraries
+//! cannot share a process), on two MuJoCo versions:
+//!
+//! - as published (mujoco 3.3.0, which metaworld pins): constants, reset distributions, expert
+//!   success rates over seeded episodes, and the observation drift after 1 and 50 steps of the
+//!   same episode, which MuJoCo's changes between versions cause and which is bounded and reported;
+//! - on MuJoCo 3.17.0, the library idx links: the same episodes must agree to rounding, step by
+//!   step, with identical success flags and expert actions. This is the port's own error.
+//!
+//! One `oracle:` line per task prints the measurements (README's table comes from `make oracle`).
+
+use idx::envs::metaworld::{MetaWorld, StateKeys, TASKS};
+use idx::envs::Env;
+use idx::seeded::SplitMix64;
+use serde::Deserialize;
+use std::path::Path;
+use std::process::Command;
+
+#[derive(Deserialize)]
+struct Spec {
+    layout_low: Vec<f64>,
+    layout_high: Vec<f64>,
+    goal_low: Vec<f64>,
+    goal_high: Vec<f64>,
+    hand_low: Vec<f64>,
+    hand_high: Vec<f64>,
+    mocap_low: Vec<f64>,
+    mocap_high: Vec<f64>,
+    hand_init: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct Replay {
+    layout: Vec<f64>,
+    hand_init: Vec<f64>,
+    reset_obs: Vec<f64>,
+    reset_expert: Vec<f64>,
+    actions: Vec<Vec<f64>>,
+    obs: Vec<Vec<f64>>,
+    success: Vec<bool>,
+    expert: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+struct ExpertEpisode {
+    layout: Vec<f64>,
+    hand_init: Vec<f64>,
+    first_action: Vec<f64>,
+    success: bool,
+}
+
+#[derive(Deserialize)]
+struct Oracle {
+    spec: Spec,
+    layouts: Vec<Vec<f64>>,
+    replays: Vec<Replay>,
+    expert: Vec<ExpertEpisode>,
+}
+
+/// On the same MuJoCo the port must agree to rounding.
+const SAME_MUJOCO_ERROR: f64 = 1e-9;
+/// Across MuJoCo 3.3.0 and 3.17.0 contacts integrate slightly differently; a contact during the
+/// hand reset (the arm brushing the door-lock dial) or a grasp amplifies it to centimetres.
+const MAX_DRIFT_AFTER_1: f64 = 0.1;
+const MAX_DRIFT_AFTER_50: f64 = 0.3;
+const MAX_EXPERT_GAP: f64 = 0.05;
+
+const PUBLISHED: &str = ".deps/oracle-venv/bin/python";
+const SAME_MUJOCO: &str = ".deps/oracle-venv-mujoco317/bin/python";
+
+fn oracle_python(root: &Path, venv: &str) -> std::path::PathBuf {
+    let python = root.join(venv);
+    assert!(
+        python.exists(),
+        "{} is missing: `make oracle-venv` (part of `make test`) installs metaworld 3.1.1 there",
+        python.display()
+    );
+    python
+}
+
+fn run_oracle(root: &Path, venv: &str, task: &str, layouts: usize, experts: usize) -> Oracle {
+    let output = Command::new(oracle_python(root, venv))
+        .arg(root.join("tests/oracle/metaworld_oracle.py"))
+        .args(["--task", task, "--replays", "3", "--replay-steps", "60"])
+        .args(["--layouts", &layouts.to_string()])
+        .args(["--expert-episodes", &experts.to_string()])
+        .output()
+        .expect("running the metaworld oracle");
+    assert!(
+        output.status.success(),
+        "the metaworld oracle failed for {task}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("the oracle's JSON")
+}
+
+fn max_abs(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+fn check_spec(task: &str, env: &MetaWorld, oracle: &Spec) {
+    let spec = env.spec();
+    let same = |what: &str, ours: &[f64], theirs: &[f64]| {
+        assert!(
+            max_abs(ours, theirs) < 1e-6,
+            "{task} {what}: idx {ours:?}, metaworld {theirs:?}"
+        )
+    };
+    same("reset space low", spec.layout_low, &oracle.layout_low);
+    same("reset space high", spec.layout_high, &oracle.layout_high);
+    same("goal space low", &spec.goal_low, &oracle.goal_low);
+    same("goal space high", &spec.goal_high, &oracle.goal_high);
+    same("hand low", &spec.hand_low, &oracle.hand_low);
+    same("hand high", &spec.hand_high, &oracle.hand_high);
+    same("mocap low", &spec.hand_low, &oracle.mocap_low);
+    same("mocap high", &spec.hand_high, &oracle.mocap_high);
+    same("hand init", &spec.hand_init, &oracle.hand_init);
+}
+
+/// Both generators' layouts lie in the reset space and pass the task's acceptance test, and
+/// idx's cover at least 90% of every non-degenerate dimension's range, as metaworld's do.
+fn check_layouts(task: &str, env: &MetaWorld, theirs: &[Vec<f64>]) {
+    let spec = env.spec();
+    let mut rng = SplitMix64::new(7);
+    let ours: Vec<Vec<f64>> = (0..theirs.len())
+        .map(|_| env.draw_layout(&mut rng))
+        .collect();
+    for (who, layouts) in [("idx", &ours), ("metaworld", &theirs.to_vec())] {
+        for d in 0..spec.layout_low.len() {
+            let (lo, hi) = (spec.layout_low[d], spec.layout_high[d]);
+            let values: Vec<f64> = layouts.iter().map(|l| l[d]).collect();
+            let (min, max) = values
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+            assert!(
+                min >= lo - 1e-9 && max <= hi + 1e-9,
+                "{task}: {who} layout dim {d} in [{min}, {max}], outside [{lo}, {hi}]"
+            );
+            if hi - lo > 1e-6 {
+                assert!(
+                    (max - min) / (hi - lo) > 0.9,
+                    "{task}: {who} layouts cover [{min}, {max}] of dim {d}'s [{lo}, {hi}]"
+                );
+            }
+        }
+        assert!(
+            layouts.iter().all(|l| env.accepts(l)),
+            "{task}: a {who} layout fails the task's acceptance test"
+        );
+    }
+}
+
+#[derive(Default)]
+struct Deviation {
+    reset: f64,
+    after_1: f64,
+    after_50: f64,
+    expert: f64,
+    success_mismatches: usize,
+}
+
+impl Deviation {
+    fn worst(self, other: Deviation) -> Deviation {
+        Deviation {
+            reset: self.reset.max(other.reset),
+            after_1: self.after_1.max(other.after_1),
+            after_50: self.after_50.max(other.after_50),
+            expert: self.expert.max(other.expert),
+            success_mismatches: self.success_mismatches + other.success_mismatches,
+        }
+    }
+}
+
+fn replay_all(task: &str, oracle: &Oracle) -> Deviation {
+    let mut worst = Deviation::default();
+    for replay in &oracle.replays {
+        let mut env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
+        worst = worst.worst(check_replay(&mut env, replay));
+    }
+    worst
+}
+
+fn check_replay(env: &mut MetaWorld, replay: &Replay) -> Deviation {
+    let hand = [
+        replay.hand_init[0],
+        replay.hand_init[1],
+        replay.hand_init[2],
+    ];
+    env.reset_to(&replay.layout, hand).unwrap();
+    let mut deviation = Deviation {
+        reset: max_abs(env.observation(), &replay.reset_obs),
+        after_1: 0.0,
+        after_50: 0.0,
+        expert: max_abs(&env.expert_on(&replay.reset_obs), &replay.reset_expert),
+        ..Deviation::default()
+    };
+    for (t, action) in replay.actions.iter().enumerate() {
+        env.step_raw([action[0], action[1], action[2], action[3]]);
+        let error = max_abs(env.observation(), &replay.obs[t]);
+        if t == 0 {
+            deviation.after_1 = error;
+        }
+        if t == 49 {
+            deviation.after_50 = error;
+        }
+        deviation.success_mismatches += usize::from(env.success() != replay.success[t]);
+        let expert = max_abs(&env.expert_on(&replay.obs[t]), &replay.expert[t]);
+        deviation.expert = deviation.expert.max(expert);
+    }
+    deviation
+}
+
+/// The Rust expert on metaworld's own expert episodes (same layout, hand start and first random
+/// action), so that the rates differ only by the physics, not by sampling.
+fn rust_expert_rate(task: &str, episodes: &[ExpertEpisode]) -> f64 {
+    let mut env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
+    let mut successes = 0;
+    for episode in episodes {
+        let h = &episode.hand_init;
+        env.reset_to(&episode.layout, [h[0], h[1], h[2]]).unwrap();
+        let a = &episode.first_action;
+        env.step_raw([a[0], a[1], a[2], a[3]]);
+        successes += usize::from(env.run_expert().unwrap());
+    }
+    successes as f64 / episodes.len() as f64
+}
+
+fn rate(episodes: &[ExpertEpisode]) -> f64 {
+    episodes.iter().filter(|e| e.success).count() as f64 / episodes.len() as f64
+}
+
+#[test]
+fn the_port_matches_metaworld() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let episodes: usize = std::env::var("IDX_ORACLE_EPISODES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    // Both oracles of every task run at once: each is a single-threaded Python process.
+    let oracles: Vec<(Oracle, Oracle)> = std::thread::scope(|scope| {
+        let running: Vec<_> = TASKS
+            .iter()
+            .map(|task| {
+                let same = scope.spawn(move || run_oracle(root, SAME_MUJOCO, task, 0, episodes));
+                let published =
+                    scope.spawn(move || run_oracle(root, PUBLISHED, task, 200, episodes));
+                (same, published)
+            })
+            .collect();
+        running
+            .into_iter()
+            .map(|(s, p)| (s.join().unwrap(), p.join().unwrap()))
+            .collect()
+    });
+    for (task, (same_oracle, published)) in TASKS.iter().zip(&oracles) {
+        let same = replay_all(task, same_oracle);
+        let env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
+        check_spec(task, &env, &published.spec);
+        check_layouts(task, &env, &published.layouts);
+        let drift = replay_all(task, published);
+        let theirs = rate(&published.expert);
+        let ours = rust_expert_rate(task, &published.expert);
+        let theirs_317 = rate(&same_oracle.expert);
+        let ours_317 = rust_expert_rate(task, &same_oracle.expert);
+        println!(
+            "oracle: {task} | mujoco 3.17.0 max |obs err| {:.1e} (expert {:.1e}, success flags \
+             differing {}) | vs mujoco 3.3.0: after 1 step {:.1e}, after 50 steps {:.1e} | expert \
+             success idx {ours:.2} metaworld {theirs:.2} (on mujoco 3.17.0: {ours_317:.2} and \
+             {theirs_317:.2}) over {episodes} episodes",
+            same.reset.max(same.after_1).max(same.after_50),
+            same.expert,
+            same.success_mismatches,
+            drift.after_1,
+            drift.after_50,
+        );
+        let exact = same
+            .reset
+            .max(same.after_1)
+            .max(same.after_50)
+            .max(same.expert);
+        assert!(
+            exact < SAME_MUJOCO_ERROR,
+            "{task}: the port is off by {exact} on the same MuJoCo"
+        );
+        assert_eq!(
+            same.success_mismatches, 0,
+            "{task}: success flags differ on the same MuJoCo"
+        );
+        assert!(
+            drift.after_1 < MAX_DRIFT_AFTER_1,
+            "{task}: drift {} after 1 step",
+            drift.after_1
+        );
+        assert!(
+            drift.after_50 < MAX_DRIFT_AFTER_50,
+            "{task}: drift {} after 50 steps",
+            drift.after_50
+        );
+        assert!(
+            drift.expert < 1e-5,
+            "{task}: the expert's action differs by {}",
+            drift.expert
+        );
+        assert_eq!(
+            ours_317, theirs_317,
+            "{task}: expert success differs on the same MuJoCo"
+        );
+        assert!(
+            (ours - theirs).abs() <= MAX_EXPERT_GAP + 1e-9,
+            "{task}: expert success idx {ours:.2} vs metaworld {theirs:.2}"
+        );
+    }
+}
