@@ -198,3 +198,63 @@ fn wrong_api_major_version_is_refused() {
         "{err}"
     );
 }
+
+/// A tiny pick-place config (idx generate builds its environments before any other work).
+fn pick_place_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/smoke.yaml")).unwrap();
+    let text = text
+        .replace("name: point_mass", "name: pick_place")
+        .replace("action_dim: 2", "action_dim: 4")
+        .replace("target_dim: 2", "target_dim: 18")
+        .replace("state_dim: 2", "state_dim: 18");
+    let path = dir.join("pick_place.yaml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn missing_model_assets_name_make_setup() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = pick_place_config(dir.path());
+    let out = dir.path().join("data");
+    let empty = dir.path().join("no-assets");
+    let (ok, stderr) = idx(
+        &[
+            "generate",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[("IDX_ASSETS", &empty)],
+    );
+    assert!(!ok);
+    assert!(
+        stderr.contains("sawyer_pick_place_v3.xml not found") && stderr.contains("make setup"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn unusable_egl_names_the_debian_packages() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = pick_place_config(dir.path());
+    let out = dir.path().join("data");
+    // glvnd finds no EGL vendor library, as on a machine without Mesa's EGL.
+    let (ok, stderr) = idx(
+        &[
+            "generate",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[(
+            "__EGL_VENDOR_LIBRARY_FILENAMES",
+            &dir.path().join("none.json"),
+        )],
+    );
+    assert!(!ok);
+    assert!(
+        stderr.contains("libegl-mesa0") && stderr.contains("make setup"),
+        "{stderr}"
+    );
+}

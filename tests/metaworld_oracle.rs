@@ -230,6 +230,19 @@ fn rust_expert_rate(task: &str, episodes: &[ExpertEpisode]) -> f64 {
     successes as f64 / episodes.len() as f64
 }
 
+/// The Rust expert on idx's own seeded episodes (its layouts, hand jitter and random action), for
+/// the record: these differ from metaworld's draws, so the rate is only comparable statistically.
+fn own_seeds_rate(task: &str, episodes: usize) -> f64 {
+    let mut env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
+    let mut successes = 0;
+    for i in 0..episodes as u64 {
+        let layout = env.draw_layout(&mut SplitMix64::new(i));
+        env.reset(1_000_000 + i, &layout).unwrap();
+        successes += usize::from(env.run_expert().unwrap());
+    }
+    successes as f64 / episodes as f64
+}
+
 fn rate(episodes: &[ExpertEpisode]) -> f64 {
     episodes.iter().filter(|e| e.success).count() as f64 / episodes.len() as f64
 }
@@ -267,11 +280,12 @@ fn the_port_matches_metaworld() {
         let ours = rust_expert_rate(task, &published.expert);
         let theirs_317 = rate(&same_oracle.expert);
         let ours_317 = rust_expert_rate(task, &same_oracle.expert);
+        let own = own_seeds_rate(task, episodes);
         println!(
             "oracle: {task} | mujoco 3.17.0 max |obs err| {:.1e} (expert {:.1e}, success flags \
              differing {}) | vs mujoco 3.3.0: after 1 step {:.1e}, after 50 steps {:.1e} | expert \
              success idx {ours:.2} metaworld {theirs:.2} (on mujoco 3.17.0: {ours_317:.2} and \
-             {theirs_317:.2}) over {episodes} episodes",
+             {theirs_317:.2}) over {episodes} episodes; idx on its own seeds {own:.2}",
             same.reset.max(same.after_1).max(same.after_50),
             same.expert,
             same.success_mismatches,

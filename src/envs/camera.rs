@@ -5,6 +5,9 @@ use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 
+/// The Debian packages headless rendering needs (the Makefile's APT_PACKAGES include them).
+pub const EGL_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri libglvnd0 libgl1";
+
 /// What to render. The defaults (all off) are fast: shadows and reflections cost most of a frame
 /// on llvmpipe.
 #[derive(Clone, Copy, Debug, Default)]
@@ -56,7 +59,13 @@ impl Camera {
             .height(height as u32)
             .camera(MjvCamera::new_fixed(camera_id))
             .build(model)
-            .map_err(|e| anyhow::anyhow!("creating the offscreen renderer (EGL): {e:?}"))?;
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "creating the offscreen renderer failed: no usable EGL ({e:?}). Headless \
+                     rendering needs Mesa's EGL and llvmpipe, Debian packages {EGL_PACKAGES} \
+                     (`make setup` installs them)"
+                )
+            })?;
         Ok(Camera {
             renderer,
             width,
