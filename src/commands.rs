@@ -107,7 +107,12 @@ pub fn generate(config: &Path, out: Option<&Path>, threads: Option<usize>) -> Re
     })?;
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
     let threads = threads.unwrap_or_else(default_threads);
-    for plan in crate::data::plans(data, config.seed, setup.context_of) {
+    for plan in crate::data::plans(
+        data,
+        config.seed,
+        setup.context_of,
+        setup.finetune_context_of,
+    ) {
         let start = std::time::Instant::now();
         let dir = out.join(&plan.name);
         let index = crate::data::generate(&dir, &plan, &config.env, &setup, threads)?;

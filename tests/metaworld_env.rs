@@ -126,3 +126,23 @@ fn example_frames() {
         std::fs::write(dir.join(format!("{task}.ppm")), ppm).unwrap();
     }
 }
+
+#[test]
+fn the_door_split_mixes_tasks_by_context() {
+    use idx::envs::metaworld::{MultiTask, DOOR_TASKS};
+    let mut env = MultiTask::new(DOOR_TASKS, None, StateKeys::PositionGoalObject).unwrap();
+    for index in 0..DOOR_TASKS.len() {
+        let context = MultiTask::context(DOOR_TASKS, index, &mut SplitMix64::new(1));
+        env.reset(5, &context).unwrap();
+        assert_eq!(env.state().len(), 21);
+        let mut solved = false;
+        for _ in 0..env.max_steps() {
+            solved |= env.success();
+            let action = env.expert_action();
+            env.step(&action).unwrap();
+        }
+        assert!(solved, "{}: the expert failed", DOOR_TASKS[index]);
+    }
+    let wrong = env.reset(5, &[7.0, 0.0, 0.9, 0.15]).unwrap_err();
+    assert!(format!("{wrong}").contains("task index"), "{wrong}");
+}

@@ -88,7 +88,13 @@ pub fn split(
 }
 
 /// Every dataset a run needs: pretraining and each finetuning seed, with their validation splits.
-pub fn plans(data: &DataConfig, seed: u64, context_of: fn(u64) -> Vec<f64>) -> Vec<DatasetPlan> {
+/// `context_of` gives pretraining contexts, `finetune_context_of` finetuning ones.
+pub fn plans(
+    data: &DataConfig,
+    seed: u64,
+    context_of: fn(u64) -> Vec<f64>,
+    finetune_context_of: fn(u64) -> Vec<f64>,
+) -> Vec<DatasetPlan> {
     let contexts = data.pretrain_episodes / data.episodes_per_context;
     let (train, eval) = split(
         "pretrain",
@@ -106,7 +112,7 @@ pub fn plans(data: &DataConfig, seed: u64, context_of: fn(u64) -> Vec<f64>) -> V
             data.finetune_contexts,
             data.finetune_episodes / data.finetune_contexts,
             data.finetune_contexts,
-            context_of,
+            finetune_context_of,
         );
         out.extend([train, eval]);
     }

@@ -1,6 +1,6 @@
 //! The environments a config can name, with what the data pipeline needs to know about each.
 
-use super::metaworld::{self, MetaWorld, Pixels, StateKeys};
+use super::metaworld::{self, MetaWorld, MultiTask, Pixels, StateKeys};
 use super::{Env, EnvFactory, PointMass, RenderSettings};
 use crate::config::{EnvConfig, EnvName};
 use crate::seeded::SplitMix64;
@@ -16,13 +16,28 @@ pub struct EnvSetup {
     pub max_steps: usize,
     /// Episodes end at their first success (Meta-World), else they run `max_steps`.
     pub stop_on_success: bool,
-    /// The context (task) of a task id: the reference seeds each context's task from its id.
+    /// The context (task) of a pretraining task id: the reference seeds each context from its id.
     pub context_of: fn(u64) -> Vec<f64>,
+    /// The same for finetuning datasets (the door split finetunes on a task it never pretrains on).
+    pub finetune_context_of: fn(u64) -> Vec<f64>,
 }
 
 /// A pick-place context is its object and goal layout, drawn from the task seed.
 fn pick_place_layout(task_id: u64) -> Vec<f64> {
     metaworld::draw_layout(&metaworld::PICK_PLACE, &mut SplitMix64::new(task_id))
+}
+
+/// A door pretraining context: one of door-unlock, -close and -open, then its layout.
+fn door_pretrain_context(task_id: u64) -> Vec<f64> {
+    let mut rng = SplitMix64::new(task_id);
+    let task = rng.below(metaworld::DOOR_PRETRAIN_TASKS as u64) as usize;
+    MultiTask::context(metaworld::DOOR_TASKS, task, &mut rng)
+}
+
+/// A door finetuning context: door-lock with a layout from the task seed.
+fn door_lock_context(task_id: u64) -> Vec<f64> {
+    let lock = metaworld::DOOR_TASKS.len() - 1;
+    MultiTask::context(metaworld::DOOR_TASKS, lock, &mut SplitMix64::new(task_id))
 }
 
 fn point_mass_goal(task_id: u64) -> Vec<f64> {
@@ -57,6 +72,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 max_steps: super::point_mass::EPISODE_STEPS,
                 stop_on_success: false,
                 context_of: point_mass_goal,
+                finetune_context_of: point_mass_goal,
             })
         }
         EnvName::PickPlace => {
@@ -76,6 +92,30 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 max_steps: metaworld::AGENT_STEPS,
                 stop_on_success: true,
                 context_of: pick_place_layout,
+                finetune_context_of: pick_place_layout,
+            })
+        }
+        EnvName::Door => {
+            check(4, 21, 18)?;
+            let pixels = Pixels {
+                settings,
+                image_size: env.image_size as usize,
+                hide_goal: false,
+            };
+            Ok(EnvSetup {
+                factory: Arc::new(move || {
+                    let env = MultiTask::new(
+                        metaworld::DOOR_TASKS,
+                        Some(pixels),
+                        StateKeys::PositionGoalObject,
+                    )?;
+                    Ok(Box::new(env) as Box<dyn Env>)
+                }),
+                target_key: "position_object",
+                max_steps: metaworld::AGENT_STEPS,
+                stop_on_success: true,
+                context_of: door_pretrain_context,
+                finetune_context_of: door_lock_context,
             })
         }
         EnvName::Synthetic => {
@@ -83,7 +123,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         }
         other => bail!(
             "env {other:?} is not ported to Rust yet (issue 3 lists the remaining environments); \
-             point_mass and pick_place run today"
+             point_mass, pick_place and door run today"
         ),
     }
 }

@@ -88,7 +88,12 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     let threads = options
         .threads
         .unwrap_or_else(crate::commands::default_threads);
-    for plan in crate::data::plans(&data, config.seed, setup.context_of) {
+    for plan in crate::data::plans(
+        &data,
+        config.seed,
+        setup.context_of,
+        setup.finetune_context_of,
+    ) {
         crate::data::generate(
             &dir.join("data").join(&plan.name),
             &plan,

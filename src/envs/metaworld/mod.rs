@@ -3,11 +3,13 @@
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
 mod door;
+mod multitask;
 mod pick_place;
 mod rotation;
 mod sawyer;
 mod task;
 
+pub use multitask::MultiTask;
 pub use pick_place::SPEC as PICK_PLACE;
 pub use task::{Obs, TaskSpec};
 
@@ -39,6 +41,11 @@ pub const TASKS: &[&str] = &[
     "door-lock",
     "door-unlock",
 ];
+
+/// The door split (REFERENCE.md §1.2): pretraining draws one of the first three tasks per
+/// context; finetuning and its evaluation use door-lock.
+pub const DOOR_TASKS: &[&str] = &["door-unlock", "door-close", "door-open", "door-lock"];
+pub const DOOR_PRETRAIN_TASKS: usize = 3;
 
 /// Which observation parts make up the States baseline's input (REFERENCE.md §5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
