@@ -131,7 +131,7 @@ fn example_frames() {
 fn the_door_split_mixes_tasks_by_context() {
     use idx::envs::metaworld::{MultiTask, DOOR_TASKS};
     let mut env = MultiTask::new(DOOR_TASKS, None, StateKeys::PositionGoalObject).unwrap();
-    for index in 0..DOOR_TASKS.len() {
+    for (index, task) in DOOR_TASKS.iter().enumerate() {
         let context = MultiTask::context(DOOR_TASKS, index, &mut SplitMix64::new(1));
         env.reset(5, &context).unwrap();
         assert_eq!(env.state().len(), 21);
@@ -141,7 +141,7 @@ fn the_door_split_mixes_tasks_by_context() {
             let action = env.expert_action();
             env.step(&action).unwrap();
         }
-        assert!(solved, "{}: the expert failed", DOOR_TASKS[index]);
+        assert!(solved, "{task}: the expert failed");
     }
     let wrong = env.reset(5, &[7.0, 0.0, 0.9, 0.15]).unwrap_err();
     assert!(format!("{wrong}").contains("task index"), "{wrong}");
