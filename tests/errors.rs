@@ -199,34 +199,34 @@ fn wrong_api_major_version_is_refused() {
     );
 }
 
-/// A tiny pick-place config (idx generate builds its environments before any other work).
-fn pick_place_config(dir: &Path) -> PathBuf {
+/// `idx generate` on a tiny pick-place config (it builds its environments before any other
+/// work) with one environment variable set; returns (success, stderr).
+fn generate_pick_place_with(key: &str, value: &str) -> (bool, String) {
+    let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(root().join("configs/smoke.yaml")).unwrap();
     let text = text
         .replace("name: point_mass", "name: pick_place")
         .replace("action_dim: 2", "action_dim: 4")
         .replace("target_dim: 2", "target_dim: 18")
         .replace("state_dim: 2", "state_dim: 18");
-    let path = dir.join("pick_place.yaml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-#[test]
-fn missing_model_assets_name_make_setup() {
-    let dir = tempfile::tempdir().unwrap();
-    let config = pick_place_config(dir.path());
+    let config = dir.path().join("pick_place.yaml");
+    std::fs::write(&config, text).unwrap();
     let out = dir.path().join("data");
-    let empty = dir.path().join("no-assets");
-    let (ok, stderr) = idx(
+    let value = dir.path().join(value);
+    idx(
         &[
             "generate",
             config.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
         ],
-        &[("IDX_ASSETS", &empty)],
-    );
+        &[(key, &value)],
+    )
+}
+
+#[test]
+fn missing_model_assets_name_make_setup() {
+    let (ok, stderr) = generate_pick_place_with("IDX_ASSETS", "no-assets");
     assert!(!ok);
     assert!(
         stderr.contains("sawyer_pick_place_v3.xml not found") && stderr.contains("make setup"),
@@ -236,22 +236,8 @@ fn missing_model_assets_name_make_setup() {
 
 #[test]
 fn unusable_egl_names_the_debian_packages() {
-    let dir = tempfile::tempdir().unwrap();
-    let config = pick_place_config(dir.path());
-    let out = dir.path().join("data");
     // glvnd finds no EGL vendor library, as on a machine without Mesa's EGL.
-    let (ok, stderr) = idx(
-        &[
-            "generate",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &[(
-            "__EGL_VENDOR_LIBRARY_FILENAMES",
-            &dir.path().join("none.json"),
-        )],
-    );
+    let (ok, stderr) = generate_pick_place_with("__EGL_VENDOR_LIBRARY_FILENAMES", "none.json");
     assert!(!ok);
     assert!(
         stderr.contains("libegl-mesa0") && stderr.contains("make setup"),

@@ -2,7 +2,7 @@
 //! hidden goal does not), the experts on idx's own seeded episodes, and clear errors for bad
 //! input. Example frames go to docs/frames/ when IDX_SAVE_FRAMES=1.
 
-use idx::envs::metaworld::{MetaWorld, Pixels, StateKeys, TASKS};
+use idx::envs::metaworld::{tasks, MetaWorld, Pixels, StateKeys};
 use idx::envs::{Env, RenderSettings};
 use idx::seeded::SplitMix64;
 use std::path::Path;
@@ -111,8 +111,8 @@ fn example_frames() {
     };
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames");
     std::fs::create_dir_all(&dir).unwrap();
-    for task in TASKS {
-        let hide = *task == "pick-place";
+    for task in tasks() {
+        let hide = task == "pick-place";
         let mut env = MetaWorld::new(task, pixels(hide), StateKeys::PositionGoalObject).unwrap();
         let layout = env.draw_layout(&mut SplitMix64::new(3));
         env.reset(3, &layout).unwrap();

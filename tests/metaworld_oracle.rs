@@ -10,7 +10,7 @@
 //!
 //! One `oracle:` line per task prints the measurements (README's table comes from `make oracle`).
 
-use idx::envs::metaworld::{MetaWorld, StateKeys, TASKS};
+use idx::envs::metaworld::{tasks, MetaWorld, StateKeys};
 use idx::envs::Env;
 use idx::seeded::SplitMix64;
 use serde::Deserialize;
@@ -256,8 +256,7 @@ fn the_port_matches_metaworld() {
         .unwrap_or(20);
     // Both oracles of every task run at once: each is a single-threaded Python process.
     let oracles: Vec<(Oracle, Oracle)> = std::thread::scope(|scope| {
-        let running: Vec<_> = TASKS
-            .iter()
+        let running: Vec<_> = tasks()
             .map(|task| {
                 let same = scope.spawn(move || run_oracle(root, SAME_MUJOCO, task, 0, episodes));
                 let published =
@@ -270,7 +269,7 @@ fn the_port_matches_metaworld() {
             .map(|(s, p)| (s.join().unwrap(), p.join().unwrap()))
             .collect()
     });
-    for (task, (same_oracle, published)) in TASKS.iter().zip(&oracles) {
+    for (task, (same_oracle, published)) in tasks().zip(&oracles) {
         let same = replay_all(task, same_oracle);
         let env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
         check_spec(task, &env, &published.spec);

@@ -22,6 +22,31 @@ pub struct EnvSetup {
     pub finetune_context_of: fn(u64) -> Vec<f64>,
 }
 
+fn metaworld_pixels(settings: RenderSettings, env: &EnvConfig, hide_goal: bool) -> Pixels {
+    Pixels {
+        settings,
+        image_size: env.image_size as usize,
+        hide_goal,
+    }
+}
+
+/// What every Meta-World dataset shares: episodes of 249 agent steps that end at the first
+/// success, and hand, gripper and objects as the probe target.
+fn metaworld_setup(
+    factory: EnvFactory,
+    context_of: fn(u64) -> Vec<f64>,
+    finetune_context_of: fn(u64) -> Vec<f64>,
+) -> EnvSetup {
+    EnvSetup {
+        factory,
+        target_key: "position_object",
+        max_steps: metaworld::AGENT_STEPS,
+        stop_on_success: true,
+        context_of,
+        finetune_context_of,
+    }
+}
+
 /// A pick-place context is its object and goal layout, drawn from the task seed.
 fn pick_place_layout(task_id: u64) -> Vec<f64> {
     metaworld::draw_layout(&metaworld::PICK_PLACE, &mut SplitMix64::new(task_id))
@@ -77,33 +102,22 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         }
         EnvName::PickPlace => {
             check(4, 18, 18)?;
-            let pixels = Pixels {
-                settings,
-                image_size: env.image_size as usize,
-                hide_goal: true,
-            };
-            Ok(EnvSetup {
-                factory: Arc::new(move || {
+            let pixels = metaworld_pixels(settings, env, true);
+            Ok(metaworld_setup(
+                Arc::new(move || {
                     let env =
                         MetaWorld::new("pick-place", Some(pixels), StateKeys::PositionObject)?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
-                target_key: "position_object",
-                max_steps: metaworld::AGENT_STEPS,
-                stop_on_success: true,
-                context_of: pick_place_layout,
-                finetune_context_of: pick_place_layout,
-            })
+                pick_place_layout,
+                pick_place_layout,
+            ))
         }
         EnvName::Door => {
             check(4, 21, 18)?;
-            let pixels = Pixels {
-                settings,
-                image_size: env.image_size as usize,
-                hide_goal: false,
-            };
-            Ok(EnvSetup {
-                factory: Arc::new(move || {
+            let pixels = metaworld_pixels(settings, env, false);
+            Ok(metaworld_setup(
+                Arc::new(move || {
                     let env = MultiTask::new(
                         metaworld::DOOR_TASKS,
                         Some(pixels),
@@ -111,12 +125,9 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                     )?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
-                target_key: "position_object",
-                max_steps: metaworld::AGENT_STEPS,
-                stop_on_success: true,
-                context_of: door_pretrain_context,
-                finetune_context_of: door_lock_context,
-            })
+                door_pretrain_context,
+                door_lock_context,
+            ))
         }
         EnvName::Synthetic => {
             bail!("the synthetic env has no simulator; it only feeds `idx train-synthetic`")

@@ -33,15 +33,6 @@ const ASSETS: &str = "metaworld/assets";
 const HAND_SPACE_LOW: [f64; 3] = [-0.525, 0.348, -0.0525];
 const HAND_SPACE_HIGH: [f64; 3] = [0.525, 1.025, 0.7];
 
-/// The tasks ported so far, by metaworld name.
-pub const TASKS: &[&str] = &[
-    "pick-place",
-    "door-open",
-    "door-close",
-    "door-lock",
-    "door-unlock",
-];
-
 /// The door split (REFERENCE.md §1.2): pretraining draws one of the first three tasks per
 /// context; finetuning and its evaluation use door-lock.
 pub const DOOR_TASKS: &[&str] = &["door-unlock", "door-close", "door-open", "door-lock"];
@@ -54,15 +45,6 @@ pub enum StateKeys {
     PositionObject,
     /// `position_goal_object`: hand, gripper, goal and objects (Meta-World and door, 21-d).
     PositionGoalObject,
-}
-
-impl StateKeys {
-    pub fn dim(self) -> usize {
-        match self {
-            StateKeys::PositionObject => 18,
-            StateKeys::PositionGoalObject => 21,
-        }
-    }
 }
 
 /// How a task renders: `None` skips the renderer (state-only rollouts and tests).
@@ -88,36 +70,52 @@ pub struct MetaWorld {
     target: [f64; 3],
     prev: [f64; 18],
     obs: Obs,
-    layout: Vec<f64>,
 }
 
-fn build_task(name: &str, sawyer: &Sawyer) -> Result<Box<dyn Task>> {
-    Ok(match name {
-        "pick-place" => Box::new(pick_place::PickPlace::new(sawyer)?),
-        "door-open" => Box::new(door::Hinge::new(sawyer, &door::OPEN)?),
-        "door-close" => Box::new(door::Hinge::new(sawyer, &door::CLOSE)?),
-        "door-lock" => Box::new(door::Lock::new(sawyer, &door::LOCK)?),
-        "door-unlock" => Box::new(door::Lock::new(sawyer, &door::UNLOCK)?),
-        other => bail!(
-            "unknown Meta-World task {other:?}; the ported tasks are {}",
-            TASKS.join(", ")
-        ),
-    })
+/// Builds a task's state on its loaded model.
+type Build = fn(&Sawyer, &'static TaskSpec) -> Result<Box<dyn Task>>;
+
+fn pick_place_task(sawyer: &Sawyer, _: &'static TaskSpec) -> Result<Box<dyn Task>> {
+    Ok(Box::new(pick_place::PickPlace::new(sawyer)?))
+}
+
+fn hinge_task(sawyer: &Sawyer, spec: &'static TaskSpec) -> Result<Box<dyn Task>> {
+    Ok(Box::new(door::Hinge::new(sawyer, spec)?))
+}
+
+fn lock_task(sawyer: &Sawyer, spec: &'static TaskSpec) -> Result<Box<dyn Task>> {
+    Ok(Box::new(door::Lock::new(sawyer, spec)?))
+}
+
+/// Every ported task: its constants and how to build it. Porting a task adds one line here.
+const PORTED: &[(&TaskSpec, Build)] = &[
+    (&pick_place::SPEC, pick_place_task),
+    (&door::OPEN, hinge_task),
+    (&door::CLOSE, hinge_task),
+    (&door::LOCK, lock_task),
+    (&door::UNLOCK, lock_task),
+];
+
+/// The tasks ported so far, by metaworld name.
+pub fn tasks() -> impl Iterator<Item = &'static str> {
+    PORTED.iter().map(|(spec, _)| spec.name)
+}
+
+fn ported(name: &str) -> Result<&'static (&'static TaskSpec, Build)> {
+    PORTED
+        .iter()
+        .find(|(spec, _)| spec.name == name)
+        .with_context(|| {
+            format!(
+                "unknown Meta-World task {name:?}; the ported tasks are {}",
+                tasks().collect::<Vec<_>>().join(", ")
+            )
+        })
 }
 
 /// The constants of task `name`.
 pub fn spec(name: &str) -> Result<&'static TaskSpec> {
-    Ok(match name {
-        "pick-place" => &pick_place::SPEC,
-        "door-open" => &door::OPEN,
-        "door-close" => &door::CLOSE,
-        "door-lock" => &door::LOCK,
-        "door-unlock" => &door::UNLOCK,
-        other => bail!(
-            "unknown Meta-World task {other:?}; the ported tasks are {}",
-            TASKS.join(", ")
-        ),
-    })
+    Ok(ported(name)?.0)
 }
 
 /// A layout drawn uniformly from the task's reset space, redrawn until the task accepts it: the
@@ -144,9 +142,9 @@ pub fn model_path(spec: &TaskSpec) -> Result<std::path::PathBuf> {
 
 impl MetaWorld {
     pub fn new(name: &str, pixels: Option<Pixels>, state_keys: StateKeys) -> Result<MetaWorld> {
-        let spec = spec(name)?;
+        let &(spec, build) = ported(name)?;
         let mut sawyer = Sawyer::load(&model_path(spec)?)?;
-        let task = build_task(name, &sawyer)?;
+        let task = build(&sawyer, spec)?;
         let crop = match pixels {
             Some(p) => Some(corner2_crop(&mut sawyer, p)?),
             None => None,
@@ -159,7 +157,6 @@ impl MetaWorld {
             target: [0.0; 3],
             prev: [0.0; 18],
             obs: [0.0; 39],
-            layout: Vec::new(),
         };
         env.sawyer.forward();
         Ok(env)
@@ -172,10 +169,6 @@ impl MetaWorld {
     /// The current 39-d observation (clipped after a step, as metaworld returns it).
     pub fn observation(&self) -> &Obs {
         &self.obs
-    }
-
-    pub fn target(&self) -> [f64; 3] {
-        self.target
     }
 
     /// Whether the task accepts `layout` (pick-place keeps goals ≥ 15 cm from the object).
@@ -214,7 +207,6 @@ impl MetaWorld {
         self.sawyer.reset_data();
         self.sawyer.reset_hand(hand_init);
         self.target = self.task.place(&mut self.sawyer, layout)?;
-        self.layout = layout.to_vec();
         let current = self.current();
         self.prev = current;
         self.obs = self.compose(&current);

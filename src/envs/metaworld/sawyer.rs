@@ -29,13 +29,8 @@ pub struct Sawyer {
 }
 
 impl Sawyer {
+    /// Loads `path`, which `model_path` has found (it names `make setup` when the file is missing).
     pub fn load(path: &Path) -> Result<Sawyer> {
-        if !path.exists() {
-            anyhow::bail!(
-                "Meta-World model {} not found; run `make setup`",
-                path.display()
-            );
-        }
         let model =
             MjModel::from_xml(path).map_err(|e| anyhow!("loading {}: {e:?}", path.display()))?;
         let mut data = MjData::new(Box::new(model));
