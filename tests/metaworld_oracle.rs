@@ -16,6 +16,8 @@ use idx::seeded::SplitMix64;
 use serde::Deserialize;
 use std::path::Path;
 use std::process::Command;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 #[derive(Deserialize)]
 struct Spec {
@@ -247,6 +249,36 @@ fn rate(episodes: &[ExpertEpisode]) -> f64 {
     episodes.iter().filter(|e| e.success).count() as f64 / episodes.len() as f64
 }
 
+/// Both oracles of every task, on as many worker threads as there are cores: each oracle is a
+/// single-threaded Python process.
+fn run_oracles(root: &Path, tasks: &[&str], episodes: usize) -> Vec<(Oracle, Oracle)> {
+    let jobs: Vec<(&str, &str)> = tasks
+        .iter()
+        .flat_map(|&t| [(t, SAME_MUJOCO), (t, PUBLISHED)])
+        .collect();
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<Option<Oracle>>> = Mutex::new(jobs.iter().map(|_| None).collect());
+    let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
+    std::thread::scope(|scope| {
+        for _ in 0..workers.min(jobs.len()) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(&(task, venv)) = jobs.get(i) else {
+                    break;
+                };
+                let layouts = if venv == PUBLISHED { 200 } else { 0 };
+                let oracle = run_oracle(root, venv, task, layouts, episodes);
+                done.lock().unwrap()[i] = Some(oracle);
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap().into_iter().map(Option::unwrap);
+    tasks
+        .iter()
+        .map(|_| (done.next().unwrap(), done.next().unwrap()))
+        .collect()
+}
+
 #[test]
 fn the_port_matches_metaworld() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -254,22 +286,19 @@ fn the_port_matches_metaworld() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(20);
-    // Both oracles of every task run at once: each is a single-threaded Python process.
-    let oracles: Vec<(Oracle, Oracle)> = std::thread::scope(|scope| {
-        let running: Vec<_> = tasks()
-            .map(|task| {
-                let same = scope.spawn(move || run_oracle(root, SAME_MUJOCO, task, 0, episodes));
-                let published =
-                    scope.spawn(move || run_oracle(root, PUBLISHED, task, 200, episodes));
-                (same, published)
-            })
-            .collect();
-        running
-            .into_iter()
-            .map(|(s, p)| (s.join().unwrap(), p.join().unwrap()))
-            .collect()
-    });
-    for (task, (same_oracle, published)) in tasks().zip(&oracles) {
+    // `IDX_ORACLE_TASKS=reach,push` checks only those tasks (while porting one).
+    let selected: Vec<&str> = match std::env::var("IDX_ORACLE_TASKS") {
+        Ok(list) => tasks()
+            .filter(|t| list.split(',').any(|x| x == *t))
+            .collect(),
+        Err(_) => tasks().collect(),
+    };
+    assert!(
+        !selected.is_empty(),
+        "IDX_ORACLE_TASKS names no ported task"
+    );
+    let oracles = run_oracles(root, &selected, episodes);
+    for (&task, (same_oracle, published)) in selected.iter().zip(&oracles) {
         let same = replay_all(task, same_oracle);
         let env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
         check_spec(task, &env, &published.spec);

@@ -121,7 +121,7 @@ impl Task for Hinge {
         out
     }
 
-    fn success(&self, obs: &Obs, target: &[f64; 3]) -> bool {
+    fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
         if self.opens() {
             (obs[4] - target[0]).abs() <= 0.08
         } else {
@@ -222,7 +222,7 @@ impl Task for Lock {
         out
     }
 
-    fn success(&self, obs: &Obs, target: &[f64; 3]) -> bool {
+    fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
         if self.locks() {
             (target[2] - obs[6]).abs() <= 0.02
         } else {

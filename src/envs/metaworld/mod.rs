@@ -2,9 +2,11 @@
 //! assets, with the reference's wrapper on top (REFERENCE.md §1.2): hand jitter of ±5 cm and one
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
+mod button;
 mod door;
 mod multitask;
 mod pick_place;
+mod puck;
 mod rotation;
 mod sawyer;
 mod task;
@@ -75,25 +77,36 @@ pub struct MetaWorld {
 /// Builds a task's state on its loaded model.
 type Build = fn(&Sawyer, &'static TaskSpec) -> Result<Box<dyn Task>>;
 
-fn pick_place_task(sawyer: &Sawyer, _: &'static TaskSpec) -> Result<Box<dyn Task>> {
-    Ok(Box::new(pick_place::PickPlace::new(sawyer)?))
-}
-
-fn hinge_task(sawyer: &Sawyer, spec: &'static TaskSpec) -> Result<Box<dyn Task>> {
-    Ok(Box::new(door::Hinge::new(sawyer, spec)?))
-}
-
-fn lock_task(sawyer: &Sawyer, spec: &'static TaskSpec) -> Result<Box<dyn Task>> {
-    Ok(Box::new(door::Lock::new(sawyer, spec)?))
+fn boxed<T: Task + 'static>(task: Result<T>) -> Result<Box<dyn Task>> {
+    Ok(Box::new(task?))
 }
 
 /// Every ported task: its constants and how to build it. Porting a task adds one line here.
 const PORTED: &[(&TaskSpec, Build)] = &[
-    (&pick_place::SPEC, pick_place_task),
-    (&door::OPEN, hinge_task),
-    (&door::CLOSE, hinge_task),
-    (&door::LOCK, lock_task),
-    (&door::UNLOCK, lock_task),
+    (&pick_place::SPEC, |s, _| {
+        boxed(pick_place::PickPlace::new(s))
+    }),
+    (&door::OPEN, |s, spec| boxed(door::Hinge::new(s, spec))),
+    (&door::CLOSE, |s, spec| boxed(door::Hinge::new(s, spec))),
+    (&door::LOCK, |s, spec| boxed(door::Lock::new(s, spec))),
+    (&door::UNLOCK, |s, spec| boxed(door::Lock::new(s, spec))),
+    (&button::PRESS, |s, spec| {
+        boxed(button::Button::new(s, spec))
+    }),
+    (&button::PRESS_WALL, |s, spec| {
+        boxed(button::Button::new(s, spec))
+    }),
+    (&button::TOPDOWN, |s, spec| {
+        boxed(button::Button::new(s, spec))
+    }),
+    (&button::TOPDOWN_WALL, |s, spec| {
+        boxed(button::Button::new(s, spec))
+    }),
+    (&puck::REACH, |s, spec| boxed(puck::Puck::new(s, spec))),
+    (&puck::REACH_WALL, |s, spec| boxed(puck::Puck::new(s, spec))),
+    (&puck::PUSH, |s, spec| boxed(puck::Puck::new(s, spec))),
+    (&puck::PUSH_WALL, |s, spec| boxed(puck::Puck::new(s, spec))),
+    (&puck::PUSH_BACK, |s, spec| boxed(puck::Puck::new(s, spec))),
 ];
 
 /// The tasks ported so far, by metaworld name.
@@ -403,7 +416,7 @@ impl Env for MetaWorld {
     }
 
     fn success(&self) -> bool {
-        self.task.success(&self.obs, &self.target)
+        self.task.success(&self.sawyer, &self.obs, &self.target)
     }
 
     /// The scripted policy on the current observation, as float32 and clipped.

@@ -3,7 +3,7 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
@@ -19,11 +19,6 @@ pub const SPEC: TaskSpec = TaskSpec {
     goal_high: [0.1, 0.9, 0.3],
     accept: goal_far_from_object,
 };
-
-/// `reset_model` redraws until the goal is at least 15 cm (in xy) from the object.
-fn goal_far_from_object(layout: &[f64]) -> bool {
-    distance(&layout[..2], &layout[3..5]) >= 0.15
-}
 
 pub struct PickPlace {
     object_body: usize,
@@ -64,7 +59,7 @@ impl Task for PickPlace {
         out
     }
 
-    fn success(&self, obs: &Obs, target: &[f64; 3]) -> bool {
+    fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
         distance(&obs[4..7], target) <= 0.07
     }
 

@@ -26,6 +26,7 @@ pub struct Sawyer {
     right_claw: usize,
     left_claw: usize,
     mocap: usize,
+    fingers: [usize; 2],
 }
 
 impl Sawyer {
@@ -50,11 +51,16 @@ impl Sawyer {
             right_claw: 0,
             left_claw: 0,
             mocap: 0,
+            fingers: [0, 0],
             data,
         };
         sawyer.hand = sawyer.body("hand")?;
         sawyer.right_claw = sawyer.body("rightclaw")?;
         sawyer.left_claw = sawyer.body("leftclaw")?;
+        sawyer.fingers = [
+            sawyer.site("rightEndEffector")?,
+            sawyer.site("leftEndEffector")?,
+        ];
         let mocap_body = sawyer.body("mocap")?;
         let mocap = sawyer.model().ffi().body_mocapid;
         // SAFETY: body_mocapid has nbody entries and mocap_body is a valid body id.
@@ -140,6 +146,15 @@ impl Sawyer {
 
     pub fn hand_pos(&self) -> [f64; 3] {
         self.body_pos(self.hand)
+    }
+
+    /// `tcp_center`: midway between the two fingertips.
+    pub fn tcp_center(&self) -> [f64; 3] {
+        let (r, l) = (
+            self.site_pos(self.fingers[0]),
+            self.site_pos(self.fingers[1]),
+        );
+        [0, 1, 2].map(|i| (r[i] + l[i]) / 2.0)
     }
 
     /// The claws' distance over 0.1, clipped to [0, 1]: the observation's gripper opening.

@@ -34,14 +34,21 @@ pub fn any_layout(_: &[f64]) -> bool {
     true
 }
 
+/// For layouts of object xyz then goal xyz: `reset_model` redraws until the goal is at least 15 cm
+/// (in xy) from the object.
+pub fn goal_far_from_object(layout: &[f64]) -> bool {
+    super::sawyer::distance(&layout[..2], &layout[3..5]) >= 0.15
+}
+
 pub trait Task: Send {
     fn spec(&self) -> &'static TaskSpec;
     /// `reset_model` after `_reset_hand`: place the objects for `layout`, return the target.
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]>;
     /// `_get_pos_objects` and `_get_quat_objects`, interleaved per object (7 values each).
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64>;
-    /// `evaluate_state(...)["success"]` on the (clipped) observation.
-    fn success(&self, obs: &Obs, target: &[f64; 3]) -> bool;
+    /// `evaluate_state(...)["success"]` on the (clipped) observation; some tasks also read the
+    /// simulator (the fingers' centre, a joint).
+    fn success(&self, sawyer: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool;
     /// The scripted policy's action for an observation, before clipping.
     fn expert(&self, obs: &Obs) -> [f64; 4];
 }
@@ -57,4 +64,9 @@ pub fn add(a: &[f64], b: [f64; 3]) -> [f64; 3] {
 
 pub fn xyz(v: &[f64]) -> [f64; 3] {
     [v[0], v[1], v[2]]
+}
+
+/// `np.isclose(a, b, atol)` with NumPy's default relative tolerance, for the policies' tests.
+pub fn isclose(a: f64, b: f64, atol: f64) -> bool {
+    (a - b).abs() <= atol + 1e-5 * b.abs()
 }
