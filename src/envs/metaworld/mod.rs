@@ -6,6 +6,7 @@ mod button;
 mod door;
 mod multitask;
 mod pick_place;
+mod plate;
 mod puck;
 mod rotation;
 mod sawyer;
@@ -107,6 +108,16 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&puck::PUSH, |s, spec| boxed(puck::Puck::new(s, spec))),
     (&puck::PUSH_WALL, |s, spec| boxed(puck::Puck::new(s, spec))),
     (&puck::PUSH_BACK, |s, spec| boxed(puck::Puck::new(s, spec))),
+    (&plate::SLIDE, |s, spec| boxed(plate::Plate::new(s, spec))),
+    (&plate::SLIDE_BACK, |s, spec| {
+        boxed(plate::Plate::new(s, spec))
+    }),
+    (&plate::SLIDE_SIDE, |s, spec| {
+        boxed(plate::Plate::new(s, spec))
+    }),
+    (&plate::SLIDE_BACK_SIDE, |s, spec| {
+        boxed(plate::Plate::new(s, spec))
+    }),
 ];
 
 /// The tasks ported so far, by metaworld name.
