@@ -4,6 +4,7 @@
 
 mod button;
 mod door;
+mod handle;
 mod multitask;
 mod pick_place;
 mod plate;
@@ -117,6 +118,16 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     }),
     (&plate::SLIDE_BACK_SIDE, |s, spec| {
         boxed(plate::Plate::new(s, spec))
+    }),
+    (&handle::PRESS, |s, spec| {
+        boxed(handle::Handle::new(s, spec))
+    }),
+    (&handle::PRESS_SIDE, |s, spec| {
+        boxed(handle::Handle::new(s, spec))
+    }),
+    (&handle::PULL, |s, spec| boxed(handle::Handle::new(s, spec))),
+    (&handle::PULL_SIDE, |s, spec| {
+        boxed(handle::Handle::new(s, spec))
     }),
 ];
 
