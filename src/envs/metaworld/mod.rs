@@ -4,6 +4,8 @@
 
 mod button;
 mod door;
+mod drawer;
+mod faucet;
 mod handle;
 mod multitask;
 mod pick_place;
@@ -12,6 +14,7 @@ mod puck;
 mod rotation;
 mod sawyer;
 mod task;
+mod window;
 
 pub use multitask::MultiTask;
 pub use pick_place::SPEC as PICK_PLACE;
@@ -128,6 +131,18 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&handle::PULL, |s, spec| boxed(handle::Handle::new(s, spec))),
     (&handle::PULL_SIDE, |s, spec| {
         boxed(handle::Handle::new(s, spec))
+    }),
+    (&drawer::OPEN, |s, spec| boxed(drawer::Drawer::new(s, spec))),
+    (&drawer::CLOSE, |s, spec| {
+        boxed(drawer::Drawer::new(s, spec))
+    }),
+    (&window::OPEN, |s, spec| boxed(window::Window::new(s, spec))),
+    (&window::CLOSE, |s, spec| {
+        boxed(window::Window::new(s, spec))
+    }),
+    (&faucet::OPEN, |s, spec| boxed(faucet::Faucet::new(s, spec))),
+    (&faucet::CLOSE, |s, spec| {
+        boxed(faucet::Faucet::new(s, spec))
     }),
 ];
 

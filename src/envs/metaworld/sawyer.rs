@@ -210,6 +210,11 @@ impl Sawyer {
         }
     }
 
+    /// `data.qpos[at] = value` with no forward pass: positions are read stale until the next step.
+    pub fn write_qpos(&mut self, at: usize, value: f64) {
+        self.data.qpos_mut()[at] = value;
+    }
+
     /// `set_state` for a slice of qpos and qvel: write them, zero nothing else, and run forward.
     pub fn set_joint(&mut self, qpos_at: usize, qpos: &[f64], qvel_at: usize, qvel_len: usize) {
         self.data.qpos_mut()[qpos_at..qpos_at + qpos.len()].copy_from_slice(qpos);
