@@ -3,6 +3,7 @@
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
 mod button;
+mod coffee;
 mod door;
 mod drawer;
 mod faucet;
@@ -144,6 +145,11 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&faucet::CLOSE, |s, spec| {
         boxed(faucet::Faucet::new(s, spec))
     }),
+    (&coffee::BUTTON, |s, spec| {
+        boxed(coffee::Coffee::new(s, spec))
+    }),
+    (&coffee::PULL, |s, spec| boxed(coffee::Coffee::new(s, spec))),
+    (&coffee::PUSH, |s, spec| boxed(coffee::Coffee::new(s, spec))),
 ];
 
 /// The tasks ported so far, by metaworld name.
