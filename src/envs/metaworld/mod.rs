@@ -4,10 +4,12 @@
 
 mod button;
 mod coffee;
+mod dial;
 mod door;
 mod drawer;
 mod faucet;
 mod handle;
+mod lever;
 mod multitask;
 mod pick_place;
 mod plate;
@@ -150,6 +152,8 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     }),
     (&coffee::PULL, |s, spec| boxed(coffee::Coffee::new(s, spec))),
     (&coffee::PUSH, |s, spec| boxed(coffee::Coffee::new(s, spec))),
+    (&dial::SPEC, |s, _| boxed(dial::Dial::new(s))),
+    (&lever::SPEC, |s, _| boxed(lever::Lever::new(s))),
 ];
 
 /// The tasks ported so far, by metaworld name.

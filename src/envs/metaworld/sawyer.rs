@@ -210,6 +210,10 @@ impl Sawyer {
         }
     }
 
+    pub fn qpos(&self, at: usize) -> f64 {
+        self.data.qpos()[at]
+    }
+
     /// `data.qpos[at] = value` with no forward pass: positions are read stale until the next step.
     pub fn write_qpos(&mut self, at: usize, value: f64) {
         self.data.qpos_mut()[at] = value;
