@@ -10,7 +10,7 @@
 //!
 //! One `oracle:` line per task prints the measurements (README's table comes from `make oracle`).
 
-use idx::envs::metaworld::{tasks, MetaWorld, StateKeys};
+use idx::envs::metaworld::{tasks, MetaWorld, StateKeys, EPISODE_STEPS};
 use idx::envs::Env;
 use idx::seeded::SplitMix64;
 use serde::Deserialize;
@@ -50,6 +50,7 @@ struct ExpertEpisode {
     hand_init: Vec<f64>,
     first_action: Vec<f64>,
     success: bool,
+    steps: usize,
 }
 
 #[derive(Deserialize)]
@@ -81,10 +82,15 @@ fn oracle_python(root: &Path, venv: &str) -> std::path::PathBuf {
     python
 }
 
+/// Steps per replay: 60 by default, `IDX_ORACLE_REPLAY_STEPS` for a longer look at one task.
+fn replay_steps() -> String {
+    std::env::var("IDX_ORACLE_REPLAY_STEPS").unwrap_or_else(|_| "60".into())
+}
+
 fn run_oracle(root: &Path, venv: &str, task: &str, layouts: usize, experts: usize) -> Oracle {
     let output = Command::new(oracle_python(root, venv))
         .arg(root.join("tests/oracle/metaworld_oracle.py"))
-        .args(["--task", task, "--replays", "3", "--replay-steps", "60"])
+        .args(["--task", task, "--replays", "3", "--replay-steps", &replay_steps()])
         .args(["--layouts", &layouts.to_string()])
         .args(["--expert-episodes", &experts.to_string()])
         .output()
@@ -218,18 +224,30 @@ fn check_replay(env: &mut MetaWorld, replay: &Replay) -> Deviation {
 }
 
 /// The Rust expert on metaworld's own expert episodes (same layout, hand start and first random
-/// action), so that the rates differ only by the physics, not by sampling.
-fn rust_expert_rate(task: &str, episodes: &[ExpertEpisode]) -> f64 {
+/// action), so that outcomes differ only by the physics, not by sampling: per episode, whether it
+/// succeeded and after how many steps (counting the random one), as the oracle counts them.
+fn rust_expert_runs(task: &str, episodes: &[ExpertEpisode]) -> Vec<(bool, usize)> {
     let mut env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
-    let mut successes = 0;
-    for episode in episodes {
-        let h = &episode.hand_init;
-        env.reset_to(&episode.layout, [h[0], h[1], h[2]]).unwrap();
-        let a = &episode.first_action;
-        env.step_raw([a[0], a[1], a[2], a[3]]);
-        successes += usize::from(env.run_expert().unwrap());
-    }
-    successes as f64 / episodes.len() as f64
+    episodes
+        .iter()
+        .map(|episode| {
+            let h = &episode.hand_init;
+            env.reset_to(&episode.layout, [h[0], h[1], h[2]]).unwrap();
+            let a = &episode.first_action;
+            env.step_raw([a[0], a[1], a[2], a[3]]);
+            let mut steps = 1;
+            while !env.success() && steps < EPISODE_STEPS {
+                let action = env.expert_action();
+                env.step(&action).unwrap();
+                steps += 1;
+            }
+            (env.success(), steps)
+        })
+        .collect()
+}
+
+fn success_rate(runs: &[(bool, usize)]) -> f64 {
+    runs.iter().filter(|r| r.0).count() as f64 / runs.len() as f64
 }
 
 /// The Rust expert on idx's own seeded episodes (its layouts, hand jitter and random action), for
@@ -305,9 +323,10 @@ fn the_port_matches_metaworld() {
         check_layouts(task, &env, &published.layouts);
         let drift = replay_all(task, published);
         let theirs = rate(&published.expert);
-        let ours = rust_expert_rate(task, &published.expert);
+        let ours = success_rate(&rust_expert_runs(task, &published.expert));
         let theirs_317 = rate(&same_oracle.expert);
-        let ours_317 = rust_expert_rate(task, &same_oracle.expert);
+        let runs_317 = rust_expert_runs(task, &same_oracle.expert);
+        let ours_317 = success_rate(&runs_317);
         let own = own_seeds_rate(task, episodes);
         println!(
             "oracle: {task} | mujoco 3.17.0 max |obs err| {:.1e} (expert {:.1e}, success flags \
@@ -348,10 +367,13 @@ fn the_port_matches_metaworld() {
             "{task}: the expert's action differs by {}",
             drift.expert
         );
-        assert_eq!(
-            ours_317, theirs_317,
-            "{task}: expert success differs on the same MuJoCo"
-        );
+        for (i, (ours, theirs)) in runs_317.iter().zip(&same_oracle.expert).enumerate() {
+            assert_eq!(
+                *ours,
+                (theirs.success, theirs.steps),
+                "{task}: expert episode {i} ends differently on the same MuJoCo (success, steps)"
+            );
+        }
         assert!(
             (ours - theirs).abs() <= MAX_EXPERT_GAP + 1e-9,
             "{task}: expert success idx {ours:.2} vs metaworld {theirs:.2}"

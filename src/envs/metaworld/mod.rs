@@ -2,6 +2,7 @@
 //! assets, with the reference's wrapper on top (REFERENCE.md §1.2): hand jitter of ±5 cm and one
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
+mod basketball;
 mod button;
 mod coffee;
 mod dial;
@@ -154,6 +155,9 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&coffee::PUSH, |s, spec| boxed(coffee::Coffee::new(s, spec))),
     (&dial::SPEC, |s, _| boxed(dial::Dial::new(s))),
     (&lever::SPEC, |s, _| boxed(lever::Lever::new(s))),
+    (&basketball::SPEC, |s, _| {
+        boxed(basketball::Basketball::new(s))
+    }),
 ];
 
 /// The tasks ported so far, by metaworld name.
@@ -300,6 +304,9 @@ impl MetaWorld {
         self.sawyer.set_mocap(moved);
         self.sawyer.simulate([a[3], -a[3]], FRAME_SKIP);
         self.sawyer.forward();
+        if let Some(target) = self.task.live_target(&self.sawyer) {
+            self.target = target;
+        }
         let current = self.current();
         let mut obs = self.compose(&current);
         self.prev = current;

@@ -49,6 +49,11 @@ pub trait Task: Send {
     /// `evaluate_state(...)["success"]` on the (clipped) observation; some tasks also read the
     /// simulator (the fingers' centre, a joint).
     fn success(&self, sawyer: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool;
+    /// For a task whose target is a live view of the simulation (basketball keeps a reference to
+    /// a site's world position, not a copy): the target after a step.
+    fn live_target(&self, _: &Sawyer) -> Option<[f64; 3]> {
+        None
+    }
     /// The scripted policy's action for an observation, before clipping.
     fn expert(&self, obs: &Obs) -> [f64; 4];
 }
