@@ -3,12 +3,15 @@
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
 mod basketball;
+mod bin_picking;
+mod box_close;
 mod button;
 mod coffee;
 mod dial;
 mod door;
 mod drawer;
 mod faucet;
+mod hand_insert;
 mod handle;
 mod lever;
 mod multitask;
@@ -157,6 +160,13 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&lever::SPEC, |s, _| boxed(lever::Lever::new(s))),
     (&basketball::SPEC, |s, _| {
         boxed(basketball::Basketball::new(s))
+    }),
+    (&bin_picking::SPEC, |s, _| {
+        boxed(bin_picking::BinPicking::new(s))
+    }),
+    (&box_close::SPEC, |s, _| boxed(box_close::BoxClose::new(s))),
+    (&hand_insert::SPEC, |s, _| {
+        boxed(hand_insert::HandInsert::new(s))
     }),
 ];
 

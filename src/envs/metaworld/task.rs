@@ -37,7 +37,12 @@ pub fn any_layout(_: &[f64]) -> bool {
 /// For layouts of object xyz then goal xyz: `reset_model` redraws until the goal is at least 15 cm
 /// (in xy) from the object.
 pub fn goal_far_from_object(layout: &[f64]) -> bool {
-    super::sawyer::distance(&layout[..2], &layout[3..5]) >= 0.15
+    any_layout_apart(layout, 0.15)
+}
+
+/// Whether a layout's two xyz points are at least `gap` apart in xy.
+pub fn any_layout_apart(layout: &[f64], gap: f64) -> bool {
+    super::sawyer::distance(&layout[..2], &layout[3..5]) >= gap
 }
 
 pub trait Task: Send {
