@@ -11,15 +11,19 @@ mod dial;
 mod door;
 mod drawer;
 mod faucet;
+mod hammer;
 mod hand_insert;
 mod handle;
 mod lever;
 mod multitask;
+mod pick_out_of_hole;
 mod pick_place;
+mod pick_place_wall;
 mod plate;
 mod puck;
 mod rotation;
 mod sawyer;
+mod shelf_place;
 mod task;
 mod window;
 
@@ -167,6 +171,16 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&box_close::SPEC, |s, _| boxed(box_close::BoxClose::new(s))),
     (&hand_insert::SPEC, |s, _| {
         boxed(hand_insert::HandInsert::new(s))
+    }),
+    (&hammer::SPEC, |s, _| boxed(hammer::Hammer::new(s))),
+    (&pick_place_wall::SPEC, |s, _| {
+        boxed(pick_place_wall::PickPlaceWall::new(s))
+    }),
+    (&pick_out_of_hole::SPEC, |s, _| {
+        boxed(pick_out_of_hole::PickOutOfHole::new(s))
+    }),
+    (&shelf_place::SPEC, |s, _| {
+        boxed(shelf_place::ShelfPlace::new(s))
     }),
 ];
 

@@ -93,6 +93,13 @@ impl Sawyer {
         unsafe { std::ptr::copy_nonoverlapping(pos.as_ptr(), raw.site_pos.add(3 * id), 3) };
     }
 
+    /// Site `id`'s position in the model, relative to its body.
+    pub fn model_site_pos(&self, id: usize) -> [f64; 3] {
+        let raw = self.model().ffi();
+        // SAFETY: id is a valid site id; site_pos has 3 entries per site.
+        unsafe { [0, 1, 2].map(|k| *raw.site_pos.add(3 * id + k)) }
+    }
+
     fn id(&self, kind: MjtObjBase, what: &str, name: &str) -> Result<usize> {
         self.model()
             .name_to_id(kind, name)
