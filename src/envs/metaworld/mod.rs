@@ -16,6 +16,7 @@ mod hand_insert;
 mod handle;
 mod lever;
 mod multitask;
+mod nut;
 mod pick_out_of_hole;
 mod pick_place;
 mod pick_place_wall;
@@ -182,6 +183,8 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&shelf_place::SPEC, |s, _| {
         boxed(shelf_place::ShelfPlace::new(s))
     }),
+    (&nut::ASSEMBLY, |s, spec| boxed(nut::Nut::new(s, spec))),
+    (&nut::DISASSEMBLE, |s, spec| boxed(nut::Nut::new(s, spec))),
 ];
 
 /// The tasks ported so far, by metaworld name.
