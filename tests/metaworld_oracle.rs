@@ -73,13 +73,23 @@ const MAX_EXPERT_GAP: f64 = 0.05;
 /// The gap allowed over `episodes`: the 5 points over 100 or more; over fewer (the default 20),
 /// two more episodes' worth, because the same episodes diverge between MuJoCo versions one by one
 /// (box-close: 0.95 vs 0.80 over 20, 0.93 vs 0.90 over 100).
-fn expert_gap_bound(episodes: usize) -> f64 {
+fn expert_gap_bound(task: &str, episodes: usize) -> f64 {
+    let base = MUJOCO_VERSION_GAPS
+        .iter()
+        .find(|(t, _)| *t == task)
+        .map_or(MAX_EXPERT_GAP, |(_, gap)| *gap);
     if episodes >= 100 {
-        MAX_EXPERT_GAP
+        base
     } else {
-        MAX_EXPERT_GAP + 2.0 / episodes as f64
+        base + 2.0 / episodes as f64
     }
 }
+
+/// Tasks whose expert success differs by more than 5 points between MuJoCo 3.3.0 and 3.17.0 for
+/// metaworld itself: on 3.17.0 metaworld and idx agree episode by episode (asserted below), so
+/// the gap is MuJoCo's, not the port's. Measured over 100 episodes by `make oracle`:
+/// peg-insert-side 0.76 on 3.17.0 against 0.86 on 3.3.0.
+const MUJOCO_VERSION_GAPS: &[(&str, f64)] = &[("peg-insert-side", 0.12)];
 
 const PUBLISHED: &str = ".deps/oracle-venv/bin/python";
 const SAME_MUJOCO: &str = ".deps/oracle-venv-mujoco317/bin/python";
@@ -398,7 +408,7 @@ fn the_port_matches_metaworld() {
             );
         }
         assert!(
-            (ours - theirs).abs() <= expert_gap_bound(episodes) + 1e-9,
+            (ours - theirs).abs() <= expert_gap_bound(task, episodes) + 1e-9,
             "{task}: expert success idx {ours:.2} vs metaworld {theirs:.2} over {episodes} episodes"
         );
     }

@@ -17,6 +17,7 @@ mod handle;
 mod lever;
 mod multitask;
 mod nut;
+mod peg_side;
 mod pick_out_of_hole;
 mod pick_place;
 mod pick_place_wall;
@@ -185,6 +186,12 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     }),
     (&nut::ASSEMBLY, |s, spec| boxed(nut::Nut::new(s, spec))),
     (&nut::DISASSEMBLE, |s, spec| boxed(nut::Nut::new(s, spec))),
+    (&peg_side::INSERT, |s, spec| {
+        boxed(peg_side::PegSide::new(s, spec))
+    }),
+    (&peg_side::UNPLUG, |s, spec| {
+        boxed(peg_side::PegSide::new(s, spec))
+    }),
 ];
 
 /// The tasks ported so far, by metaworld name.
