@@ -26,6 +26,8 @@ mod puck;
 mod rotation;
 mod sawyer;
 mod shelf_place;
+mod soccer;
+mod sweep;
 mod task;
 mod window;
 
@@ -191,6 +193,11 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     }),
     (&peg_side::UNPLUG, |s, spec| {
         boxed(peg_side::PegSide::new(s, spec))
+    }),
+    (&soccer::SPEC, |s, _| boxed(soccer::Soccer::new(s))),
+    (&sweep::SWEEP, |s, spec| boxed(sweep::Sweep::new(s, spec))),
+    (&sweep::SWEEP_INTO, |s, spec| {
+        boxed(sweep::Sweep::new(s, spec))
     }),
 ];
 

@@ -151,6 +151,10 @@ impl Sawyer {
         self.data.geom_xmat()[id]
     }
 
+    pub fn body_mat(&self, id: usize) -> [f64; 9] {
+        self.data.xmat()[id]
+    }
+
     pub fn site_mat(&self, id: usize) -> [f64; 9] {
         self.data.site_xmat()[id]
     }
