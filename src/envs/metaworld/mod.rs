@@ -27,6 +27,7 @@ mod rotation;
 mod sawyer;
 mod shelf_place;
 mod soccer;
+mod stick;
 mod sweep;
 mod task;
 mod window;
@@ -199,6 +200,8 @@ const PORTED: &[(&TaskSpec, Build)] = &[
     (&sweep::SWEEP_INTO, |s, spec| {
         boxed(sweep::Sweep::new(s, spec))
     }),
+    (&stick::PULL, |s, spec| boxed(stick::Stick::new(s, spec))),
+    (&stick::PUSH, |s, spec| boxed(stick::Stick::new(s, spec))),
 ];
 
 /// The tasks ported so far, by metaworld name.

@@ -27,6 +27,8 @@ pub struct Sawyer {
     left_claw: usize,
     mocap: usize,
     fingers: [usize; 2],
+    /// The left and right finger pads' geoms.
+    pads: [usize; 2],
 }
 
 impl Sawyer {
@@ -52,6 +54,7 @@ impl Sawyer {
             left_claw: 0,
             mocap: 0,
             fingers: [0, 0],
+            pads: [0, 0],
             data,
         };
         sawyer.hand = sawyer.body("hand")?;
@@ -61,6 +64,7 @@ impl Sawyer {
             sawyer.site("rightEndEffector")?,
             sawyer.site("leftEndEffector")?,
         ];
+        sawyer.pads = [sawyer.geom("leftpad_geom")?, sawyer.geom("rightpad_geom")?];
         let mocap_body = sawyer.body("mocap")?;
         let mocap = sawyer.model().ffi().body_mocapid;
         // SAFETY: body_mocapid has nbody entries and mocap_body is a valid body id.
@@ -172,6 +176,44 @@ impl Sawyer {
         [0, 1, 2].map(|i| (r[i] + l[i]) / 2.0)
     }
 
+    /// `touching_object`: whether both finger pads push on geom `object` (a positive summed
+    /// constraint force over each pad's contacts with it).
+    pub fn touching(&self, object: usize) -> bool {
+        let data = self.data.ffi();
+        let (left, right) = (self.pads[0] as i32, self.pads[1] as i32);
+        let object = object as i32;
+        let mut force = [0.0, 0.0];
+        for i in 0..data.ncon as usize {
+            // SAFETY: i < ncon, the number of active contacts in `contact`.
+            let contact = unsafe { &*data.contact.add(i) };
+            let touches = |g: i32| contact.geom1 == g || contact.geom2 == g;
+            if !touches(object) {
+                continue;
+            }
+            // metaworld indexes efc_force with the contact's efc_address as NumPy does, so -1
+            // (an excluded contact) reads the last entry.
+            let at = if contact.efc_address < 0 {
+                data.nefc + contact.efc_address
+            } else {
+                contact.efc_address
+            };
+            // SAFETY: 0 <= at < nefc whenever the contact has constraint rows, which is when
+            // it can read any (nefc is 0 otherwise, and then `at` is negative).
+            let f = if at >= 0 && at < data.nefc {
+                unsafe { *data.efc_force.add(at as usize) }
+            } else {
+                0.0
+            };
+            if touches(left) {
+                force[0] += f;
+            }
+            if touches(right) {
+                force[1] += f;
+            }
+        }
+        force[0] > 0.0 && force[1] > 0.0
+    }
+
     /// The claws' distance over 0.1, clipped to [0, 1]: the observation's gripper opening.
     pub fn gripper_opening(&self) -> f64 {
         let (r, l) = (
@@ -235,9 +277,12 @@ impl Sawyer {
     }
 
     /// `set_state` for a slice of qpos and qvel: write them, zero nothing else, and run forward.
+    /// The qvel slice is cut at the end as NumPy cuts it (stick-pull zeroes `qvel[16:18]` of 17).
     pub fn set_joint(&mut self, qpos_at: usize, qpos: &[f64], qvel_at: usize, qvel_len: usize) {
         self.data.qpos_mut()[qpos_at..qpos_at + qpos.len()].copy_from_slice(qpos);
-        self.data.qvel_mut()[qvel_at..qvel_at + qvel_len].fill(0.0);
+        let qvel = self.data.qvel_mut();
+        let end = (qvel_at + qvel_len).min(qvel.len());
+        qvel[qvel_at.min(end)..end].fill(0.0);
         self.forward();
     }
 }

@@ -64,7 +64,7 @@ impl Sweep {
         })
     }
 
-    fn into_hole(&self) -> bool {
+    fn sweeps_into_hole(&self) -> bool {
         self.spec.name == SWEEP_INTO.name
     }
 }
@@ -75,7 +75,7 @@ impl Task for Sweep {
     }
 
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
-        let (z, target) = if self.into_hole() {
+        let (z, target) = if self.sweeps_into_hole() {
             // The cube keeps the height the hand reset left it at.
             (sawyer.body_pos(self.cube)[2], HOLE)
         } else {
@@ -88,7 +88,7 @@ impl Task for Sweep {
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
         let mut out = sawyer.body_pos(self.cube).to_vec();
-        if self.into_hole() {
+        if self.sweeps_into_hole() {
             out.extend(matrix_to_quat(&sawyer.geom_mat(self.geom)));
         } else {
             out.extend(sawyer.body_quat(self.cube));
@@ -98,7 +98,7 @@ impl Task for Sweep {
 
     /// Within 5 cm of the target (sweep-into: in xy, at the cube's own height).
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
-        if self.into_hole() {
+        if self.sweeps_into_hole() {
             distance(&obs[4..6], &target[..2]) <= 0.05
         } else {
             distance(&obs[4..7], target) <= 0.05
@@ -110,7 +110,7 @@ impl Task for Sweep {
         let raw = &obs[4..7];
         let goal = xyz(&obs[36..39]);
         let far = distance(&hand[..2], &raw[..2]) > 0.04 || (hand[2] - raw[2]).abs() > 0.15;
-        let (to, grab) = if self.into_hole() {
+        let (to, grab) = if self.sweeps_into_hole() {
             // SawyerSweepIntoV3Policy
             let cube = add(raw, [-0.005, 0.0, 0.01]);
             let to = if distance(&hand[..2], &cube[..2]) > 0.04 {
