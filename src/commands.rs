@@ -110,8 +110,8 @@ pub fn generate(config: &Path, out: Option<&Path>, threads: Option<usize>) -> Re
     for plan in crate::data::plans(
         data,
         config.seed,
-        setup.context_of,
-        setup.finetune_context_of,
+        &*setup.context_of,
+        &*setup.finetune_context_of,
     ) {
         let start = std::time::Instant::now();
         let dir = out.join(&plan.name);

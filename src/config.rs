@@ -78,6 +78,10 @@ pub struct EnvConfig {
     pub action_dim: u32,
     pub target_dim: u32,
     pub state_dim: u32,
+    /// Which of a Meta-World split's five evaluation tasks the finetuning datasets use (the
+    /// reference's `finetune_{I}`); 0 elsewhere.
+    #[serde(default)]
+    pub finetune_task: u32,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -222,6 +226,17 @@ impl Config {
                 format!(
                     "is {}, but the conv encoder needs at least 32 px",
                     env.image_size
+                ),
+            )?;
+        }
+        let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
+        let tasks = if splits.contains(&env.name) { 5 } else { 1 };
+        if env.finetune_task >= tasks {
+            fail(
+                "env.finetune_task",
+                format!(
+                    "is {}, but {:?} has {tasks} finetuning task(s), numbered from 0",
+                    env.finetune_task, env.name
                 ),
             )?;
         }
@@ -529,6 +544,17 @@ eval:
         let line = text.lines().position(|l| l == "  lr: -1.0").unwrap() + 1;
         assert!(
             err.contains(&format!("test.yaml:{line}: `pretrain.lr`")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_finetuning_task_must_exist_in_its_split() {
+        let text = SMOKE.replace("  image_size: 32", "  image_size: 32\n  finetune_task: 1");
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        let line = text.lines().position(|l| l == "  finetune_task: 1").unwrap() + 1;
+        assert!(
+            err.contains(&format!("test.yaml:{line}: `env.finetune_task`")),
             "{err}"
         );
     }

@@ -146,3 +146,47 @@ fn the_door_split_mixes_tasks_by_context() {
     let wrong = env.reset(5, &[7.0, 0.0, 0.9, 0.15]).unwrap_err();
     assert!(format!("{wrong}").contains("task index"), "{wrong}");
 }
+
+#[test]
+fn the_ml45_and_r3m_splits_follow_the_reference() {
+    use idx::envs::metaworld::{spec, MultiTask, Split, ENV_LIST, R3M_FINETUNE_TASKS};
+    use std::collections::BTreeSet;
+    let unique: BTreeSet<&str> = ENV_LIST.iter().copied().collect();
+    assert_eq!((ENV_LIST.len(), unique.len()), (53, 50));
+    assert_eq!(unique, tasks().collect(), "ENV_LIST names every ported task");
+    for (a, b) in [(28, 39), (33, 45), (31, 47)] {
+        assert_eq!(ENV_LIST[a], ENV_LIST[b], "REFERENCE.md §1.2's duplicates");
+    }
+    let name = |i: &usize| ENV_LIST[*i];
+    let ml45 = Split::ml45();
+    let r3m = Split::r3m();
+    assert_eq!(
+        ml45.finetune.map(|i| ENV_LIST[i]),
+        ["bin-picking", "box-close", "hand-insert", "door-lock", "door-unlock"]
+    );
+    assert_eq!(r3m.finetune.map(|i| ENV_LIST[i]), R3M_FINETUNE_TASKS);
+    for split in [&ml45, &r3m] {
+        let pretrain: BTreeSet<&str> = split.pretrain.iter().map(name).collect();
+        assert_eq!((split.pretrain.len(), pretrain.len()), (48, 45));
+        assert!(split.finetune.iter().all(|i| !pretrain.contains(ENV_LIST[*i])));
+        // Contexts name an entry of the split's own list and a layout that task accepts.
+        for task_id in 0..20 {
+            let context = split.pretrain_context(task_id);
+            let entry = context[0] as usize;
+            assert!(split.pretrain.contains(&entry));
+            assert!((spec(ENV_LIST[entry]).unwrap().accept)(&context[1..]));
+        }
+    }
+    // A finetuning context runs in the multi-task env, and its expert solves it.
+    let mut env = MultiTask::new(&ENV_LIST, None, StateKeys::PositionGoalObject).unwrap();
+    let context = r3m.finetune_context(4, 7);
+    assert_eq!(ENV_LIST[context[0] as usize], "hammer");
+    env.reset(3, &context).unwrap();
+    let mut solved = false;
+    for _ in 0..env.max_steps() {
+        solved |= env.success();
+        let action = env.expert_action();
+        env.step(&action).unwrap();
+    }
+    assert!(solved, "hammer's expert failed");
+}

@@ -50,7 +50,7 @@ pub fn split(
     contexts: usize,
     per_context: usize,
     eval_contexts: usize,
-    context_of: fn(u64) -> Vec<f64>,
+    context_of: &dyn Fn(u64) -> Vec<f64>,
 ) -> (DatasetPlan, DatasetPlan) {
     let mut rng = SplitMix64::new(seed);
     let episodes = |task_id: u64, init_seed: u64, count: usize| {
@@ -92,8 +92,8 @@ pub fn split(
 pub fn plans(
     data: &DataConfig,
     seed: u64,
-    context_of: fn(u64) -> Vec<f64>,
-    finetune_context_of: fn(u64) -> Vec<f64>,
+    context_of: &dyn Fn(u64) -> Vec<f64>,
+    finetune_context_of: &dyn Fn(u64) -> Vec<f64>,
 ) -> Vec<DatasetPlan> {
     let contexts = data.pretrain_episodes / data.episodes_per_context;
     let (train, eval) = split(
@@ -129,7 +129,7 @@ mod tests {
 
     #[test]
     fn splits_follow_the_reference_protocol() {
-        let (train, eval) = split("pretrain", 0, 30, 2, 20, context);
+        let (train, eval) = split("pretrain", 0, 30, 2, 20, &context);
         assert_eq!(train.episodes.len(), 60);
         // 20 of the 30 contexts, max(2 / 2, 1) = 1 episode each, with fresh initial states.
         assert_eq!(eval.episodes.len(), 20);
@@ -137,9 +137,9 @@ mod tests {
         assert_ne!(eval.episodes[0].seed, train.episodes[0].seed);
         assert_eq!(train.episodes[0].context_id, train.episodes[1].context_id);
         assert_ne!(train.episodes[0].seed, train.episodes[1].seed);
-        let (again, _) = split("pretrain", 0, 30, 2, 20, context);
+        let (again, _) = split("pretrain", 0, 30, 2, 20, &context);
         assert_eq!(again.hash(), train.hash());
-        let (finetune, finetune_eval) = split("finetune-0", finetune_seed(0), 1, 10, 1, context);
+        let (finetune, finetune_eval) = split("finetune-0", finetune_seed(0), 1, 10, 1, &context);
         assert_eq!(
             (finetune.episodes.len(), finetune_eval.episodes.len()),
             (10, 5)

@@ -17,10 +17,13 @@ pub struct EnvSetup {
     /// Episodes end at their first success (Meta-World), else they run `max_steps`.
     pub stop_on_success: bool,
     /// The context (task) of a pretraining task id: the reference seeds each context from its id.
-    pub context_of: fn(u64) -> Vec<f64>,
+    pub context_of: ContextOf,
     /// The same for finetuning datasets (the door split finetunes on a task it never pretrains on).
-    pub finetune_context_of: fn(u64) -> Vec<f64>,
+    pub finetune_context_of: ContextOf,
 }
+
+/// A context from a task id.
+pub type ContextOf = Arc<dyn Fn(u64) -> Vec<f64> + Send + Sync>;
 
 fn metaworld_pixels(settings: RenderSettings, env: &EnvConfig, hide_goal: bool) -> Pixels {
     Pixels {
@@ -34,8 +37,8 @@ fn metaworld_pixels(settings: RenderSettings, env: &EnvConfig, hide_goal: bool) 
 /// success, and hand, gripper and objects as the probe target.
 fn metaworld_setup(
     factory: EnvFactory,
-    context_of: fn(u64) -> Vec<f64>,
-    finetune_context_of: fn(u64) -> Vec<f64>,
+    context_of: ContextOf,
+    finetune_context_of: ContextOf,
 ) -> EnvSetup {
     EnvSetup {
         factory,
@@ -96,8 +99,8 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 target_key: "position",
                 max_steps: super::point_mass::EPISODE_STEPS,
                 stop_on_success: false,
-                context_of: point_mass_goal,
-                finetune_context_of: point_mass_goal,
+                context_of: Arc::new(point_mass_goal),
+                finetune_context_of: Arc::new(point_mass_goal),
             })
         }
         EnvName::PickPlace => {
@@ -109,8 +112,8 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                         MetaWorld::new("pick-place", Some(pixels), StateKeys::PositionObject)?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
-                pick_place_layout,
-                pick_place_layout,
+                Arc::new(pick_place_layout),
+                Arc::new(pick_place_layout),
             ))
         }
         EnvName::Door => {
@@ -125,16 +128,39 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                     )?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
-                door_pretrain_context,
-                door_lock_context,
+                Arc::new(door_pretrain_context),
+                Arc::new(door_lock_context),
+            ))
+        }
+        EnvName::MetaworldMl45 | EnvName::MetaworldR3m => {
+            check(4, 21, 18)?;
+            let pixels = metaworld_pixels(settings, env, false);
+            let split = Arc::new(if env.name == EnvName::MetaworldMl45 {
+                metaworld::Split::ml45()
+            } else {
+                metaworld::Split::r3m()
+            });
+            let task = env.finetune_task as usize;
+            let pretrain = split.clone();
+            Ok(metaworld_setup(
+                Arc::new(move || {
+                    let env = MultiTask::new(
+                        &metaworld::ENV_LIST,
+                        Some(pixels),
+                        StateKeys::PositionGoalObject,
+                    )?;
+                    Ok(Box::new(env) as Box<dyn Env>)
+                }),
+                Arc::new(move |task_id| pretrain.pretrain_context(task_id)),
+                Arc::new(move |task_id| split.finetune_context(task, task_id)),
             ))
         }
         EnvName::Synthetic => {
             bail!("the synthetic env has no simulator; it only feeds `idx train-synthetic`")
         }
-        other => bail!(
-            "env {other:?} is not ported to Rust yet (issue 3 lists the remaining environments); \
-             point_mass, pick_place and door run today"
+        EnvName::Kitchen => bail!(
+            "the kitchen is not ported to Rust yet (issue 4); point_mass, pick_place, door, \
+             metaworld_ml45 and metaworld_r3m run today"
         ),
     }
 }

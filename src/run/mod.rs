@@ -91,8 +91,8 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     for plan in crate::data::plans(
         &data,
         config.seed,
-        setup.context_of,
-        setup.finetune_context_of,
+        &*setup.context_of,
+        &*setup.finetune_context_of,
     ) {
         crate::data::generate(
             &dir.join("data").join(&plan.name),

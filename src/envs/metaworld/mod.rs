@@ -56,6 +56,78 @@ const ASSETS: &str = "metaworld/assets";
 const HAND_SPACE_LOW: [f64; 3] = [-0.525, 0.348, -0.0525];
 const HAND_SPACE_HIGH: [f64; 3] = [0.525, 1.025, 0.7];
 
+/// The reference's `ENV_LIST` (REFERENCE.md §1.2): metaworld's ML45 test tasks, then its train
+/// list as the v2 benchmark had it, 48 entries with peg-insert-side, push and reach twice (at 28/39,
+/// 33/45 and 31/47). Its splits are index ranges: ML45 pretrains on [5..] and finetunes on [..5].
+/// Five to a row, so that row r, column c is entry 5r + c.
+#[rustfmt::skip]
+pub const ENV_LIST: [&str; 53] = [
+    "bin-picking", "box-close", "hand-insert", "door-lock", "door-unlock",
+    "assembly", "basketball", "button-press-topdown", "button-press-topdown-wall", "button-press",
+    "button-press-wall", "coffee-button", "coffee-pull", "coffee-push", "dial-turn",
+    "disassemble", "door-close", "door-open", "drawer-close", "drawer-open",
+    "faucet-open", "faucet-close", "hammer", "handle-press-side", "handle-press",
+    "handle-pull-side", "handle-pull", "lever-pull", "peg-insert-side", "pick-place-wall",
+    "pick-out-of-hole", "reach", "push-back", "push", "pick-place",
+    "plate-slide", "plate-slide-side", "plate-slide-back", "plate-slide-back-side", "peg-insert-side",
+    "peg-unplug-side", "soccer", "stick-push", "stick-pull", "push-wall",
+    "push", "reach-wall", "reach", "shelf-place", "sweep-into",
+    "sweep", "window-open", "window-close",
+];
+/// The R3M paper's evaluation tasks, which the `r3m` split holds out of pretraining.
+pub const R3M_FINETUNE_TASKS: [&str; 5] = [
+    "assembly",
+    "bin-picking",
+    "button-press",
+    "drawer-open",
+    "hammer",
+];
+
+/// A multi-task Meta-World split: the `ENV_LIST` entries it pretrains on (a context draws one
+/// uniformly, so duplicates count twice) and the five it finetunes and evaluates on.
+pub struct Split {
+    pub pretrain: Vec<usize>,
+    pub finetune: [usize; 5],
+}
+
+impl Split {
+    /// ML45 (`split_0`): pretrain on ENV_LIST[5..], finetune on metaworld's ML45 test tasks.
+    pub fn ml45() -> Split {
+        Split {
+            pretrain: (5..ENV_LIST.len()).collect(),
+            finetune: [0, 1, 2, 3, 4],
+        }
+    }
+
+    /// `r3m`: pretrain on every entry but the R3M tasks', finetune on those (first occurrences).
+    pub fn r3m() -> Split {
+        let finetune =
+            R3M_FINETUNE_TASKS.map(|t| ENV_LIST.iter().position(|e| *e == t).expect("listed"));
+        Split {
+            pretrain: (0..ENV_LIST.len())
+                .filter(|i| !R3M_FINETUNE_TASKS.contains(&ENV_LIST[*i]))
+                .collect(),
+            finetune,
+        }
+    }
+
+    /// A pretraining context from a task seed: a uniformly drawn entry, then its layout.
+    pub fn pretrain_context(&self, task_id: u64) -> Vec<f64> {
+        let mut rng = SplitMix64::new(task_id);
+        let entry = self.pretrain[rng.below(self.pretrain.len() as u64) as usize];
+        MultiTask::context(&ENV_LIST, entry, &mut rng)
+    }
+
+    /// A finetuning context of finetuning task `task` (0–4) from a task seed.
+    pub fn finetune_context(&self, task: usize, task_id: u64) -> Vec<f64> {
+        MultiTask::context(
+            &ENV_LIST,
+            self.finetune[task],
+            &mut SplitMix64::new(task_id),
+        )
+    }
+}
+
 /// The door split (REFERENCE.md §1.2): pretraining draws one of the first three tasks per
 /// context; finetuning and its evaluation use door-lock.
 pub const DOOR_TASKS: &[&str] = &["door-unlock", "door-close", "door-open", "door-lock"];
