@@ -82,6 +82,10 @@ pub struct EnvConfig {
     /// reference's `finetune_{I}`); 0 elsewhere.
     #[serde(default)]
     pub finetune_task: u32,
+    /// Add the evaluation tasks to pretraining (the reference's `door-all` and `all` splits), for
+    /// the in-distribution ablation; only for envs with held-out tasks.
+    #[serde(default)]
+    pub in_distribution: bool,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -237,6 +241,17 @@ impl Config {
                 format!(
                     "is {}, but {:?} has {tasks} finetuning task(s), numbered from 0",
                     env.finetune_task, env.name
+                ),
+            )?;
+        }
+        if env.in_distribution && !splits.contains(&env.name) && env.name != EnvName::Door {
+            fail(
+                "env.in_distribution",
+                format!(
+                    "is set, but {:?} holds no tasks out of pretraining (its finetuning contexts \
+                     are fresh draws from the pretraining distribution already); it applies to \
+                     door, metaworld_ml45 and metaworld_r3m",
+                    env.name
                 ),
             )?;
         }
@@ -549,10 +564,24 @@ eval:
     }
 
     #[test]
+    fn in_distribution_needs_held_out_tasks() {
+        let text = SMOKE.replace(
+            "  image_size: 32",
+            "  image_size: 32\n  in_distribution: true",
+        );
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        assert!(err.contains("`env.in_distribution`"), "{err}");
+    }
+
+    #[test]
     fn a_finetuning_task_must_exist_in_its_split() {
         let text = SMOKE.replace("  image_size: 32", "  image_size: 32\n  finetune_task: 1");
         let err = format!("{:#}", parse(&text).unwrap_err());
-        let line = text.lines().position(|l| l == "  finetune_task: 1").unwrap() + 1;
+        let line = text
+            .lines()
+            .position(|l| l == "  finetune_task: 1")
+            .unwrap()
+            + 1;
         assert!(
             err.contains(&format!("test.yaml:{line}: `env.finetune_task`")),
             "{err}"

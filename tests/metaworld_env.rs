@@ -153,7 +153,11 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
     use std::collections::BTreeSet;
     let unique: BTreeSet<&str> = ENV_LIST.iter().copied().collect();
     assert_eq!((ENV_LIST.len(), unique.len()), (53, 50));
-    assert_eq!(unique, tasks().collect(), "ENV_LIST names every ported task");
+    assert_eq!(
+        unique,
+        tasks().collect(),
+        "ENV_LIST names every ported task"
+    );
     for (a, b) in [(28, 39), (33, 45), (31, 47)] {
         assert_eq!(ENV_LIST[a], ENV_LIST[b], "REFERENCE.md §1.2's duplicates");
     }
@@ -162,13 +166,22 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
     let r3m = Split::r3m();
     assert_eq!(
         ml45.finetune.map(|i| ENV_LIST[i]),
-        ["bin-picking", "box-close", "hand-insert", "door-lock", "door-unlock"]
+        [
+            "bin-picking",
+            "box-close",
+            "hand-insert",
+            "door-lock",
+            "door-unlock"
+        ]
     );
     assert_eq!(r3m.finetune.map(|i| ENV_LIST[i]), R3M_FINETUNE_TASKS);
     for split in [&ml45, &r3m] {
         let pretrain: BTreeSet<&str> = split.pretrain.iter().map(name).collect();
         assert_eq!((split.pretrain.len(), pretrain.len()), (48, 45));
-        assert!(split.finetune.iter().all(|i| !pretrain.contains(ENV_LIST[*i])));
+        assert!(split
+            .finetune
+            .iter()
+            .all(|i| !pretrain.contains(ENV_LIST[*i])));
         // Contexts name an entry of the split's own list and a layout that task accepts.
         for task_id in 0..20 {
             let context = split.pretrain_context(task_id);
@@ -177,6 +190,9 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
             assert!((spec(ENV_LIST[entry]).unwrap().accept)(&context[1..]));
         }
     }
+    // In distribution (the reference's `all`), pretraining covers all 53 entries.
+    let all = Split::ml45().with_finetune_tasks_in_pretraining();
+    assert_eq!(all.pretrain, (0..53).collect::<Vec<_>>());
     // A finetuning context runs in the multi-task env, and its expert solves it.
     let mut env = MultiTask::new(&ENV_LIST, None, StateKeys::PositionGoalObject).unwrap();
     let context = r3m.finetune_context(4, 7);

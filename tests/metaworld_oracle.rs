@@ -88,8 +88,8 @@ fn expert_gap_bound(task: &str, episodes: usize) -> f64 {
 /// Tasks whose expert success differs by more than 5 points between MuJoCo 3.3.0 and 3.17.0 for
 /// metaworld itself: on 3.17.0 metaworld and idx agree episode by episode (asserted below), so
 /// the gap is MuJoCo's, not the port's. Measured over 100 episodes by `make oracle`:
-/// peg-insert-side 0.76 on 3.17.0 against 0.86 on 3.3.0.
-const MUJOCO_VERSION_GAPS: &[(&str, f64)] = &[("peg-insert-side", 0.12)];
+/// peg-insert-side 0.76 on 3.17.0 against 0.86 on 3.3.0, push-back 0.67 against 0.73.
+const MUJOCO_VERSION_GAPS: &[(&str, f64)] = &[("peg-insert-side", 0.12), ("push-back", 0.08)];
 
 const PUBLISHED: &str = ".deps/oracle-venv/bin/python";
 const SAME_MUJOCO: &str = ".deps/oracle-venv-mujoco317/bin/python";
@@ -349,6 +349,9 @@ fn the_port_matches_metaworld() {
         "IDX_ORACLE_TASKS names no ported task"
     );
     let oracles = run_oracles(root, &selected, episodes);
+    // Every task is measured and printed before any failure is reported, so that one run of
+    // `make oracle` gives the whole table.
+    let mut failures = Vec::new();
     for (&task, (same_oracle, published)) in selected.iter().zip(&oracles) {
         let same = replay_all(task, same_oracle);
         let env = MetaWorld::new(task, None, StateKeys::PositionGoalObject).unwrap();
@@ -377,39 +380,47 @@ fn the_port_matches_metaworld() {
             .max(same.after_1)
             .max(same.after_50)
             .max(same.expert);
-        assert!(
+        let mut check = |ok: bool, what: String| {
+            if !ok {
+                failures.push(format!("{task}: {what}"));
+            }
+        };
+        check(
             exact < SAME_MUJOCO_ERROR,
-            "{task}: the port is off by {exact} on the same MuJoCo"
+            format!("the port is off by {exact} on the same MuJoCo"),
         );
-        assert_eq!(
-            same.success_mismatches, 0,
-            "{task}: success flags differ on the same MuJoCo"
+        check(
+            same.success_mismatches == 0,
+            "success flags differ on the same MuJoCo".into(),
         );
-        assert!(
+        check(
             drift.after_1 < MAX_DRIFT_AFTER_1,
-            "{task}: drift {} after 1 step",
-            drift.after_1
+            format!("drift {} after 1 step", drift.after_1),
         );
-        assert!(
+        check(
             drift.after_50 < MAX_DRIFT_AFTER_50,
-            "{task}: drift {} after 50 steps",
-            drift.after_50
+            format!("drift {} after 50 steps", drift.after_50),
         );
-        assert!(
+        check(
             drift.expert < 1e-5,
-            "{task}: the expert's action differs by {}",
-            drift.expert
+            format!("the expert's action differs by {}", drift.expert),
         );
         for (i, (ours, theirs)) in runs_317.iter().zip(&same_oracle.expert).enumerate() {
-            assert_eq!(
-                *ours,
-                (theirs.success, theirs.steps),
-                "{task}: expert episode {i} ends differently on the same MuJoCo (success, steps)"
+            check(
+                *ours == (theirs.success, theirs.steps),
+                format!(
+                    "expert episode {i} ends differently on the same MuJoCo (success, steps): \
+                     idx {ours:?}, metaworld {:?}",
+                    (theirs.success, theirs.steps)
+                ),
             );
         }
-        assert!(
+        check(
             (ours - theirs).abs() <= expert_gap_bound(task, episodes) + 1e-9,
-            "{task}: expert success idx {ours:.2} vs metaworld {theirs:.2} over {episodes} episodes"
+            format!(
+                "expert success idx {ours:.2} vs metaworld {theirs:.2} over {episodes} episodes"
+            ),
         );
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -55,10 +55,11 @@ fn pick_place_layout(task_id: u64) -> Vec<f64> {
     metaworld::draw_layout(&metaworld::PICK_PLACE, &mut SplitMix64::new(task_id))
 }
 
-/// A door pretraining context: one of door-unlock, -close and -open, then its layout.
-fn door_pretrain_context(task_id: u64) -> Vec<f64> {
+/// A door pretraining context: one of door-unlock, -close and -open (and door-lock, in
+/// distribution), then its layout.
+fn door_pretrain_context(tasks: usize, task_id: u64) -> Vec<f64> {
     let mut rng = SplitMix64::new(task_id);
-    let task = rng.below(metaworld::DOOR_PRETRAIN_TASKS as u64) as usize;
+    let task = rng.below(tasks as u64) as usize;
     MultiTask::context(metaworld::DOOR_TASKS, task, &mut rng)
 }
 
@@ -118,6 +119,11 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         }
         EnvName::Door => {
             check(4, 21, 18)?;
+            let door_tasks = if env.in_distribution {
+                metaworld::DOOR_TASKS.len()
+            } else {
+                metaworld::DOOR_PRETRAIN_TASKS
+            };
             let pixels = metaworld_pixels(settings, env, false);
             Ok(metaworld_setup(
                 Arc::new(move || {
@@ -128,17 +134,22 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                     )?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
-                Arc::new(door_pretrain_context),
+                Arc::new(move |task_id| door_pretrain_context(door_tasks, task_id)),
                 Arc::new(door_lock_context),
             ))
         }
         EnvName::MetaworldMl45 | EnvName::MetaworldR3m => {
             check(4, 21, 18)?;
             let pixels = metaworld_pixels(settings, env, false);
-            let split = Arc::new(if env.name == EnvName::MetaworldMl45 {
+            let split = if env.name == EnvName::MetaworldMl45 {
                 metaworld::Split::ml45()
             } else {
                 metaworld::Split::r3m()
+            };
+            let split = Arc::new(if env.in_distribution {
+                split.with_finetune_tasks_in_pretraining()
+            } else {
+                split
             });
             let task = env.finetune_task as usize;
             let pretrain = split.clone();
@@ -162,5 +173,33 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
             "the kitchen is not ported to Rust yet (issue 4); point_mass, pick_place, door, \
              metaworld_ml45 and metaworld_r3m run today"
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn door(in_distribution: bool) -> EnvConfig {
+        EnvConfig {
+            name: EnvName::Door,
+            image_size: 48,
+            action_dim: 4,
+            target_dim: 18,
+            state_dim: 21,
+            finetune_task: 0,
+            in_distribution,
+        }
+    }
+
+    /// Door pretraining holds door-lock (task 3) out, unless in distribution.
+    #[test]
+    fn in_distribution_adds_the_evaluation_task_to_pretraining() {
+        for (in_distribution, lock_drawn) in [(false, false), (true, true)] {
+            let setup = setup(&door(in_distribution), RenderSettings::default()).unwrap();
+            let tasks: Vec<f64> = (0..60).map(|id| (setup.context_of)(id)[0]).collect();
+            assert_eq!(tasks.contains(&3.0), lock_drawn, "{tasks:?}");
+            assert_eq!((setup.finetune_context_of)(0)[0], 3.0);
+        }
     }
 }

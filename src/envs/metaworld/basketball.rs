@@ -2,16 +2,19 @@
 //! `SawyerBasketballEnvV3` and its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, f32_xyz, goal_far_from_object, object, within, Obs, Task, TaskSpec, HAND_HIGH,
+    HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "basketball",
     model: "sawyer_xyz/sawyer_basketball.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     // Ball xyz then hoop xyz.
     layout_low: &[-0.1, 0.6, 0.0299, -0.1, 0.85, 0.0],
     layout_high: &[0.1, 0.7, 0.0301, 0.1, 0.9 + 1e-7, 0.0],
@@ -58,9 +61,7 @@ impl Task for Basketball {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.ball).to_vec();
-        out.extend(sawyer.body_quat(self.ball));
-        out
+        object(sawyer.body_pos(self.ball), sawyer.body_quat(self.ball))
     }
 
     /// Within 8 cm of the target moved to 30 cm up, counting height twice.
@@ -84,12 +85,11 @@ impl Task for Basketball {
             hoop
         };
         let raw = &obs[4..7];
-        let grab = if distance(&hand[..2], &raw[..2]) > 0.04 || (hand[2] - raw[2]).abs() > 0.15 {
+        let grab = if !within(hand, raw, 0.04, 0.15) {
             -1.0
         } else {
             0.6
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

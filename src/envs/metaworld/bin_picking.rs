@@ -2,14 +2,14 @@
 //! `SawyerBinPickingEnvV3` and its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout, object, within, Obs, Task, TaskSpec, HAND_HIGH};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "bin-picking",
     model: "sawyer_xyz/sawyer_bin_picking.xml",
     hand_low: [-0.5, 0.40, 0.07],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     // Cube xyz then a goal that reset ignores: the target is the goal bin's position.
     layout_low: &[-0.21, 0.65, 0.02, 0.1199, 0.699, -0.001],
@@ -51,9 +51,7 @@ impl Task for BinPicking {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.cube).to_vec();
-        out.extend(sawyer.body_quat(self.cube));
-        out
+        object(sawyer.body_pos(self.cube), sawyer.body_quat(self.cube))
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -78,12 +76,11 @@ impl Task for BinPicking {
         } else {
             bin
         };
-        let grab = if distance(&hand[..2], &cube[..2]) > 0.02 || (hand[2] - cube[2]).abs() > 0.02 {
+        let grab = if !within(hand, &cube, 0.02, 0.02) {
             -1.0
         } else {
             0.6
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

@@ -2,16 +2,18 @@
 //! policy).
 
 use super::sawyer::{distance, Sawyer, FRAME_SKIP};
-use super::task::{any_layout_apart, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, any_layout_apart, f32_xyz, object, within, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "box-close",
     model: "sawyer_xyz/sawyer_box.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     // Lid xyz then box xyz.
     layout_low: &[-0.05, 0.5, 0.02, -0.1, 0.7, 0.133],
     layout_high: &[0.05, 0.55, 0.02, 0.1, 0.8, 0.133],
@@ -60,9 +62,7 @@ impl Task for BoxClose {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.lid).to_vec();
-        out.extend(sawyer.body_quat(self.lid));
-        out
+        object(sawyer.body_pos(self.lid), sawyer.body_quat(self.lid))
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -82,12 +82,11 @@ impl Task for BoxClose {
         } else {
             box_top
         };
-        let grab = if distance(&hand[..2], &lid[..2]) > 0.01 || (hand[2] - lid[2]).abs() > 0.13 {
+        let grab = if !within(hand, &lid, 0.01, 0.13) {
             0.5
         } else {
             1.0
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

@@ -3,13 +3,13 @@
 //! 3.1.1's `SawyerButtonPress*EnvV3` and their scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, isclose, toward, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, isclose, object, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 /// metaworld declares these tasks' initial hand position as float32.
-const HAND_INIT: [f64; 3] = [0.0, 0.4_f32 as f64, 0.2_f32 as f64];
+const HAND_INIT: [f64; 3] = f32_xyz(0.0, 0.4, 0.2);
 
 const fn button(
     name: &'static str,
@@ -109,9 +109,10 @@ impl Task for Button {
         } else {
             [0.0, -0.193, 0.0]
         };
-        let mut out = add(&sawyer.body_pos(self.button_body), offset).to_vec();
-        out.extend(sawyer.body_quat(self.button_body));
-        out
+        object(
+            add(&sawyer.body_pos(self.button_body), offset),
+            sawyer.body_quat(self.button_body),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -136,8 +137,7 @@ impl Task for Button {
                 } else {
                     to[1] = hand[1] - 0.1;
                 }
-                let [x, y, z] = toward(hand, to, 25.0);
-                [x, y, z, 0.0]
+                act(hand, to, 25.0, 0.0)
             }
             "button-press-wall" => {
                 // SawyerButtonPressWallV3Policy
@@ -151,8 +151,7 @@ impl Task for Button {
                 } else {
                     (add(&b, [0.0, -0.02, 0.0]), -1.0)
                 };
-                let [x, y, z] = toward(hand, to, 15.0);
-                [x, y, z, grab]
+                act(hand, to, 15.0, grab)
             }
             _ => {
                 // SawyerButtonPressTopdown(Wall)V3Policy
@@ -166,8 +165,7 @@ impl Task for Button {
                 } else {
                     b
                 };
-                let [x, y, z] = toward(hand, to, 25.0);
-                [x, y, z, grab]
+                act(hand, to, 25.0, grab)
             }
         }
     }

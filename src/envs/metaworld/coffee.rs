@@ -4,11 +4,12 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, goal_far_from_object, object, within, xyz, Obs, Task, TaskSpec,
+    HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 /// The mug sits 22 cm in front of the machine; the button is 30 cm up.
 const MUG_OFFSET: [f64; 3] = [0.0, -0.22, 0.0];
 /// How far the button travels (`max_dist`).
@@ -122,13 +123,12 @@ impl Task for Coffee {
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
         if self.presses() {
-            let mut out = sawyer.site_pos(self.button).to_vec();
-            out.extend([1.0, 0.0, 0.0, 0.0]);
-            out
+            object(sawyer.site_pos(self.button), [1.0, 0.0, 0.0, 0.0])
         } else {
-            let mut out = sawyer.body_pos(self.mug_body).to_vec();
-            out.extend(matrix_to_quat(&sawyer.geom_mat(self.mug_geom)));
-            out
+            object(
+                sawyer.body_pos(self.mug_body),
+                matrix_to_quat(&sawyer.geom_mat(self.mug_geom)),
+            )
         }
     }
 
@@ -151,8 +151,7 @@ impl Task for Coffee {
             } else {
                 add(&b, [0.0, 0.2, 0.0])
             };
-            let [x, y, z] = toward(hand, to, 10.0);
-            return [x, y, z, -1.0];
+            return act(hand, to, 10.0, -1.0);
         }
         let pulls = self.spec.name == PULL.name;
         let mug = add(&obs[4..7], [if pulls { -0.005 } else { 0.01 }, 0.0, 0.05]);
@@ -166,14 +165,13 @@ impl Task for Coffee {
             [obs[36], obs[37], 0.1]
         };
         let held = add(&obs[4..7], [0.01, 0.0, 0.05]);
-        let grab = if distance(&hand[..2], &held[..2]) > 0.06 || (hand[2] - held[2]).abs() > 0.1 {
+        let grab = if !within(hand, &held, 0.06, 0.1) {
             -1.0
         } else if pulls {
             0.7
         } else {
             0.5
         };
-        let [x, y, z] = toward(hand, to, 10.0);
-        [x, y, z, grab]
+        act(hand, to, 10.0, grab)
     }
 }

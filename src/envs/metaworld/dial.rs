@@ -2,16 +2,18 @@
 //! its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, object, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "dial-turn",
     model: "sawyer_xyz/sawyer_dial.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     layout_low: &[-0.1, 0.7, 0.0],
     layout_high: &[0.1, 0.8, 0.0],
     goal_low: [-0.1, 0.73, 0.0299],
@@ -52,9 +54,10 @@ impl Task for Dial {
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
         let angle = sawyer.qpos(self.knob_qpos);
         let rim = [DIAL_RADIUS * angle.sin(), DIAL_RADIUS * -angle.cos(), 0.0];
-        let mut out = add(&sawyer.body_pos(self.dial), rim).to_vec();
-        out.extend(sawyer.body_quat(self.dial));
-        out
+        object(
+            add(&sawyer.body_pos(self.dial), rim),
+            sawyer.body_quat(self.dial),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -71,7 +74,6 @@ impl Task for Dial {
         } else {
             add(&dial, [-0.05, 0.005, 0.0])
         };
-        let [x, y, z] = toward(hand, to, 10.0);
-        [x, y, z, 1.0]
+        act(hand, to, 10.0, 1.0)
     }
 }

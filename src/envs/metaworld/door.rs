@@ -4,7 +4,9 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer, FRAME_SKIP};
-use super::task::{add, any_layout, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 const DOOR_LAYOUT_LOW: &[f64] = &[0.0, 0.85, 0.15];
@@ -15,13 +17,13 @@ const LOCK_LAYOUT_HIGH: &[f64] = &[0.1, 0.85, 0.15];
 #[allow(clippy::approx_constant)]
 const QUARTER_TURN: f64 = 1.5708;
 /// metaworld declares some initial hand positions as float32; keep their rounding.
-const F32_HAND_INIT: [f64; 3] = [0.0, 0.6_f32 as f64, 0.2_f32 as f64];
+const F32_HAND_INIT: [f64; 3] = f32_xyz(0.0, 0.6, 0.2);
 
 pub const OPEN: TaskSpec = TaskSpec {
     name: "door-open",
     model: "sawyer_xyz/sawyer_door_pull.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     layout_low: DOOR_LAYOUT_LOW,
     layout_high: DOOR_LAYOUT_HIGH,
@@ -33,9 +35,9 @@ pub const OPEN: TaskSpec = TaskSpec {
 pub const CLOSE: TaskSpec = TaskSpec {
     name: "door-close",
     model: "sawyer_xyz/sawyer_door_pull.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
-    hand_init: [-0.5, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
+    hand_init: f32_xyz(-0.5, 0.6, 0.2),
     layout_low: DOOR_LAYOUT_LOW,
     layout_high: DOOR_LAYOUT_HIGH,
     goal_low: [0.2, 0.65, 0.1499],
@@ -47,7 +49,7 @@ pub const LOCK: TaskSpec = TaskSpec {
     name: "door-lock",
     model: "sawyer_xyz/sawyer_door_lock.xml",
     hand_low: [-0.5, 0.40, -0.15],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_high: HAND_HIGH,
     hand_init: F32_HAND_INIT,
     layout_low: LOCK_LAYOUT_LOW,
     layout_high: LOCK_LAYOUT_HIGH,
@@ -60,7 +62,7 @@ pub const UNLOCK: TaskSpec = TaskSpec {
     name: "door-unlock",
     model: "sawyer_xyz/sawyer_door_lock.xml",
     hand_low: [-0.5, 0.40, -0.15],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_high: HAND_HIGH,
     hand_init: F32_HAND_INIT,
     layout_low: LOCK_LAYOUT_LOW,
     layout_high: LOCK_LAYOUT_HIGH,
@@ -116,9 +118,10 @@ impl Task for Hinge {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.geom_pos(self.handle).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.handle)));
-        out
+        object(
+            sawyer.geom_pos(self.handle),
+            matrix_to_quat(&sawyer.geom_mat(self.handle)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -156,8 +159,7 @@ impl Task for Hinge {
                 xyz(&obs[36..39])
             }
         };
-        let [x, y, z] = toward(hand, desired, 25.0);
-        [x, y, z, 1.0]
+        act(hand, desired, 25.0, 1.0)
     }
 }
 
@@ -261,7 +263,6 @@ impl Task for Lock {
             };
             (desired, 1.0)
         };
-        let [x, y, z] = toward(hand, desired, 25.0);
-        [x, y, z, grab]
+        act(hand, desired, 25.0, grab)
     }
 }

@@ -2,11 +2,10 @@
 //! (metaworld 3.1.1's `SawyerDrawer*EnvV3` and their scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, object, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 const fn drawer(name: &'static str) -> TaskSpec {
     TaskSpec {
@@ -15,7 +14,7 @@ const fn drawer(name: &'static str) -> TaskSpec {
         hand_low: HAND_LOW,
         hand_high: HAND_HIGH,
         // metaworld declares it as float32.
-        hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+        hand_init: f32_xyz(0.0, 0.6, 0.2),
         layout_low: &[-0.1, 0.9, 0.0],
         layout_high: &[0.1, 0.9, 0.0],
         goal_low: HAND_LOW,
@@ -74,13 +73,9 @@ impl Task for Drawer {
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
         let link = sawyer.body_pos(self.link);
         if self.opens() {
-            let mut out = add(&link, [0.0, -0.16, 0.0]).to_vec();
-            out.extend(sawyer.body_quat(self.link));
-            out
+            object(add(&link, [0.0, -0.16, 0.0]), sawyer.body_quat(self.link))
         } else {
-            let mut out = add(&link, [0.0, -0.16, 0.05]).to_vec();
-            out.extend([0.0; 4]);
-            out
+            object(add(&link, [0.0, -0.16, 0.05]), [0.0; 4])
         }
     }
 
@@ -102,8 +97,7 @@ impl Task for Drawer {
             } else {
                 (add(&d, [0.0, -0.06, 0.0]), 50.0)
             };
-            let [x, y, z] = toward(hand, to, p);
-            [x, y, z, -1.0]
+            act(hand, to, p, -1.0)
         } else {
             // SawyerDrawerCloseV3Policy
             let to = if hand[1] > d[1] {
@@ -117,8 +111,7 @@ impl Task for Drawer {
             } else {
                 d
             };
-            let [x, y, z] = toward(hand, to, 25.0);
-            [x, y, z, 1.0]
+            act(hand, to, 25.0, 1.0)
         }
     }
 }

@@ -2,11 +2,10 @@
 //! (metaworld 3.1.1's `SawyerFaucet*EnvV3` and their scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout, object, Obs, Task, TaskSpec, HAND_HIGH};
 use anyhow::Result;
 
 const HAND_LOW: [f64; 3] = [-0.5, 0.40, -0.15];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 const HANDLE_LENGTH: f64 = 0.175;
 
 const fn faucet(name: &'static str, low: &'static [f64], high: &'static [f64]) -> TaskSpec {
@@ -79,9 +78,10 @@ impl Task for Faucet {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = add(&sawyer.site_pos(self.handle), [0.0, 0.0, -0.01]).to_vec();
-        out.extend(sawyer.body_quat(self.base));
-        out
+        object(
+            add(&sawyer.site_pos(self.handle), [0.0, 0.0, -0.01]),
+            sawyer.body_quat(self.base),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -104,7 +104,6 @@ impl Task for Faucet {
         } else {
             add(&f, [self.sign() * 0.1, 0.05, 0.0])
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, 1.0]
+        act(hand, to, 25.0, 1.0)
     }
 }

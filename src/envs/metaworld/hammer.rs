@@ -2,14 +2,14 @@
 //! `SawyerHammerEnvV3` and its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout, within, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "hammer",
     model: "sawyer_xyz/sawyer_hammer.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.4, 0.2],
     layout_low: &[-0.1, 0.4, 0.0],
     layout_high: &[0.1, 0.5, 0.0],
@@ -79,13 +79,11 @@ impl Task for Hammer {
         } else {
             goal
         };
-        let grab = if distance(&hand[..2], &handle[..2]) > 0.04 || (hand[2] - handle[2]).abs() > 0.1
-        {
+        let grab = if !within(hand, &handle, 0.04, 0.1) {
             0.0
         } else {
             0.8
         };
-        let [x, y, z] = toward(hand, to, 10.0);
-        [x, y, z, grab]
+        act(hand, to, 10.0, grab)
     }
 }

@@ -2,16 +2,18 @@
 //! `SawyerHandInsertEnvV3` and its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, f32_xyz, goal_far_from_object, object, within, xyz, Obs, Task, TaskSpec, HAND_HIGH,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "hand-insert",
     model: "sawyer_xyz/sawyer_table_with_hole.xml",
     hand_low: [-0.5, 0.40, -0.15],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     // Block xyz then hole xyz.
     layout_low: &[-0.1, 0.6, 0.05, -0.04, 0.8, -0.0201],
     layout_high: &[0.1, 0.7, 0.05, 0.04, 0.88, -0.0199],
@@ -49,9 +51,7 @@ impl Task for HandInsert {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.block).to_vec();
-        out.extend(sawyer.body_quat(self.block));
-        out
+        object(sawyer.body_pos(self.block), sawyer.body_quat(self.block))
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -71,12 +71,11 @@ impl Task for HandInsert {
         } else {
             goal
         };
-        let grab = if distance(&hand[..2], &block[..2]) > 0.02 || (hand[2] - block[2]).abs() > 0.1 {
+        let grab = if !within(hand, block, 0.02, 0.1) {
             0.0
         } else {
             0.65
         };
-        let [x, y, z] = toward(hand, to, 10.0);
-        [x, y, z, grab]
+        act(hand, to, 10.0, grab)
     }
 }

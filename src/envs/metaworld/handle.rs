@@ -3,11 +3,9 @@
 //! scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW};
 use anyhow::Result;
 
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 const FRONT_LOW: &[f64] = &[-0.1, 0.8, -0.001];
 const FRONT_HIGH: &[f64] = &[0.1, 0.9, 0.001];
 
@@ -98,9 +96,7 @@ impl Task for Handle {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.site_pos(self.grip).to_vec();
-        out.extend([0.0; 4]);
-        out
+        object(sawyer.site_pos(self.grip), [0.0; 4])
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -158,7 +154,6 @@ impl Task for Handle {
                 (to, grab)
             }
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

@@ -3,12 +3,11 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout, f32_xyz, object, Obs, Task, TaskSpec, HAND_HIGH};
 use anyhow::Result;
 use std::f64::consts::PI;
 
 const HAND_LOW: [f64; 3] = [-0.5, 0.40, -0.15];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "lever-pull",
@@ -16,7 +15,7 @@ pub const SPEC: TaskSpec = TaskSpec {
     hand_low: HAND_LOW,
     hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.4_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.4, 0.2),
     layout_low: &[-0.1, 0.7, 0.0],
     layout_high: &[0.1, 0.8, 0.0],
     goal_low: HAND_LOW,
@@ -58,9 +57,10 @@ impl Task for Lever {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.site_pos(self.start).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.geom)));
-        out
+        object(
+            sawyer.site_pos(self.start),
+            matrix_to_quat(&sawyer.geom_mat(self.geom)),
+        )
     }
 
     /// Within 7.5° of upright, by the lever joint's angle.
@@ -79,7 +79,6 @@ impl Task for Lever {
         } else {
             add(&lever, [0.0, 0.08, 0.02])
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, 1.0]
+        act(hand, to, 25.0, 1.0)
     }
 }

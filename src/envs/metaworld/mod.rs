@@ -111,6 +111,12 @@ impl Split {
         }
     }
 
+    /// The in-distribution variant (the reference's `all` split): pretrain on all 53 entries.
+    pub fn with_finetune_tasks_in_pretraining(mut self) -> Split {
+        self.pretrain = (0..ENV_LIST.len()).collect();
+        self
+    }
+
     /// A pretraining context from a task seed: a uniformly drawn entry, then its layout.
     pub fn pretrain_context(&self, task_id: u64) -> Vec<f64> {
         let mut rng = SplitMix64::new(task_id);

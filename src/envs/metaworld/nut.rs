@@ -3,22 +3,17 @@
 //! scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout_apart, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout_apart, f32_xyz, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
-/// metaworld declares both tasks' initial hand position as float32.
-const fn f32_hand(x: f64, y: f32, z: f32) -> [f64; 3] {
-    [x, y as f64, z as f64]
-}
 
 pub const ASSEMBLY: TaskSpec = TaskSpec {
     name: "assembly",
     model: "sawyer_xyz/sawyer_assembly_peg.xml",
     hand_low: HAND_LOW,
     hand_high: HAND_HIGH,
-    hand_init: f32_hand(0.0, 0.6, 0.2),
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     // Nut xyz then the peg's top.
     layout_low: &[0.0, 0.6, 0.02, -0.1, 0.75, 0.1],
     layout_high: &[0.0, 0.6, 0.02, 0.1, 0.85, 0.1],
@@ -31,7 +26,7 @@ pub const DISASSEMBLE: TaskSpec = TaskSpec {
     model: "sawyer_xyz/sawyer_assembly_peg.xml",
     hand_low: HAND_LOW,
     hand_high: HAND_HIGH,
-    hand_init: f32_hand(0.0, 0.4, 0.2),
+    hand_init: f32_xyz(0.0, 0.4, 0.2),
     // The nut (on its peg) xyz then a goal that reset ignores: the target is above the nut.
     layout_low: &[0.0, 0.6, 0.025, -0.1, 0.6, 0.1699],
     layout_high: &[0.1, 0.75, 0.02501, 0.1, 0.75, 0.1701],
@@ -94,9 +89,7 @@ impl Task for Nut {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.site_pos(self.handle).to_vec();
-        out.extend(sawyer.body_quat(self.nut));
-        out
+        object(sawyer.site_pos(self.handle), sawyer.body_quat(self.nut))
     }
 
     /// Assembly: the nut's centre within 2 cm of the peg in xy and below its top. Disassembly:
@@ -133,8 +126,7 @@ impl Task for Nut {
             } else {
                 0.6
             };
-            let [x, y, z] = toward(hand, to, 10.0);
-            [x, y, z, grab]
+            act(hand, to, 10.0, grab)
         } else {
             // SawyerDisassembleV3Policy
             let wrench = add(&obs[4..7], [-0.02, 0.0, 0.01]);
@@ -151,8 +143,7 @@ impl Task for Nut {
             } else {
                 0.8
             };
-            let [x, y, z] = toward(hand, to, 10.0);
-            [x, y, z, grab]
+            act(hand, to, 10.0, grab)
         }
     }
 }

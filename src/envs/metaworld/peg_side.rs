@@ -4,11 +4,10 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, any_layout_apart, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, any_layout_apart, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 pub const INSERT: TaskSpec = TaskSpec {
     name: "peg-insert-side",
@@ -136,8 +135,7 @@ impl Task for PegSide {
             } else {
                 0.6
             };
-            let [x, y, z] = toward(hand, to, 25.0);
-            [x, y, z, grab]
+            act(hand, to, 25.0, grab)
         } else {
             // SawyerPegUnplugSideV3Policy
             let peg = add(&obs[4..7], [-0.02, 0.0, 0.035]);
@@ -154,8 +152,7 @@ impl Task for PegSide {
             } else {
                 0.1
             };
-            let [x, y, z] = toward(hand, to, 25.0);
-            [x, y, z, grab]
+            act(hand, to, 25.0, grab)
         }
     }
 }

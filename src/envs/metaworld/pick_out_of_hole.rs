@@ -2,14 +2,16 @@
 //! `SawyerPickOutOfHoleEnvV3` and its scripted policy).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, goal_far_from_object, object, within, xyz, Obs, Task, TaskSpec, HAND_HIGH,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "pick-out-of-hole",
     model: "sawyer_xyz/sawyer_pick_out_of_hole.xml",
     hand_low: [-0.5, 0.40, -0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     layout_low: &[0.0, 0.75, 0.02, -0.1, 0.5, 0.15],
     layout_high: &[0.0, 0.75, 0.02, 0.1, 0.6, 0.3],
@@ -45,9 +47,7 @@ impl Task for PickOutOfHole {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.peg).to_vec();
-        out.extend(sawyer.body_quat(self.peg));
-        out
+        object(sawyer.body_pos(self.peg), sawyer.body_quat(self.peg))
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -67,12 +67,11 @@ impl Task for PickOutOfHole {
         } else {
             goal
         };
-        let grab = if distance(&hand[..2], &peg[..2]) > 0.02 || (hand[2] - peg[2]).abs() > 0.15 {
+        let grab = if !within(hand, &peg, 0.02, 0.15) {
             0.0
         } else {
             0.1
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

@@ -3,14 +3,16 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, goal_far_from_object, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "pick-place",
     model: "sawyer_xyz/sawyer_pick_place_v3.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     // Object xyz then goal xyz.
     layout_low: &[-0.1, 0.6, 0.02, -0.1, 0.8, 0.05],
@@ -54,9 +56,10 @@ impl Task for PickPlace {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.object_body).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.object_geom)));
-        out
+        object(
+            sawyer.body_pos(self.object_body),
+            matrix_to_quat(&sawyer.geom_mat(self.object_geom)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -77,12 +80,11 @@ impl Task for PickPlace {
         } else {
             goal
         };
-        let [x, y, z] = toward(hand, desired, 10.0);
         let grab = if distance(hand, &obs[4..7]) < 0.07 {
             1.0
         } else {
             0.0
         };
-        [x, y, z, grab]
+        act(hand, desired, 10.0, grab)
     }
 }

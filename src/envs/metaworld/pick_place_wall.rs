@@ -3,14 +3,16 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, goal_far_from_object, object, within, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "pick-place-wall",
     model: "sawyer_xyz/sawyer_pick_place_wall_v3.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     layout_low: &[-0.05, 0.6, 0.015, -0.05, 0.85, 0.05],
     layout_high: &[0.05, 0.65, 0.015, 0.05, 0.9, 0.3],
@@ -46,9 +48,10 @@ impl Task for PickPlaceWall {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.geom_pos(self.geom).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.geom)));
-        out
+        object(
+            sawyer.geom_pos(self.geom),
+            matrix_to_quat(&sawyer.geom_mat(self.geom)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -74,12 +77,11 @@ impl Task for PickPlaceWall {
             goal
         };
         let raw = &obs[4..7];
-        let grab = if distance(&hand[..2], &raw[..2]) > 0.015 || (hand[2] - raw[2]).abs() > 0.1 {
+        let grab = if !within(hand, raw, 0.015, 0.1) {
             0.0
         } else {
             0.9
         };
-        let [x, y, z] = toward(hand, to, 10.0);
-        [x, y, z, grab]
+        act(hand, to, 10.0, grab)
     }
 }

@@ -4,13 +4,13 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 /// metaworld declares these tasks' initial hand position as float32.
-const HAND_INIT: [f64; 3] = [0.0, 0.6_f32 as f64, 0.2_f32 as f64];
+const HAND_INIT: [f64; 3] = f32_xyz(0.0, 0.6, 0.2);
 
 const fn plate(
     name: &'static str,
@@ -103,9 +103,10 @@ impl Task for Plate {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.geom_pos(self.puck).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.puck)));
-        out
+        object(
+            sawyer.geom_pos(self.puck),
+            matrix_to_quat(&sawyer.geom_mat(self.puck)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -167,7 +168,6 @@ impl Task for Plate {
                 (to, 10.0, 1.0)
             }
         };
-        let [x, y, z] = toward(hand, to, p);
-        [x, y, z, grab]
+        act(hand, to, p, grab)
     }
 }

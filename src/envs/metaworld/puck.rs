@@ -4,11 +4,10 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, f32_xyz, goal_far_from_object, within, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 const fn puck(
     name: &'static str,
@@ -63,7 +62,7 @@ pub const PUSH_BACK: TaskSpec = puck(
     "push-back",
     "sawyer_xyz/sawyer_push_back_v3.xml",
     // metaworld declares this one as float32.
-    [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    f32_xyz(0.0, 0.6, 0.2),
     &[-0.1, 0.8, 0.02, -0.1, 0.6, 0.0199],
     &[0.1, 0.85, 0.02, 0.1, 0.7, 0.0201],
 );
@@ -150,8 +149,7 @@ impl Task for Puck {
                 } else {
                     goal
                 };
-                let [x, y, z] = toward(hand, to, 5.0);
-                [x, y, z, 0.0]
+                act(hand, to, 5.0, 0.0)
             }
             "push-back" => {
                 let far = distance(&hand[..2], &puck[..2]) > 0.04;
@@ -167,8 +165,7 @@ impl Task for Puck {
                 } else {
                     0.9
                 };
-                let [x, y, z] = toward(hand, to, 10.0);
-                [x, y, z, grab]
+                act(hand, to, 10.0, grab)
             }
             _ => {
                 // SawyerPushV3Policy and SawyerPushWallV3Policy
@@ -188,14 +185,12 @@ impl Task for Puck {
                 } else {
                     goal
                 };
-                let grab =
-                    if distance(&hand[..2], &puck[..2]) > 0.02 || (hand[2] - puck[2]).abs() > 0.1 {
-                        0.0
-                    } else {
-                        0.6
-                    };
-                let [x, y, z] = toward(hand, to, 10.0);
-                [x, y, z, grab]
+                let grab = if !within(hand, puck, 0.02, 0.1) {
+                    0.0
+                } else {
+                    0.6
+                };
+                act(hand, to, 10.0, grab)
             }
         }
     }

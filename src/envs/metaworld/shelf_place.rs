@@ -3,16 +3,18 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout_apart, toward, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout_apart, f32_xyz, object, within, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "shelf-place",
     model: "sawyer_xyz/sawyer_shelf_placing.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     // metaworld declares it as float32.
-    hand_init: [0.0, 0.6_f32 as f64, 0.2_f32 as f64],
+    hand_init: f32_xyz(0.0, 0.6, 0.2),
     // Block xyz then goal xyz (the shelf stands 30 cm below the goal).
     layout_low: &[-0.1, 0.5, 0.019, -0.1, 0.8, 0.299],
     layout_high: &[0.1, 0.6, 0.021, 0.1, 0.9, 0.301],
@@ -63,9 +65,10 @@ impl Task for ShelfPlace {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.block).to_vec();
-        out.extend(matrix_to_quat(&sawyer.geom_mat(self.geom)));
-        out
+        object(
+            sawyer.body_pos(self.block),
+            matrix_to_quat(&sawyer.geom_mat(self.geom)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -88,12 +91,11 @@ impl Task for ShelfPlace {
             add(hand, [0.0, 0.05, 0.0])
         };
         let raw = &obs[4..7];
-        let grab = if distance(&hand[..2], &raw[..2]) > 0.04 || (hand[2] - raw[2]).abs() > 0.15 {
+        let grab = if !within(hand, raw, 0.04, 0.15) {
             -1.0
         } else {
             0.7
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

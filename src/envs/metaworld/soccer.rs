@@ -3,14 +3,16 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, goal_far_from_object, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, goal_far_from_object, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
 
 pub const SPEC: TaskSpec = TaskSpec {
     name: "soccer",
     model: "sawyer_xyz/sawyer_soccer.xml",
-    hand_low: [-0.5, 0.40, 0.05],
-    hand_high: [0.5, 1.0, 0.5],
+    hand_low: HAND_LOW,
+    hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     // Ball xyz then goal xyz.
     layout_low: &[-0.1, 0.6, 0.03, -0.1, 0.8, 0.0],
@@ -52,9 +54,10 @@ impl Task for Soccer {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.body_pos(self.ball).to_vec();
-        out.extend(matrix_to_quat(&sawyer.body_mat(self.ball)));
-        out
+        object(
+            sawyer.body_pos(self.ball),
+            matrix_to_quat(&sawyer.body_mat(self.ball)),
+        )
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -85,7 +88,6 @@ impl Task for Soccer {
         } else {
             ball
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, 1.0]
+        act(hand, to, 25.0, 1.0)
     }
 }

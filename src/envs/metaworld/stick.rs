@@ -4,10 +4,9 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout_apart, toward, Obs, Task, TaskSpec};
+use super::task::{act, add, any_layout_apart, within, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW};
 use anyhow::Result;
 
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 /// The stick's height: `stick_init_pos`'s 0.02, whatever the layout says.
 const STICK_Z: f64 = 0.02;
 
@@ -27,7 +26,7 @@ pub const PULL: TaskSpec = TaskSpec {
 pub const PUSH: TaskSpec = TaskSpec {
     name: "stick-push",
     model: "sawyer_xyz/sawyer_stick_obj.xml",
-    hand_low: [-0.5, 0.40, 0.05],
+    hand_low: HAND_LOW,
     hand_high: HAND_HIGH,
     hand_init: [0.0, 0.6, 0.2],
     layout_low: &[-0.08, 0.58, 0.0, 0.399, 0.55, 0.1319],
@@ -156,12 +155,11 @@ impl Task for Stick {
         } else {
             thermos
         };
-        let grab = if distance(&hand[..2], &stick[..2]) > 0.02 || (hand[2] - stick[2]).abs() > 0.1 {
+        let grab = if !within(hand, &stick, 0.02, 0.1) {
             -1.0
         } else {
             0.7
         };
-        let [x, y, z] = toward(hand, to, p);
-        [x, y, z, grab]
+        act(hand, to, p, grab)
     }
 }

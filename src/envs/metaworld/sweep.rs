@@ -4,11 +4,8 @@
 
 use super::rotation::matrix_to_quat;
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{act, add, within, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 /// Where metaworld's `goal` puts each task's target (sweep takes its y from the cube).
 const SWEEP_GOAL: [f64; 3] = [0.5, 0.65, 0.01];
@@ -109,7 +106,7 @@ impl Task for Sweep {
         let hand = &obs[0..3];
         let raw = &obs[4..7];
         let goal = xyz(&obs[36..39]);
-        let far = distance(&hand[..2], &raw[..2]) > 0.04 || (hand[2] - raw[2]).abs() > 0.15;
+        let far = !within(hand, raw, 0.04, 0.15);
         let (to, grab) = if self.sweeps_into_hole() {
             // SawyerSweepIntoV3Policy
             let cube = add(raw, [-0.005, 0.0, 0.01]);
@@ -133,7 +130,6 @@ impl Task for Sweep {
             };
             (to, if !far && raw[0] < 0.4 { 0.7 } else { -1.0 })
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, grab]
+        act(hand, to, 25.0, grab)
     }
 }

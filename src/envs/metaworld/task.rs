@@ -30,6 +30,15 @@ pub struct TaskSpec {
     pub accept: fn(&[f64]) -> bool,
 }
 
+/// The hand box most tasks share (`hand_low`, `hand_high`).
+pub const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
+pub const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
+
+/// A position metaworld declares as float32 (many initial hand positions), kept at that rounding.
+pub const fn f32_xyz(x: f32, y: f32, z: f32) -> [f64; 3] {
+    [x as f64, y as f64, z as f64]
+}
+
 pub fn any_layout(_: &[f64]) -> bool {
     true
 }
@@ -66,6 +75,22 @@ pub trait Task: Send {
 /// The policies' `move`: a P controller towards `to`.
 pub fn toward(from: &[f64], to: [f64; 3], p: f64) -> [f64; 3] {
     [0, 1, 2].map(|i| p * (to[i] - from[i]))
+}
+
+/// An object's observation slot: its position, then its quaternion.
+pub fn object(pos: [f64; 3], quat: impl IntoIterator<Item = f64>) -> Vec<f64> {
+    pos.into_iter().chain(quat).collect()
+}
+
+/// The policies' grip test: `hand` within `xy` of `p` horizontally and within `z` vertically.
+pub fn within(hand: &[f64], p: &[f64], xy: f64, z: f64) -> bool {
+    super::sawyer::distance(&hand[..2], &p[..2]) <= xy && (hand[2] - p[2]).abs() <= z
+}
+
+/// A scripted policy's action: move towards `to` with gain `p`, gripper effort `grab`.
+pub fn act(from: &[f64], to: [f64; 3], p: f64, grab: f64) -> [f64; 4] {
+    let [x, y, z] = toward(from, to, p);
+    [x, y, z, grab]
 }
 
 pub fn add(a: &[f64], b: [f64; 3]) -> [f64; 3] {

@@ -2,11 +2,10 @@
 //! (metaworld 3.1.1's `SawyerWindow*EnvV3` and their scripted policies).
 
 use super::sawyer::{distance, Sawyer};
-use super::task::{add, any_layout, toward, xyz, Obs, Task, TaskSpec};
+use super::task::{
+    act, add, any_layout, f32_xyz, object, xyz, Obs, Task, TaskSpec, HAND_HIGH, HAND_LOW,
+};
 use anyhow::Result;
-
-const HAND_LOW: [f64; 3] = [-0.5, 0.40, 0.05];
-const HAND_HIGH: [f64; 3] = [0.5, 1.0, 0.5];
 
 const fn window(name: &'static str, low: &'static [f64], high: &'static [f64]) -> TaskSpec {
     TaskSpec {
@@ -15,7 +14,7 @@ const fn window(name: &'static str, low: &'static [f64], high: &'static [f64]) -
         hand_low: HAND_LOW,
         hand_high: HAND_HIGH,
         // metaworld declares it as float32.
-        hand_init: [0.0, 0.4_f32 as f64, 0.2_f32 as f64],
+        hand_init: f32_xyz(0.0, 0.4, 0.2),
         layout_low: low,
         layout_high: high,
         goal_low: HAND_LOW,
@@ -74,9 +73,7 @@ impl Task for Window {
     }
 
     fn objects(&self, sawyer: &Sawyer) -> Vec<f64> {
-        let mut out = sawyer.site_pos(self.handle).to_vec();
-        out.extend([0.0; 4]);
-        out
+        object(sawyer.site_pos(self.handle), [0.0; 4])
     }
 
     fn success(&self, _: &Sawyer, obs: &Obs, target: &[f64; 3]) -> bool {
@@ -98,7 +95,6 @@ impl Task for Window {
         } else {
             add(&w, [if self.opens() { 0.1 } else { -0.1 }, 0.0, 0.0])
         };
-        let [x, y, z] = toward(hand, to, 25.0);
-        [x, y, z, 1.0]
+        act(hand, to, 25.0, 1.0)
     }
 }
