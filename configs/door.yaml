@@ -7,6 +7,7 @@ env:
   action_dim: 4
   target_dim: 18
   state_dim: 21
+  in_distribution: false  # true adds the evaluation tasks to pretraining (the ablation)
 data:
   pretrain_episodes: 1000
   finetune_episodes: 20

@@ -7,6 +7,8 @@ env:
   action_dim: 4
   target_dim: 18
   state_dim: 21
+  finetune_task: 0        # which of the split's five evaluation tasks finetunes (0-4)
+  in_distribution: false  # true adds the evaluation tasks to pretraining (the ablation)
 data:
   pretrain_episodes: 10000
   finetune_episodes: 20
