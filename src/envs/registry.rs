@@ -20,6 +20,9 @@ pub struct EnvSetup {
     pub context_of: ContextOf,
     /// The same for finetuning datasets (the door split finetunes on a task it never pretrains on).
     pub finetune_context_of: ContextOf,
+    /// Evaluation draws fresh layouts of the finetuning task (task splits, DESIGN.md §3) rather
+    /// than revisiting the demos' contexts (a latent goal, as point mass's and pick-place's).
+    pub eval_draws_layouts: bool,
 }
 
 /// A context from a task id.
@@ -39,6 +42,7 @@ fn metaworld_setup(
     factory: EnvFactory,
     context_of: ContextOf,
     finetune_context_of: ContextOf,
+    eval_draws_layouts: bool,
 ) -> EnvSetup {
     EnvSetup {
         factory,
@@ -47,6 +51,7 @@ fn metaworld_setup(
         stop_on_success: true,
         context_of,
         finetune_context_of,
+        eval_draws_layouts,
     }
 }
 
@@ -102,6 +107,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 stop_on_success: false,
                 context_of: Arc::new(point_mass_goal),
                 finetune_context_of: Arc::new(point_mass_goal),
+                eval_draws_layouts: false,
             })
         }
         EnvName::PickPlace => {
@@ -115,6 +121,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 }),
                 Arc::new(pick_place_layout),
                 Arc::new(pick_place_layout),
+                false,
             ))
         }
         EnvName::Door => {
@@ -136,6 +143,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 }),
                 Arc::new(move |task_id| door_pretrain_context(door_tasks, task_id)),
                 Arc::new(door_lock_context),
+                true,
             ))
         }
         EnvName::MetaworldMl45 | EnvName::MetaworldR3m => {
@@ -164,6 +172,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 }),
                 Arc::new(move |task_id| pretrain.pretrain_context(task_id)),
                 Arc::new(move |task_id| split.finetune_context(task, task_id)),
+                true,
             ))
         }
         EnvName::Synthetic => {
@@ -200,6 +209,12 @@ mod tests {
             let tasks: Vec<f64> = (0..60).map(|id| (setup.context_of)(id)[0]).collect();
             assert_eq!(tasks.contains(&3.0), lock_drawn, "{tasks:?}");
             assert_eq!((setup.finetune_context_of)(0)[0], 3.0);
+            // Evaluation draws door-lock layouts afresh; other task ids, other layouts.
+            assert!(setup.eval_draws_layouts);
+            assert_ne!(
+                (setup.finetune_context_of)(1)[1..],
+                (setup.finetune_context_of)(2)[1..]
+            );
         }
     }
 }

@@ -447,11 +447,23 @@ impl Run {
             act: &act,
             params: learner.params(),
         };
-        let contexts = self.contexts(&format!("finetune-{seed_index}"), finetune.episodes)?;
         let mut seeds = SplitMix64::new(step_seed(self.config.seed, 7, seed_index as u64));
-        let starts: Vec<(u64, Vec<f64>)> = (0..self.config.eval.episodes)
-            .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
-            .collect();
+        let starts: Vec<(u64, Vec<f64>)> = if self.setup.eval_draws_layouts {
+            // Task splits evaluate the finetuning task on fresh seeded layouts (DESIGN.md §3),
+            // from task ids of their own stream, not the demos'.
+            let mut ids = SplitMix64::new(step_seed(self.config.seed, 8, seed_index as u64));
+            (0..self.config.eval.episodes)
+                .map(|_| {
+                    let context = (self.setup.finetune_context_of)(ids.next_u64() >> 33);
+                    (seeds.next_u64() >> 33, context)
+                })
+                .collect()
+        } else {
+            let contexts = self.contexts(&format!("finetune-{seed_index}"), finetune.episodes)?;
+            (0..self.config.eval.episodes)
+                .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
+                .collect()
+        };
         let rollouts = evaluate(&policy, envs, &starts, self.setup.max_steps)?;
         let columns = ["episode", "seed", "success", "first_success_step"].map(String::from);
         let mut log = csv_log::CsvLog::open(&dir.join("eval.csv"), &columns, None)?;
