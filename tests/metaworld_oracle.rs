@@ -88,8 +88,14 @@ fn expert_gap_bound(task: &str, episodes: usize) -> f64 {
 /// Tasks whose expert success differs by more than 5 points between MuJoCo 3.3.0 and 3.17.0 for
 /// metaworld itself: on 3.17.0 metaworld and idx agree episode by episode (asserted below), so
 /// the gap is MuJoCo's, not the port's. Measured over 100 episodes by `make oracle`:
-/// peg-insert-side 0.76 on 3.17.0 against 0.86 on 3.3.0, push-back 0.67 against 0.73.
-const MUJOCO_VERSION_GAPS: &[(&str, f64)] = &[("peg-insert-side", 0.12), ("push-back", 0.08)];
+/// on 3.17.0 against 3.3.0, peg-insert-side 0.76 and 0.86, push-back 0.67 and 0.73, hand-insert
+/// 0.94 and 1.00, shelf-place 0.91 and 0.97.
+const MUJOCO_VERSION_GAPS: &[(&str, f64)] = &[
+    ("peg-insert-side", 0.12),
+    ("push-back", 0.08),
+    ("hand-insert", 0.08),
+    ("shelf-place", 0.08),
+];
 
 const PUBLISHED: &str = ".deps/oracle-venv/bin/python";
 const SAME_MUJOCO: &str = ".deps/oracle-venv-mujoco317/bin/python";
