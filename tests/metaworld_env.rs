@@ -195,6 +195,20 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
     assert_eq!(all.pretrain, (0..53).collect::<Vec<_>>());
     // A finetuning context runs in the multi-task env, and its expert solves it.
     let mut env = MultiTask::new(&ENV_LIST, None, StateKeys::PositionGoalObject).unwrap();
+    // The env keeps only a few tasks built; a rebuilt one resets exactly as before.
+    let first = ml45.pretrain_context(0);
+    env.reset(9, &first).unwrap();
+    let before = env.state();
+    let others: BTreeSet<usize> = (1..8)
+        .map(|task_id| ml45.pretrain_context(task_id)[0] as usize)
+        .filter(|&entry| entry != first[0] as usize)
+        .collect();
+    assert!(others.len() >= 4, "enough other tasks to evict the first");
+    for task_id in 1..8 {
+        env.reset(9, &ml45.pretrain_context(task_id)).unwrap();
+    }
+    env.reset(9, &first).unwrap();
+    assert_eq!(env.state(), before, "a rebuilt task resets differently");
     let context = r3m.finetune_context(4, 7);
     assert_eq!(ENV_LIST[context[0] as usize], "hammer");
     env.reset(3, &context).unwrap();

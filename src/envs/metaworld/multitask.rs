@@ -1,10 +1,18 @@
-//! Several Meta-World tasks behind one `Env`, for datasets that mix them (the door split): a
-//! context is (task index, layout…), and each task's simulator is built on first use.
+//! Several Meta-World tasks behind one `Env`, for datasets that mix them (the door, ML45 and R3M
+//! splits): a context is (task index, layout…). Each task's simulator is built on first use, and
+//! only the most recently used few are kept: a rendered env holds a GL context and the model's
+//! textures (about 90 MB), and ML45 draws from 48 entries (`idx generate` of ML45 on 2 workers
+//! peaked at 6.2 GB with every built env kept, 3.4 GB with four). Resets do not depend on an env's history (the
+//! oracle runs 100 episodes on one env against a fresh metaworld env each), so rebuilding one
+//! changes nothing but time (about 0.1 s, against seconds per rendered episode).
 
 use super::{draw_layout, spec, MetaWorld, Pixels, StateKeys};
 use crate::envs::{Env, Observation};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Result};
+
+/// How many tasks' simulators a `MultiTask` keeps built (the door split's four all fit).
+const KEPT: usize = 4;
 
 pub struct MultiTask {
     tasks: &'static [&'static str],
@@ -12,6 +20,8 @@ pub struct MultiTask {
     state_keys: StateKeys,
     envs: Vec<Option<MetaWorld>>,
     current: usize,
+    /// Built envs' indices, least recently used first.
+    recent: Vec<usize>,
 }
 
 impl MultiTask {
@@ -31,6 +41,7 @@ impl MultiTask {
             state_keys,
             envs,
             current: 0,
+            recent: vec![0],
         })
     }
 
@@ -75,12 +86,15 @@ impl Env for MultiTask {
         }
         let index = index as usize;
         if self.envs[index].is_none() {
-            self.envs[index] = Some(MetaWorld::new(
-                self.tasks[index],
-                self.pixels,
-                self.state_keys,
-            )?);
+            let env = MetaWorld::new(self.tasks[index], self.pixels, self.state_keys)?;
+            if self.recent.len() >= KEPT {
+                let oldest = self.recent.remove(0);
+                self.envs[oldest] = None;
+            }
+            self.envs[index] = Some(env);
         }
+        self.recent.retain(|&i| i != index);
+        self.recent.push(index);
         self.current = index;
         self.env_mut().reset(seed, &context[1..])
     }
