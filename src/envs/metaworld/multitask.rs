@@ -1,11 +1,10 @@
 //! Several Meta-World tasks behind one `Env`, for datasets that mix them (the door, ML45 and R3M
 //! splits): a context is (task index, layout…). Each task's simulator is built on first use, and
 //! only the most recently used few are kept: a rendered env holds a GL context and the model's
-//! textures (about 90 MB), and ML45 draws from 48 entries (`idx generate` of ML45 on 2 workers
-//! peaked at 6.2 GB with every built env kept, 3.4 GB with four). Resets do not depend on an env's history (the
+//! textures, and ML45 draws from 48 entries (`idx generate` of ML45 on 2 workers peaked at 6.2 GB
+//! with every built env kept, 3.4 GB with four). Resets do not depend on an env's history (the
 //! oracle runs 100 episodes on one env against a fresh metaworld env each), so rebuilding one
 //! changes nothing but time (about 0.1 s, against seconds per rendered episode).
-
 use super::{draw_layout, spec, MetaWorld, Pixels, StateKeys};
 use crate::envs::{Env, Observation};
 use crate::seeded::SplitMix64;
