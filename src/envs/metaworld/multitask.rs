@@ -5,6 +5,7 @@
 //! with every built env kept, 3.4 GB with four). Resets do not depend on an env's history (the
 //! oracle runs 100 episodes on one env against a fresh metaworld env each), so rebuilding one
 //! changes nothing but time (about 0.1 s, against seconds per rendered episode).
+
 use super::{draw_layout, spec, MetaWorld, Pixels, StateKeys};
 use crate::envs::{Env, Observation};
 use crate::seeded::SplitMix64;
