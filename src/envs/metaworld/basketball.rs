@@ -48,7 +48,7 @@ impl Task for Basketball {
 
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         sawyer.set_body_pos(self.hoop, &layout[3..]);
-        sawyer.set_joint(9, &[layout[0], layout[1], BALL_Z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], BALL_Z]);
         // metaworld's target is the goal site's world position, which it then also writes as the
         // site's (body-relative) model position.
         let target = sawyer.site_pos(self.goal_site);

@@ -41,7 +41,7 @@ impl Task for BinPicking {
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         // The cube keeps the height the hand reset left it at.
         let z = sawyer.body_pos(self.cube)[2];
-        sawyer.set_joint(9, &[layout[0], layout[1], z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], z]);
         Ok(sawyer.body_pos(self.goal_bin))
     }
 

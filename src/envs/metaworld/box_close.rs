@@ -56,7 +56,7 @@ impl Task for BoxClose {
         sawyer.set_body_pos(self.box_body, &[target[0], target[1], box_z]);
         // metaworld lets the box settle for a control step's physics before placing the lid.
         sawyer.step_physics(FRAME_SKIP);
-        sawyer.set_joint(9, &[layout[0], layout[1], LID_Z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], LID_Z]);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }

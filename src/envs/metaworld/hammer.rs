@@ -49,7 +49,7 @@ impl Task for Hammer {
         sawyer.set_body_pos(self.box_body, &BOX_POS);
         // Read before any forward pass: the goal site as the last physics step left it.
         let target = sawyer.site_pos(self.goal_site);
-        sawyer.set_joint(9, layout, 9, 6);
+        sawyer.set_object_xyz(layout);
         Ok(target)
     }
 

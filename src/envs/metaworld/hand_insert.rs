@@ -45,7 +45,7 @@ impl Task for HandInsert {
 
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         let target = xyz(&layout[3..]);
-        sawyer.set_joint(9, &[layout[0], layout[1], BLOCK_Z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], BLOCK_Z]);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }

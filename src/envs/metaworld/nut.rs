@@ -75,7 +75,7 @@ impl Task for Nut {
         let nut = xyz(layout);
         if self.assembles() {
             let target = xyz(&layout[3..]);
-            sawyer.set_joint(9, &nut, 9, 6);
+            sawyer.set_object_xyz(&nut);
             sawyer.set_body_pos(self.peg, &add(&target, [0.0, 0.0, -0.05]));
             sawyer.set_site_pos(self.peg_top, &target);
             Ok(target)
@@ -83,7 +83,7 @@ impl Task for Nut {
             sawyer.set_body_pos(self.peg, &add(&nut, [0.0, 0.0, 0.03]));
             sawyer.set_site_pos(self.peg_top, &add(&nut, [0.0, 0.0, 0.08]));
             sawyer.forward();
-            sawyer.set_joint(9, &nut, 9, 6);
+            sawyer.set_object_xyz(&nut);
             Ok(add(&nut, [0.0, 0.0, 0.15]))
         }
     }

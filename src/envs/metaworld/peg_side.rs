@@ -78,7 +78,7 @@ impl Task for PegSide {
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         let target = if self.inserts() {
             let box_pos = xyz(&layout[3..]);
-            sawyer.set_joint(9, &layout[..3], 9, 6);
+            sawyer.set_object_xyz(&layout[..3]);
             sawyer.set_body_pos(self.box_body, &box_pos);
             add(&box_pos, [0.03, 0.0, 0.13])
         } else {

@@ -42,7 +42,7 @@ impl Task for PickPlaceWall {
 
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         let target = xyz(&layout[3..]);
-        sawyer.set_joint(9, &layout[..3], 9, 6);
+        sawyer.set_object_xyz(&layout[..3]);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }

@@ -111,7 +111,7 @@ impl Task for Puck {
             };
             ([layout[0], layout[1], z], [layout[3], layout[4], z])
         };
-        sawyer.set_joint(9, &object, 9, 6);
+        sawyer.set_object_xyz(&object);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }

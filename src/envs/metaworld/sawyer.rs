@@ -276,6 +276,12 @@ impl Sawyer {
         self.data.qpos_mut()[at] = value;
     }
 
+    /// metaworld's default `_set_obj_xyz`: the main object's free joint at qpos[9..12], its six
+    /// velocities zeroed, then a forward pass.
+    pub fn set_object_xyz(&mut self, pos: &[f64]) {
+        self.set_joint(9, &pos[..3], 9, 6);
+    }
+
     /// `set_state` for a slice of qpos and qvel: write them, zero nothing else, and run forward.
     /// The qvel slice is cut at the end as NumPy cuts it (stick-pull zeroes `qvel[16:18]` of 17).
     pub fn set_joint(&mut self, qpos_at: usize, qpos: &[f64], qvel_at: usize, qvel_len: usize) {

@@ -60,7 +60,7 @@ impl Task for ShelfPlace {
         // The goal site's model position, relative to the shelf, plus the shelf's.
         let site = sawyer.model_site_pos(self.goal_site);
         let target = add(&site, shelf);
-        sawyer.set_joint(9, &[layout[0], layout[1], z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], z]);
         Ok(target)
     }
 

@@ -48,7 +48,7 @@ impl Task for Soccer {
     fn place(&mut self, sawyer: &mut Sawyer, layout: &[f64]) -> Result<[f64; 3]> {
         let target = xyz(&layout[3..]);
         sawyer.set_body_pos(self.goal_body, &target);
-        sawyer.set_joint(9, &[layout[0], layout[1], BALL_Z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], BALL_Z]);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }

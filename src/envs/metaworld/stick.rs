@@ -81,7 +81,7 @@ impl Task for Stick {
             sawyer.site_pos(self.insertion)[2]
         };
         let target = [layout[3], layout[4], z];
-        sawyer.set_joint(9, &[layout[0], layout[1], STICK_Z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], STICK_Z]);
         // The thermos's two slide joints (qpos 16 and 17): pulling starts it 9 cm back.
         let thermos = if self.pulls() {
             [0.0, 0.09]

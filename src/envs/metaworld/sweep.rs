@@ -78,7 +78,7 @@ impl Task for Sweep {
         } else {
             (SWEEP_CUBE_Z, [SWEEP_GOAL[0], layout[1], SWEEP_GOAL[2]])
         };
-        sawyer.set_joint(9, &[layout[0], layout[1], z], 9, 6);
+        sawyer.set_object_xyz(&[layout[0], layout[1], z]);
         sawyer.set_site_pos(self.goal_site, &target);
         Ok(target)
     }
