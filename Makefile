@@ -37,7 +37,7 @@ $(STAMPS)/apt:
 # PyPI wheels: GitHub releases cannot be downloaded here.
 $(STAMPS)/mujoco: $(STAMPS)/venv
 	@mkdir -p $(DEPS)/wheels $(MUJOCO_LIB) $(ASSETS)
-	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52 metaworld==3.1.1
+	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52 metaworld==3.1.1 gymnasium_robotics==1.4.2
 	$(PY) -c 'import glob, zipfile; zipfile.ZipFile(glob.glob("$(DEPS)/wheels/mujoco-3.17.0-*.whl")[0]).extract("mujoco/libmujoco.so.3.17.0", "$(DEPS)")'
 	mv $(DEPS)/mujoco/libmujoco.so.3.17.0 $(MUJOCO_LIB)/
 	ln -sf libmujoco.so.3.17.0 $(MUJOCO_LIB)/libmujoco.so
@@ -45,6 +45,8 @@ $(STAMPS)/mujoco: $(STAMPS)/venv
 	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n == "dm_control/suite/point_mass.xml" or n.startswith("dm_control/suite/common/")]'
 	$(PY) -c 'import glob, zipfile; z = zipfile.ZipFile(glob.glob("$(DEPS)/wheels/metaworld-3.1.1-*.whl")[0]); \
 	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n.startswith("metaworld/assets/")]'
+	$(PY) -c 'import glob, zipfile; z = zipfile.ZipFile(glob.glob("$(DEPS)/wheels/gymnasium_robotics-1.4.2-*.whl")[0]); \
+	  [z.extract(n, "$(ASSETS)") for n in z.namelist() if n.startswith("gymnasium_robotics/envs/assets/kitchen_franka/")]'
 	@touch $@
 
 # The pinned Python environment: jax, the exporter's libraries and the CPU PJRT plugin.

@@ -45,7 +45,16 @@ impl RenderSettings {
     }
 }
 
-/// A fixed model camera rendering `width` x `height` RGB frames.
+/// Where a free camera looks from.
+#[derive(Clone, Copy, Debug)]
+pub struct FreeView {
+    pub lookat: [f64; 3],
+    pub distance: f64,
+    pub azimuth: f64,
+    pub elevation: f64,
+}
+
+/// A model camera rendering `width` x `height` RGB frames.
 pub struct Camera {
     renderer: MjRenderer,
     pub width: usize,
@@ -54,10 +63,25 @@ pub struct Camera {
 
 impl Camera {
     pub fn fixed(model: &MjModel, camera_id: usize, width: usize, height: usize) -> Result<Camera> {
+        Camera::new(model, MjvCamera::new_fixed(camera_id), width, height)
+    }
+
+    /// A free camera looking at `lookat` from `distance`, at `azimuth` and `elevation` degrees
+    /// (dm_control's `MovableCamera`); its field of view is the model's `vis.global.fovy`.
+    pub fn free(model: &MjModel, view: FreeView, width: usize, height: usize) -> Result<Camera> {
+        let mut camera = MjvCamera::new_free(model);
+        camera.lookat = view.lookat;
+        camera.distance = view.distance;
+        camera.azimuth = view.azimuth;
+        camera.elevation = view.elevation;
+        Camera::new(model, camera, width, height)
+    }
+
+    fn new(model: &MjModel, camera: MjvCamera, width: usize, height: usize) -> Result<Camera> {
         let renderer = MjRenderer::builder()
             .width(width as u32)
             .height(height as u32)
-            .camera(MjvCamera::new_fixed(camera_id))
+            .camera(camera)
             .build(model)
             .map_err(|e| {
                 anyhow::anyhow!(
