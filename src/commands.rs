@@ -128,3 +128,48 @@ pub fn generate(config: &Path, out: Option<&Path>, threads: Option<usize>) -> Re
     }
     Ok(())
 }
+
+/// `idx import kitchen`: relay data into an episode store, with a summary of what was kept.
+pub fn import_kitchen(from: &Path, out: &Path, image_size: usize) -> Result<()> {
+    let start = std::time::Instant::now();
+    let summary = crate::data::import_kitchen(
+        from,
+        out,
+        image_size,
+        crate::envs::RenderSettings::default(),
+    )?;
+    let index = &summary.index;
+    let mut contexts = std::collections::BTreeMap::<String, usize>::new();
+    for entry in &index.episodes {
+        let names: Vec<&str> = entry
+            .context
+            .iter()
+            .map(|&t| crate::envs::kitchen::SUBTASKS[t as usize].short)
+            .collect();
+        *contexts.entry(names.join("-")).or_default() += 1;
+    }
+    println!(
+        "imported {} of {} episodes ({} transitions) into {} in {:.1} s",
+        index.episodes.len(),
+        summary.episodes_in_files,
+        index.episodes.iter().map(|e| e.length).sum::<usize>(),
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    println!(
+        "dropped as mislabelled (REFERENCE.md §1.3): {:?}",
+        summary.dropped_mislabelled
+    );
+    if summary.derived_orders {
+        println!(
+            "no completed_task_ids.npy: orders derived from the states; {} episode(s) reach fewer \
+             than four subtasks and were dropped: {:?}",
+            summary.dropped_incomplete.len(),
+            summary.dropped_incomplete
+        );
+    }
+    for (context, count) in contexts {
+        println!("  {context:<12} {count:>4} episodes");
+    }
+    Ok(())
+}

@@ -62,10 +62,33 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Import demonstrations recorded elsewhere into an idx episode store.
+    Import {
+        #[command(subcommand)]
+        import: Import,
+    },
     /// Benchmarks; each prints medians and a final `ratio <x>` line.
     Bench {
         #[command(subcommand)]
         bench: Bench,
+    },
+}
+
+#[derive(Subcommand)]
+enum Import {
+    /// The relay-policy-learning kitchen data as play-to-policy preprocessed it
+    /// (observations_seq.npy, actions_seq.npy, existence_mask.npy, optionally
+    /// completed_task_ids.npy), with images re-rendered from the stored states.
+    Kitchen {
+        /// The directory holding the play-to-policy arrays.
+        #[arg(long)]
+        from: PathBuf,
+        /// The episode store to create (it must not exist yet).
+        #[arg(long, default_value = "data/kitchen-relay")]
+        out: PathBuf,
+        /// Rendered image size (the reference's 120).
+        #[arg(long, default_value_t = 120)]
+        image_size: usize,
     },
 }
 
@@ -174,6 +197,14 @@ fn main() -> Result<()> {
             out,
             threads,
         } => idx::commands::generate(&config, out.as_deref(), threads),
+        Command::Import {
+            import:
+                Import::Kitchen {
+                    from,
+                    out,
+                    image_size,
+                },
+        } => idx::commands::import_kitchen(&from, &out, image_size),
         Command::Bench {
             bench:
                 Bench::TrainStep {

@@ -22,6 +22,9 @@ fn dtype_of(descr: &str) -> Result<&'static str> {
         "<i4" => "int32",
         "<u4" => "uint32",
         "|u1" => "uint8",
+        "<f8" => "float64",
+        "<i8" => "int64",
+        "|b1" => "bool",
         other => bail!("unsupported .npy dtype {other:?}"),
     })
 }
@@ -117,7 +120,7 @@ pub fn decode(file: &[u8], name: &str) -> Result<Array> {
         .map(|d| d.parse::<usize>())
         .collect::<std::result::Result<Vec<_>, _>>()
         .with_context(|| format!("{name}: bad shape {inner:?}"))?;
-    let item = if dtype == "uint8" { 1 } else { 4 };
+    let item = item_size(dtype);
     let expected = shape.iter().product::<usize>() * item;
     let data = &file[start + header_len..];
     ensure!(
@@ -132,7 +135,32 @@ pub fn decode(file: &[u8], name: &str) -> Result<Array> {
     })
 }
 
+fn item_size(dtype: &str) -> usize {
+    match dtype {
+        "uint8" | "bool" => 1,
+        "float64" | "int64" => 8,
+        _ => 4,
+    }
+}
+
 impl Array {
+    /// Every element as f64, whatever the numeric dtype (numpy writes float64 and int64 arrays by
+    /// default, so imported data arrives in them).
+    pub fn to_f64(&self) -> Vec<f64> {
+        let item = item_size(self.dtype);
+        self.data
+            .chunks_exact(item)
+            .map(|c| match self.dtype {
+                "float32" => f32::from_le_bytes(c.try_into().unwrap()) as f64,
+                "float64" => f64::from_le_bytes(c.try_into().unwrap()),
+                "int32" => i32::from_le_bytes(c.try_into().unwrap()) as f64,
+                "uint32" => u32::from_le_bytes(c.try_into().unwrap()) as f64,
+                "int64" => i64::from_le_bytes(c.try_into().unwrap()) as f64,
+                _ => c[0] as f64,
+            })
+            .collect()
+    }
+
     pub fn to_f32(&self) -> Result<Vec<f32>> {
         ensure!(
             self.dtype == "float32",

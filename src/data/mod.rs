@@ -3,6 +3,7 @@
 mod collect;
 mod episode;
 mod generate;
+mod kitchen_import;
 mod plan;
 mod sampler;
 mod source;
@@ -11,6 +12,7 @@ mod store;
 pub use collect::{collect_expert, Recording};
 pub use episode::Episode;
 pub use generate::generate;
+pub use kitchen_import::{import_kitchen, ImportSummary};
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
 pub use source::{EpisodeSource, StreamedStore};
