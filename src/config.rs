@@ -86,6 +86,32 @@ pub struct EnvConfig {
     /// the in-distribution ablation; only for envs with held-out tasks.
     #[serde(default)]
     pub in_distribution: bool,
+    /// Kitchen: subtasks count only in the context's order (D4RL accepts any order).
+    #[serde(default)]
+    pub ordered_success: bool,
+    /// Kitchen: success reads the true state, not D4RL's noisy observation.
+    #[serde(default)]
+    pub noise_free_success: bool,
+    /// Kitchen: standard deviation of Gaussian noise on the scripted demonstrator's actions.
+    #[serde(default)]
+    pub action_noise: f64,
+}
+
+impl Default for EnvConfig {
+    fn default() -> EnvConfig {
+        EnvConfig {
+            name: EnvName::PointMass,
+            image_size: 84,
+            action_dim: 2,
+            target_dim: 2,
+            state_dim: 2,
+            finetune_task: 0,
+            in_distribution: false,
+            ordered_success: false,
+            noise_free_success: false,
+            action_noise: 0.0,
+        }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -234,7 +260,11 @@ impl Config {
             )?;
         }
         let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
-        let tasks = if splits.contains(&env.name) { 5 } else { 1 };
+        let tasks = match env.name {
+            _ if splits.contains(&env.name) => 5,
+            EnvName::Kitchen => 3,
+            _ => 1,
+        };
         if env.finetune_task >= tasks {
             fail(
                 "env.finetune_task",
@@ -244,13 +274,39 @@ impl Config {
                 ),
             )?;
         }
-        if env.in_distribution && !splits.contains(&env.name) && env.name != EnvName::Door {
+        let kitchen_only = [
+            ("env.ordered_success", env.ordered_success),
+            ("env.noise_free_success", env.noise_free_success),
+            ("env.action_noise", env.action_noise != 0.0),
+        ];
+        for (key, set) in kitchen_only {
+            if set && env.name != EnvName::Kitchen {
+                fail(
+                    key,
+                    format!(
+                        "is set, but only the kitchen has it (env is {:?})",
+                        env.name
+                    ),
+                )?;
+            }
+        }
+        if !(0.0..=1.0).contains(&env.action_noise) {
+            fail(
+                "env.action_noise",
+                format!(
+                    "is {}, expected a standard deviation in [0, 1]",
+                    env.action_noise
+                ),
+            )?;
+        }
+        let held_out = [EnvName::Door, EnvName::Kitchen];
+        if env.in_distribution && !splits.contains(&env.name) && !held_out.contains(&env.name) {
             fail(
                 "env.in_distribution",
                 format!(
                     "is set, but {:?} holds no tasks out of pretraining (its finetuning contexts \
                      are fresh draws from the pretraining distribution already); it applies to \
-                     door, metaworld_ml45 and metaworld_r3m",
+                     door, kitchen, metaworld_ml45 and metaworld_r3m",
                     env.name
                 ),
             )?;
@@ -559,6 +615,19 @@ eval:
         let line = text.lines().position(|l| l == "  lr: -1.0").unwrap() + 1;
         assert!(
             err.contains(&format!("test.yaml:{line}: `pretrain.lr`")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn kitchen_switches_belong_to_the_kitchen() {
+        let text = SMOKE.replace(
+            "  image_size: 32",
+            "  image_size: 32\n  ordered_success: true",
+        );
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        assert!(
+            err.contains("`env.ordered_success` is set, but only the kitchen"),
             "{err}"
         );
     }

@@ -208,3 +208,62 @@ fn example_frame() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames");
     std::fs::write(dir.join("kitchen.ppm"), ppm).unwrap();
 }
+
+/// Episodes of the scripted demonstrator on `context`: (all four done, subtasks done in all).
+fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> (usize, usize) {
+    let mut env = env(false);
+    let context: Vec<f64> = context.iter().map(|&t| t as f64).collect();
+    let (mut solved, mut subtasks) = (0, 0);
+    for seed in seeds {
+        env.reset(seed, &context).unwrap();
+        for _ in 0..env.max_steps() {
+            if env.success() {
+                break;
+            }
+            let action = env.expert_action();
+            env.step(&action).unwrap();
+        }
+        solved += env.success() as usize;
+        subtasks += (0..7).filter(|&t| env.progress().is_done(t)).count();
+    }
+    (solved, subtasks)
+}
+
+/// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
+/// seeded episodes each, 20 by default): `cargo test --release --test kitchen -- --ignored`.
+#[test]
+#[ignore]
+fn demonstrator_table() {
+    let episodes: u64 = std::env::var("IDX_KITCHEN_EPISODES").map_or(20, |v| v.parse().unwrap());
+    let (mut solved, mut subtasks) = (0, 0);
+    for context in kitchen::subtasks::scripted_contexts() {
+        let names: Vec<&str> = context
+            .iter()
+            .map(|&t| kitchen::SUBTASKS[t].short)
+            .collect();
+        let (s, d) = demonstrate(context, 0..episodes);
+        println!(
+            "| {:<9} | {s:>3}/{episodes} | {:.2} |",
+            names.join("-"),
+            d as f64 / episodes as f64
+        );
+        solved += s;
+        subtasks += d;
+    }
+    println!(
+        "all four done: {solved}/{}; subtasks done per episode {:.2}",
+        24 * episodes,
+        subtasks as f64 / (24 * episodes) as f64
+    );
+}
+
+/// Three contexts the demonstrator handles (the full table is `demonstrator_table`, README):
+/// at least 4 of their 6 seeded episodes complete all four subtasks, with the noise on.
+#[test]
+fn the_demonstrator_completes_contexts() {
+    let mut solved = 0;
+    for context in ["m-b-s-sl", "t-b-s-sl", "m-t-b-sl"] {
+        solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).0;
+    }
+    assert!(solved >= 4, "{solved} of 6 episodes solved");
+}

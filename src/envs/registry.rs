@@ -1,5 +1,6 @@
 //! The environments a config can name, with what the data pipeline needs to know about each.
 
+use super::kitchen::{self, Kitchen, KitchenOptions};
 use super::metaworld::{self, MetaWorld, MultiTask, Pixels, StateKeys};
 use super::{Env, EnvFactory, PointMass, RenderSettings};
 use crate::config::{EnvConfig, EnvName};
@@ -72,6 +73,24 @@ fn door_pretrain_context(tasks: usize, task_id: u64) -> Vec<f64> {
 fn door_lock_context(task_id: u64) -> Vec<f64> {
     let lock = metaworld::DOOR_TASKS.len() - 1;
     MultiTask::context(metaworld::DOOR_TASKS, lock, &mut SplitMix64::new(task_id))
+}
+
+fn ordering_context(order: [usize; 4]) -> Vec<f64> {
+    order.iter().map(|&t| t as f64).collect()
+}
+
+/// The kitchen's pretraining contexts: the 24 scripted orderings less the three evaluation ones
+/// (21, as the paper says; DESIGN.md §3), or all 24 in distribution.
+fn kitchen_pretrain_contexts(in_distribution: bool) -> Vec<Vec<f64>> {
+    let evals: Vec<[usize; 4]> = kitchen::subtasks::EVAL_ORDERINGS
+        .iter()
+        .map(|o| kitchen::parse_ordering(o).expect("valid"))
+        .collect();
+    kitchen::subtasks::scripted_contexts()
+        .into_iter()
+        .filter(|c| in_distribution || !evals.contains(c))
+        .map(ordering_context)
+        .collect()
 }
 
 fn point_mass_goal(task_id: u64) -> Vec<f64> {
@@ -178,10 +197,32 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         EnvName::Synthetic => {
             bail!("the synthetic env has no simulator; it only feeds `idx train-synthetic`")
         }
-        EnvName::Kitchen => bail!(
-            "the kitchen is not ported to Rust yet (issue 4); point_mass, pick_place, door, \
-             metaworld_ml45 and metaworld_r3m run today"
-        ),
+        EnvName::Kitchen => {
+            check(9, 30, 30)?;
+            let size = env.image_size as usize;
+            let options = KitchenOptions {
+                ordered_success: env.ordered_success,
+                noise_free_success: env.noise_free_success,
+                action_noise: env.action_noise,
+            };
+            let pretraining = kitchen_pretrain_contexts(env.in_distribution);
+            let finetuning = kitchen::subtasks::EVAL_ORDERINGS[env.finetune_task as usize];
+            let finetuning = ordering_context(kitchen::parse_ordering(finetuning)?);
+            Ok(EnvSetup {
+                factory: Arc::new(move || {
+                    Ok(Box::new(Kitchen::new(Some((settings, size)), options)?) as Box<dyn Env>)
+                }),
+                target_key: "position_object",
+                max_steps: kitchen::EPISODE_STEPS,
+                stop_on_success: true,
+                context_of: Arc::new(move |task_id| {
+                    let pick = SplitMix64::new(task_id).below(pretraining.len() as u64);
+                    pretraining[pick as usize].clone()
+                }),
+                finetune_context_of: Arc::new(move |_| finetuning.clone()),
+                eval_draws_layouts: false,
+            })
+        }
     }
 }
 
@@ -198,7 +239,39 @@ mod tests {
             state_dim: 21,
             finetune_task: 0,
             in_distribution,
+            ..EnvConfig::default()
         }
+    }
+
+    /// Kitchen pretraining draws the 21 scripted orderings that are not evaluation orderings
+    /// (all 24 in distribution); finetuning uses split `finetune_task`'s ordering.
+    #[test]
+    fn kitchen_pretraining_holds_out_the_evaluation_orderings() {
+        let evals: Vec<Vec<f64>> = kitchen::subtasks::EVAL_ORDERINGS
+            .iter()
+            .map(|o| ordering_context(kitchen::parse_ordering(o).unwrap()))
+            .collect();
+        for (in_distribution, count) in [(false, 21), (true, 24)] {
+            let contexts = kitchen_pretrain_contexts(in_distribution);
+            assert_eq!(contexts.len(), count);
+            assert_eq!(evals.iter().any(|e| contexts.contains(e)), in_distribution);
+        }
+        let env = EnvConfig {
+            name: EnvName::Kitchen,
+            image_size: 32,
+            action_dim: 9,
+            target_dim: 30,
+            state_dim: 30,
+            finetune_task: 2,
+            ..EnvConfig::default()
+        };
+        let setup = setup(&env, RenderSettings::default()).unwrap();
+        assert_eq!((setup.finetune_context_of)(7), evals[2]);
+        let drawn: std::collections::BTreeSet<String> = (0..400)
+            .map(|id| format!("{:?}", (setup.context_of)(id)))
+            .collect();
+        assert_eq!(drawn.len(), 21);
+        assert!(evals.iter().all(|e| !drawn.contains(&format!("{e:?}"))));
     }
 
     /// Door pretraining holds door-lock (task 3) out, unless in distribution.

@@ -3,8 +3,10 @@
 //! observation noise, seven subtasks, and images from the reference's free camera rendered at the
 //! observed (noisy) state.
 
+mod demonstrator;
 pub mod subtasks;
 
+pub use demonstrator::Demonstrator;
 pub use subtasks::{context_order, goal_one_hot, parse_ordering, Progress, SUBTASKS};
 
 use super::camera::FreeView;
@@ -99,6 +101,8 @@ pub struct KitchenOptions {
     pub ordered_success: bool,
     /// Success reads the true state rather than the noisy observation (D4RL reads the latter).
     pub noise_free_success: bool,
+    /// Standard deviation of Gaussian noise the demonstrator adds to its actions.
+    pub action_noise: f64,
 }
 
 pub struct Kitchen {
@@ -109,6 +113,8 @@ pub struct Kitchen {
     /// The noisy observed state: the policy's input and the velocity actions' origin.
     observed: [f64; STATE_DIM],
     progress: Progress,
+    demonstrator: Demonstrator,
+    expert: Vec<f32>,
 }
 
 impl Kitchen {
@@ -137,6 +143,7 @@ impl Kitchen {
             }
             None => None,
         };
+        let demonstrator = Demonstrator::new(&model)?;
         let order = subtasks::parse_ordering(subtasks::EVAL_ORDERINGS[0])?;
         Ok(Kitchen {
             data: MjData::new(Box::new(model)),
@@ -145,6 +152,8 @@ impl Kitchen {
             rng: SplitMix64::new(0),
             observed: INIT_QPOS,
             progress: Progress::new(order, options.ordered_success),
+            demonstrator,
+            expert: vec![0.0; ROBOT_DOF],
         })
     }
 
@@ -203,9 +212,10 @@ impl Kitchen {
         }
     }
 
-    /// Draws the noisy observation and scores the subtasks. The kinematics are left at the
-    /// observed state (qpos stays true: the next `mj_step` recomputes everything from it), so
-    /// renders show what the observation says, as in the reference.
+    /// Draws the noisy observation, scores the subtasks and plans the demonstrator's action.
+    /// The kinematics are left at the observed state (qpos stays true: the next `mj_step`
+    /// recomputes everything from it), so renders and the demonstrator see what the observation
+    /// says, as in the reference.
     fn observe_state(&mut self) {
         let true_state = self.true_state();
         for (i, obs) in self.observed.iter_mut().enumerate() {
@@ -220,6 +230,13 @@ impl Kitchen {
         self.progress.update(&scored);
         let observed = self.observed;
         self.show(&observed);
+        self.expert = self.demonstrator.action(
+            &mut self.data,
+            &observed,
+            &self.progress,
+            self.options.action_noise,
+            &mut self.rng,
+        );
         self.data.qpos_mut()[..STATE_DIM].copy_from_slice(&true_state);
     }
 }
@@ -274,6 +291,7 @@ impl Env for Kitchen {
         self.data.forward();
         self.rng = SplitMix64::new(seed);
         self.progress = Progress::new(order, self.options.ordered_success);
+        self.demonstrator.reset();
         self.observe_state();
         Ok(())
     }
@@ -320,10 +338,9 @@ impl Env for Kitchen {
         self.progress.all_done()
     }
 
-    /// Zero velocity: the scripted demonstrator is not built yet, and the registry refuses to
-    /// generate kitchen demonstrations (relay data is imported instead).
+    /// The scripted demonstrator's action (planned when the observation was drawn).
     fn expert_action(&self) -> Vec<f32> {
-        vec![0.0; ROBOT_DOF]
+        self.expert.clone()
     }
 
     /// The reference's kitchen States input: `position_object`, the observed 30-d state.

@@ -183,6 +183,11 @@ impl Progress {
         self.done.iter().all(|&d| d)
     }
 
+    /// Whether subtask `task` (a `SUBTASKS` index) is done; false when it is not in the context.
+    pub fn is_done(&self, task: usize) -> bool {
+        (0..PER_CONTEXT).any(|k| self.order[k] == task && self.done[k])
+    }
+
     /// The first subtask of the context not yet done.
     pub fn next(&self) -> Option<usize> {
         (0..PER_CONTEXT)
