@@ -1,4 +1,9 @@
-# The Franka kitchen (REFERENCE.md §1.3), the paper's defaults (§6).
+# The Franka kitchen (REFERENCE.md §1.3), the paper's defaults (§6), on data idx makes itself:
+# its scripted demonstrator (src/envs/kitchen/demonstrator.rs) on the 24 relay task sets, 21 of them
+# for pretraining and split 0's ordering (m-k-s-sl) for finetuning and evaluation. These are NOT
+# the paper's human demonstrations, so its numbers are not the paper's; configs/kitchen_relay.yaml
+# runs on the imported relay data instead. The demonstrator completes all four subtasks in fewer
+# than half of its episodes (README, "Kitchen"); failed episodes are kept and flagged.
 name: kitchen
 seed: 0
 env:
@@ -22,6 +27,8 @@ finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 10
   steps: 10000
+  # The reference finetunes the kitchen's scratch baselines for 30k steps (DESIGN.md §3).
+  steps_overrides: {pixels_aug: 30000, states: 30000}
   batch_size: 256
   lr: 1.0e-3
 eval:

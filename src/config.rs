@@ -142,10 +142,23 @@ pub struct FinetuneConfig {
     /// `data.finetune_episodes` generated (a nested, seeded subset).
     pub episodes: usize,
     pub steps: u64,
+    /// Per-representation step counts, e.g. the kitchen's 30k for the scratch baselines
+    /// (DESIGN.md §3: the reference's, where the paper says 10k everywhere).
+    #[serde(default)]
+    pub steps_overrides: BTreeMap<Representation, u64>,
     pub batch_size: u32,
     pub lr: f32,
     #[serde(default = "thousand")]
     pub checkpoint_every: u64,
+}
+
+impl FinetuneConfig {
+    pub fn steps_for(&self, representation: Representation) -> u64 {
+        self.steps_overrides
+            .get(&representation)
+            .copied()
+            .unwrap_or(self.steps)
+    }
 }
 
 /// The datasets a run generates (REFERENCE.md §2, the paper's Table 2).
@@ -174,6 +187,10 @@ pub struct DataConfig {
     /// instead of being loaded into memory.
     #[serde(default = "eight")]
     pub in_memory_gb: f64,
+    /// Kitchen: build the datasets from this imported store (`idx import kitchen`) by the
+    /// reference's selection protocol instead of generating them with the demonstrator.
+    #[serde(default)]
+    pub import: Option<std::path::PathBuf>,
 }
 
 fn eight() -> f64 {
@@ -296,6 +313,15 @@ impl Config {
                 format!(
                     "is {}, expected a standard deviation in [0, 1]",
                     env.action_noise
+                ),
+            )?;
+        }
+        if self.data.as_ref().is_some_and(|d| d.import.is_some()) && env.name != EnvName::Kitchen {
+            fail(
+                "data.import",
+                format!(
+                    "is set, but only kitchen data is imported (env is {:?})",
+                    env.name
                 ),
             )?;
         }

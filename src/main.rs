@@ -132,10 +132,10 @@ enum Bench {
         #[command(flatten)]
         sizes: idx::bench::SamplerBench,
     },
-    /// Rendered Meta-World env-steps/s on 1 thread and on every core, against the same scene and
+    /// Rendered env-steps/s (a Meta-World task or the kitchen) on 1 thread and on every core, against the same scene and
     /// settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
     Render {
-        /// A ported Meta-World task, e.g. pick-place or door-open.
+        /// A ported Meta-World task, e.g. pick-place or door-open, or `kitchen`.
         #[arg(long, default_value = "pick-place")]
         env: String,
         /// Interleaved repeats of (1 thread, all threads, Python).

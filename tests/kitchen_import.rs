@@ -267,3 +267,98 @@ fn bad_input_is_named_and_leaves_nothing() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// `data.import`: pretraining draws only contexts that are not evaluation orderings, finetuning
+/// only the split's ordering; validation splits are the rest; the stores link the import's files
+/// and a second build finds them finished.
+#[test]
+fn runs_select_datasets_from_an_import_by_the_reference_protocol() {
+    use idx::data::{materialize, relay_selections};
+    use idx::envs::kitchen::subtasks::eval_contexts;
+    let dir = scratch("select");
+    write_relay(&dir.join("relay"), false);
+    import_kitchen(
+        &dir.join("relay"),
+        &dir.join("store"),
+        IMAGE,
+        RenderSettings::default(),
+    )
+    .unwrap();
+    let (source, index) = Store::open(&dir.join("store")).unwrap();
+    let data: idx::config::DataConfig =
+        serde_yaml::from_str("pretrain_episodes: 10\nfinetune_episodes: 5\nfinetune_seeds: 2")
+            .unwrap();
+    let evals = eval_contexts();
+    let selections = relay_selections(&index, &data, 0, &evals[0], &evals).unwrap();
+    let names: Vec<&str> = selections.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "pretrain",
+            "pretrain-eval",
+            "finetune-0",
+            "finetune-0-eval",
+            "finetune-1",
+            "finetune-1-eval"
+        ]
+    );
+    let contexts = |i: usize| -> Vec<Vec<f64>> {
+        selections[i]
+            .positions
+            .iter()
+            .map(|&p| index.episodes[p].context.clone())
+            .collect()
+    };
+    assert_eq!(selections[0].positions.len(), 10);
+    assert_eq!(
+        selections[1].positions.len(),
+        10,
+        "the other 10 of the 20 m-k-b-h episodes"
+    );
+    assert!(contexts(0)
+        .iter()
+        .chain(&contexts(1))
+        .all(|c| !evals.contains(c)));
+    assert!(selections[0]
+        .positions
+        .iter()
+        .all(|p| !selections[1].positions.contains(p)));
+    for i in [2, 3, 4, 5] {
+        assert!(contexts(i).iter().all(|c| *c == evals[0]));
+    }
+    assert_eq!(
+        (selections[2].positions.len(), selections[3].positions.len()),
+        (5, 15)
+    );
+    assert_ne!(
+        selections[2].positions, selections[4].positions,
+        "each finetuning seed draws anew"
+    );
+
+    let out = dir.join("run").join(&selections[2].name);
+    let built = materialize(&source, &index, &selections[2], &out).unwrap();
+    assert_eq!(built.episodes.len(), 5);
+    let (store, again) = Store::open(&out).unwrap();
+    for (entry, &p) in again.episodes.iter().zip(&selections[2].positions) {
+        let original = source.load(&index.episodes[p]).unwrap();
+        assert_eq!(store.load(entry).unwrap().frames, original.frames);
+    }
+    assert_eq!(
+        materialize(&source, &index, &selections[2], &out).unwrap(),
+        built
+    );
+    let err = relay_selections(
+        &index,
+        &serde_yaml::from_str("pretrain_episodes: 20\nfinetune_episodes: 5\nfinetune_seeds: 1")
+            .unwrap(),
+        0,
+        &evals[0],
+        &evals,
+    );
+    assert!(err
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("validation split needs at least one more"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,7 +1,9 @@
-//! `idx bench render`: rendered Meta-World env-steps per second, on one thread and on every core,
-//! against the same scene and settings through the Python bindings' `mujoco.Renderer`.
+//! `idx bench render`: rendered env-steps per second of a Meta-World task or the kitchen, on one
+//! thread and on every core, against the same scene and settings through the Python bindings'
+//! `mujoco.Renderer`.
 
 use super::median;
+use crate::envs::kitchen::{self, Kitchen, KitchenOptions};
 use crate::envs::metaworld::{self, MetaWorld, Pixels, StateKeys};
 use crate::envs::{Env, EnvFactory, RenderSettings, VecEnv};
 use crate::project_files;
@@ -12,6 +14,8 @@ use std::time::Instant;
 
 const PYTHON: &str = ".deps/oracle-venv-mujoco317/bin/python";
 const SCRIPT: &str = "tests/oracle/render_bench.py";
+const KITCHEN_SCRIPT: &str = "tests/oracle/kitchen_render_bench.py";
+const KITCHEN: &str = "kitchen";
 
 fn pixels(task: &str) -> Pixels {
     Pixels {
@@ -21,25 +25,43 @@ fn pixels(task: &str) -> Pixels {
     }
 }
 
-/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each.
-fn lockstep_fps(task: &str, envs: usize, threads: usize, steps: usize) -> Result<f64> {
+/// Episode starts: (seed, context) per environment.
+type Starts = Vec<(u64, Vec<f64>)>;
+
+/// The scene's env factory, its action width and `envs` episode starts.
+fn scene(task: &str, envs: usize, rng: &mut SplitMix64) -> Result<(EnvFactory, usize, Starts)> {
+    if task == KITCHEN {
+        let factory: EnvFactory = Arc::new(|| {
+            let pixels = Some((RenderSettings::default(), kitchen::IMAGE_SIZE));
+            Ok(Box::new(Kitchen::new(pixels, KitchenOptions::default())?) as Box<dyn Env>)
+        });
+        let context = kitchen::subtasks::eval_contexts().remove(0);
+        let starts = (0..envs as u64).map(|i| (i, context.clone())).collect();
+        return Ok((factory, kitchen::ROBOT_DOF, starts));
+    }
     let name = task.to_string();
     let factory: EnvFactory = Arc::new(move || {
         let env = MetaWorld::new(&name, Some(pixels(&name)), StateKeys::PositionGoalObject)?;
         Ok(Box::new(env) as Box<dyn Env>)
     });
-    let pool = VecEnv::new(factory, envs, threads)?;
     let spec = metaworld::spec(task)?;
-    let mut rng = SplitMix64::new(0);
-    let starts: Vec<(u64, Vec<f64>)> = (0..envs as u64)
-        .map(|i| (i, metaworld::draw_layout(spec, &mut rng)))
+    let starts = (0..envs as u64)
+        .map(|i| (i, metaworld::draw_layout(spec, rng)))
         .collect();
+    Ok((factory, 4, starts))
+}
+
+/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each.
+fn lockstep_fps(task: &str, envs: usize, threads: usize, steps: usize) -> Result<f64> {
+    let mut rng = SplitMix64::new(0);
+    let (factory, action_dim, starts) = scene(task, envs, &mut rng)?;
+    let pool = VecEnv::new(factory, envs, threads)?;
     pool.reset(&starts)?;
     pool.observe()?;
     let start = Instant::now();
     for _ in 0..steps {
         let actions: Vec<Vec<f32>> = (0..envs)
-            .map(|_| (0..4).map(|_| rng.range(-1.0, 1.0)).collect())
+            .map(|_| (0..action_dim).map(|_| rng.range(-1.0, 1.0)).collect())
             .collect();
         pool.step(&actions)?;
         pool.observe()?;
@@ -52,12 +74,20 @@ fn python_fps(task: &str, frames: usize, repeats: usize) -> Result<(String, Vec<
         .into_iter()
         .find(|p| p.exists())
         .with_context(|| format!("{PYTHON} is missing; `make oracle-venv` installs it"))?;
-    let script = project_files::candidates(SCRIPT)
+    let relative = if task == KITCHEN {
+        KITCHEN_SCRIPT
+    } else {
+        SCRIPT
+    };
+    let script = project_files::candidates(relative)
         .into_iter()
         .find(|p| p.exists())
-        .with_context(|| format!("{SCRIPT} not found"))?;
-    let spec = metaworld::spec(task)?;
-    let model = metaworld::model_path(spec)?;
+        .with_context(|| format!("{relative} not found"))?;
+    let model = if task == KITCHEN {
+        crate::envs::asset_dir(kitchen::MODEL)?.join(kitchen::MODEL)
+    } else {
+        metaworld::model_path(metaworld::spec(task)?)?
+    };
     let mut command = std::process::Command::new(python);
     // Headless, as idx renders: EGL (the bindings default to GLFW, which needs a display).
     command.env("MUJOCO_GL", "egl");
@@ -67,7 +97,7 @@ fn python_fps(task: &str, frames: usize, repeats: usize) -> Result<(String, Vec<
         "--repeats",
         &repeats.to_string(),
     ]);
-    if pixels(task).hide_goal {
+    if task != KITCHEN && pixels(task).hide_goal {
         command.arg("--hide-goal");
     }
     let output = command.output().context("running the Python renderer")?;
@@ -87,10 +117,17 @@ fn python_fps(task: &str, frames: usize, repeats: usize) -> Result<(String, Vec<
 }
 
 pub fn render(task: &str, repeats: usize, steps: usize, threads: usize) -> Result<()> {
-    metaworld::spec(task)?;
-    println!(
-        "bench render: {task}, corner2 320x240 cropped to 120x120, shadows/reflections/MSAA off"
-    );
+    if task == KITCHEN {
+        println!(
+            "bench render: kitchen, the reference's free camera at 120x120 rendered from the \
+             noisy observed state, 40 physics steps per env-step, shadows/reflections/MSAA off"
+        );
+    } else {
+        metaworld::spec(task)?;
+        println!(
+            "bench render: {task}, corner2 320x240 cropped to 120x120, shadows/reflections/MSAA off"
+        );
+    }
     // Interleave the sides so that machine noise hits each.
     let (mut one, mut all, mut python) = (Vec::new(), Vec::new(), Vec::new());
     let mut version = String::new();

@@ -6,6 +6,7 @@ mod generate;
 mod kitchen_import;
 mod plan;
 mod sampler;
+mod select;
 mod source;
 mod store;
 
@@ -15,5 +16,6 @@ pub use generate::generate;
 pub use kitchen_import::{import_kitchen, ImportSummary};
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
+pub use select::{materialize, relay_selections, Selection};
 pub use source::{EpisodeSource, StreamedStore};
 pub use store::{sha256_hex, write_atomic, DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -219,6 +219,35 @@ impl Store {
         Ok(entry)
     }
 
+    /// Adds episode `entry` of `source` as episode `id`, atomically like [`Store::write`]: its
+    /// array files are hard-linked (copied across file systems), so selecting a subset of an
+    /// imported dataset costs no pixel copies.
+    pub fn link(&self, id: usize, source: &Store, entry: &EpisodeEntry) -> Result<EpisodeEntry> {
+        let final_dir = self.episode_dir(id);
+        let tmp = self.dir.join(EPISODES).join(format!(".tmp-{id:06}"));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp)?;
+        }
+        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        for file in entry.sha256.keys() {
+            let from = source.dir.join(&entry.dir).join(file);
+            let to = tmp.join(file);
+            if std::fs::hard_link(&from, &to).is_err() {
+                std::fs::copy(&from, &to)
+                    .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+            }
+        }
+        let linked = EpisodeEntry {
+            id,
+            dir: format!("{EPISODES}/{id:06}"),
+            ..entry.clone()
+        };
+        write_synced(&tmp.join("meta.json"), &serde_json::to_vec_pretty(&linked)?)?;
+        std::fs::rename(&tmp, &final_dir)
+            .with_context(|| format!("moving {} into place", final_dir.display()))?;
+        Ok(linked)
+    }
+
     /// Writes index.json from the episodes on disk; fails unless every planned episode is there.
     pub fn finish(&self) -> Result<Index> {
         let episodes = self.entries()?;

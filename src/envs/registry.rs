@@ -82,14 +82,11 @@ fn ordering_context(order: [usize; 4]) -> Vec<f64> {
 /// The kitchen's pretraining contexts: the 24 scripted orderings less the three evaluation ones
 /// (21, as the paper says; DESIGN.md §3), or all 24 in distribution.
 fn kitchen_pretrain_contexts(in_distribution: bool) -> Vec<Vec<f64>> {
-    let evals: Vec<[usize; 4]> = kitchen::subtasks::EVAL_ORDERINGS
-        .iter()
-        .map(|o| kitchen::parse_ordering(o).expect("valid"))
-        .collect();
+    let evals = kitchen::subtasks::eval_contexts();
     kitchen::subtasks::scripted_contexts()
         .into_iter()
-        .filter(|c| in_distribution || !evals.contains(c))
         .map(ordering_context)
+        .filter(|c| in_distribution || !evals.contains(c))
         .collect()
 }
 
@@ -247,10 +244,7 @@ mod tests {
     /// (all 24 in distribution); finetuning uses split `finetune_task`'s ordering.
     #[test]
     fn kitchen_pretraining_holds_out_the_evaluation_orderings() {
-        let evals: Vec<Vec<f64>> = kitchen::subtasks::EVAL_ORDERINGS
-            .iter()
-            .map(|o| ordering_context(kitchen::parse_ordering(o).unwrap()))
-            .collect();
+        let evals = kitchen::subtasks::eval_contexts();
         for (in_distribution, count) in [(false, 21), (true, 24)] {
             let contexts = kitchen_pretrain_contexts(in_distribution);
             assert_eq!(contexts.len(), count);

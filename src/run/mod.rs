@@ -88,19 +88,24 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     let threads = options
         .threads
         .unwrap_or_else(crate::commands::default_threads);
-    for plan in crate::data::plans(
-        &data,
-        config.seed,
-        &*setup.context_of,
-        &*setup.finetune_context_of,
-    ) {
-        crate::data::generate(
-            &dir.join("data").join(&plan.name),
-            &plan,
-            &config.env,
-            &setup,
-            threads,
-        )?;
+    match &data.import {
+        Some(import) => select_imported(import, &dir, &config, &data, &setup)?,
+        None => {
+            for plan in crate::data::plans(
+                &data,
+                config.seed,
+                &*setup.context_of,
+                &*setup.finetune_context_of,
+            ) {
+                crate::data::generate(
+                    &dir.join("data").join(&plan.name),
+                    &plan,
+                    &config.env,
+                    &setup,
+                    threads,
+                )?;
+            }
+        }
     }
     let run = Run {
         client: Client::open(options.device)?,
@@ -119,6 +124,49 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     let summary = summarize(&run.dir, &run.config)?;
     summary::print_table(&summary);
     Ok(summary)
+}
+
+/// The run's datasets drawn from an imported kitchen store (`data.import`) by the reference's
+/// protocol: finetuning on split `env.finetune_task`'s ordering, pretraining on the other
+/// contexts (all of them with `env.in_distribution`).
+fn select_imported(
+    import: &Path,
+    dir: &Path,
+    config: &Config,
+    data: &crate::config::DataConfig,
+    setup: &EnvSetup,
+) -> Result<()> {
+    let (source, index) = Store::open(import).with_context(|| {
+        format!(
+            "{}: data.import names no imported dataset; run `idx import kitchen --from <relay \
+             dir> --out {}` first",
+            config.path.display(),
+            import.display()
+        )
+    })?;
+    ensure!(
+        source.info.image_size == config.env.image_size as usize,
+        "{}: images are {}², the config's env.image_size is {}; import again with --image-size {}",
+        import.display(),
+        source.info.image_size,
+        config.env.image_size,
+        config.env.image_size
+    );
+    let held_out = match config.env.in_distribution {
+        true => Vec::new(),
+        false => crate::envs::kitchen::subtasks::eval_contexts(),
+    };
+    let finetune = (setup.finetune_context_of)(0);
+    for selection in crate::data::relay_selections(&index, data, config.seed, &finetune, &held_out)?
+    {
+        crate::data::materialize(
+            &source,
+            &index,
+            &selection,
+            &dir.join("data").join(&selection.name),
+        )?;
+    }
+    Ok(())
 }
 
 /// Every finetuned representation needs its encoder pretrained.
@@ -414,7 +462,7 @@ impl Run {
         let seed = self.config.seed ^ crate::data::finetune_seed(seed_index);
         let schedule = Schedule {
             lr: finetune.lr,
-            total_steps: finetune.steps,
+            total_steps: finetune.steps_for(representation),
         };
         let mut learner = Learner::new(&self.artifacts, &self.client, head, seed, schedule)?;
         let stage = Stage {
@@ -423,7 +471,7 @@ impl Run {
                 "finetune {} seed {seed_index}",
                 representation_name(representation)
             ),
-            steps: finetune.steps,
+            steps: finetune.steps_for(representation),
             checkpoint_every: finetune.checkpoint_every,
             resume: self.resume,
         };

@@ -74,6 +74,20 @@ pub const RELAY_CONTEXTS: [&str; 24] = [
 /// The reference's three finetuning and evaluation orderings (`kitchen_split_{0,1,2}`).
 pub const EVAL_ORDERINGS: [&str; 3] = ["m-k-s-sl", "b-t-sl-h", "k-b-t-s"];
 
+/// The evaluation orderings as contexts (subtask indices as f64).
+pub fn eval_contexts() -> Vec<Vec<f64>> {
+    EVAL_ORDERINGS
+        .iter()
+        .map(|o| {
+            parse_ordering(o)
+                .expect("valid")
+                .iter()
+                .map(|&t| t as f64)
+                .collect()
+        })
+        .collect()
+}
+
 /// Parses "m-k-s-sl" into subtask indices.
 pub fn parse_ordering(text: &str) -> Result<[usize; PER_CONTEXT]> {
     let parts: Vec<&str> = text.split('-').collect();
