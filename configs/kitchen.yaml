@@ -2,8 +2,8 @@
 # its scripted demonstrator (src/envs/kitchen/demonstrator.rs) on the 24 relay task sets, 21 of them
 # for pretraining and split 0's ordering (m-k-s-sl) for finetuning and evaluation. These are NOT
 # the paper's human demonstrations, so its numbers are not the paper's; configs/kitchen_relay.yaml
-# runs on the imported relay data instead. The demonstrator completes all four subtasks in fewer
-# than half of its episodes (README, "Kitchen"); failed episodes are kept and flagged.
+# runs on the imported relay data instead. The demonstrator completes all four subtasks in under
+# a third of its episodes (README, "Kitchen"); failed episodes are kept and flagged.
 name: kitchen
 seed: 0
 env:

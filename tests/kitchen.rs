@@ -230,22 +230,33 @@ fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> (usize, usiz
 }
 
 /// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
-/// seeded episodes each, 20 by default): `cargo test --release --test kitchen -- --ignored`.
+/// seeded episodes each, 20 by default), on two threads:
+/// `cargo test --release --test kitchen demonstrator_table -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn demonstrator_table() {
     let episodes: u64 = std::env::var("IDX_KITCHEN_EPISODES").map_or(20, |v| v.parse().unwrap());
+    let contexts = kitchen::subtasks::scripted_contexts();
+    let halves: Vec<Vec<(usize, usize)>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = contexts
+            .chunks(12)
+            .map(|chunk| {
+                scope.spawn(move || chunk.iter().map(|c| demonstrate(*c, 0..episodes)).collect())
+            })
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap()).collect()
+    });
+    let results: Vec<(usize, usize)> = halves.into_iter().flatten().collect();
     let (mut solved, mut subtasks) = (0, 0);
-    for context in kitchen::subtasks::scripted_contexts() {
+    for (context, (s, d)) in contexts.iter().zip(&results) {
         let names: Vec<&str> = context
             .iter()
             .map(|&t| kitchen::SUBTASKS[t].short)
             .collect();
-        let (s, d) = demonstrate(context, 0..episodes);
         println!(
             "| {:<9} | {s:>3}/{episodes} | {:.2} |",
             names.join("-"),
-            d as f64 / episodes as f64
+            *d as f64 / episodes as f64
         );
         solved += s;
         subtasks += d;

@@ -18,7 +18,9 @@ type Vec3 = [f64; 3];
 /// A rotation matrix, row-major as MuJoCo stores it.
 type Mat3 = [f64; 9];
 
-/// The fingertip point, this far along the gripper axis from the `end_effector` site.
+/// The point between the finger pads: this far along the gripper axis from the `end_effector`
+/// site. (Shifting it 1.1 cm across the closing axis, where the pads' centre measures, or reaching
+/// door handles to 1.2 cm before closing, helped the hinge alone but not the whole table.)
 const TIP: f64 = 0.025;
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
