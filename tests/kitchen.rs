@@ -278,3 +278,28 @@ fn the_demonstrator_completes_contexts() {
     }
     assert!(solved >= 4, "{solved} of 6 episodes solved");
 }
+
+/// `env.action_noise` perturbs the demonstrator's actions, within [−1, 1], repeatably per seed.
+#[test]
+fn action_noise_is_seeded_and_bounded() {
+    let actions = |noise: f64, seed: u64| -> Vec<Vec<f32>> {
+        let options = KitchenOptions {
+            action_noise: noise,
+            ..KitchenOptions::default()
+        };
+        let mut env = Kitchen::new(None, options).unwrap();
+        env.reset(seed, &CONTEXT).unwrap();
+        (0..5)
+            .map(|_| {
+                let action = env.expert_action();
+                env.step(&action).unwrap();
+                action
+            })
+            .collect()
+    };
+    let clean = actions(0.0, 1);
+    let noisy = actions(0.2, 1);
+    assert_ne!(clean, noisy);
+    assert_eq!(noisy, actions(0.2, 1));
+    assert!(noisy.iter().flatten().all(|a| (-1.0..=1.0).contains(a)));
+}
