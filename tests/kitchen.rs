@@ -212,7 +212,7 @@ fn example_frame() {
 /// Episodes of the scripted demonstrator on `context`: (all four done, subtasks done in all).
 fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> (usize, usize) {
     let mut env = env(false);
-    let context: Vec<f64> = context.iter().map(|&t| t as f64).collect();
+    let context = kitchen::subtasks::as_context(&context);
     let (mut solved, mut subtasks) = (0, 0);
     for seed in seeds {
         env.reset(seed, &context).unwrap();

@@ -332,7 +332,7 @@ fn write_store(
     let bar = crate::progress::bar(episodes.len() as u64, "import kitchen", "episodes");
     for (id, relay) in episodes.iter().enumerate() {
         let episode = to_episode(&mut env, relay, image_size)?;
-        let context: Vec<f64> = relay.order.iter().map(|&t| t as f64).collect();
+        let context = subtasks::as_context(&relay.order);
         // The context id is the episode's index in the relay files, as the reference's task_id.
         store.write(id, relay.index as u64, &context, 0, &episode)?;
         bar.inc(1);

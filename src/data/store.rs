@@ -64,6 +64,11 @@ pub struct Store {
     pub info: DatasetInfo,
 }
 
+/// Episode `id`'s directory, relative to the store (the index's `dir`).
+fn episode_dir_name(id: usize) -> String {
+    format!("{EPISODES}/{id:06}")
+}
+
 /// The arrays of one episode, in file order.
 fn arrays(episode: &Episode) -> Vec<(&'static str, TensorSpec, Vec<u8>)> {
     let t = episode.len() as i64;
@@ -153,7 +158,7 @@ impl Store {
     }
 
     fn episode_dir(&self, id: usize) -> PathBuf {
-        self.dir.join(EPISODES).join(format!("{id:06}"))
+        self.dir.join(episode_dir_name(id))
     }
 
     /// Ids of the episodes already written whole.
@@ -189,63 +194,68 @@ impl Store {
         seed: u64,
         episode: &Episode,
     ) -> Result<EpisodeEntry> {
-        let final_dir = self.episode_dir(id);
-        let tmp = self.dir.join(EPISODES).join(format!(".tmp-{id:06}"));
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp)?;
-        }
-        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut sha256 = BTreeMap::new();
-        for (file, spec, bytes) in arrays(episode) {
-            let encoded = crate::npy::encode(&spec, &bytes)?;
-            sha256.insert(file.to_string(), sha256_hex(&encoded));
-            write_synced(&tmp.join(file), &encoded)?;
-        }
-        let entry = EpisodeEntry {
-            id,
-            dir: format!("{EPISODES}/{id:06}"),
-            length: episode.len(),
-            context_id,
-            context: context.to_vec(),
-            seed,
-            success: episode.succeeded(),
-            sha256,
-        };
-        write_synced(&tmp.join("meta.json"), &serde_json::to_vec_pretty(&entry)?)?;
-        // The files are synced; the directory entry is synced once, by `finish`. An episode whose
-        // rename a power cut loses is simply generated again.
-        std::fs::rename(&tmp, &final_dir)
-            .with_context(|| format!("moving {} into place", final_dir.display()))?;
-        Ok(entry)
+        self.put_episode(id, |tmp| {
+            let mut sha256 = BTreeMap::new();
+            for (file, spec, bytes) in arrays(episode) {
+                let encoded = crate::npy::encode(&spec, &bytes)?;
+                sha256.insert(file.to_string(), sha256_hex(&encoded));
+                write_synced(&tmp.join(file), &encoded)?;
+            }
+            Ok(EpisodeEntry {
+                id,
+                dir: episode_dir_name(id),
+                length: episode.len(),
+                context_id,
+                context: context.to_vec(),
+                seed,
+                success: episode.succeeded(),
+                sha256,
+            })
+        })
     }
 
     /// Adds episode `entry` of `source` as episode `id`, atomically like [`Store::write`]: its
     /// array files are hard-linked (copied across file systems), so selecting a subset of an
     /// imported dataset costs no pixel copies.
     pub fn link(&self, id: usize, source: &Store, entry: &EpisodeEntry) -> Result<EpisodeEntry> {
+        self.put_episode(id, |tmp| {
+            for file in entry.sha256.keys() {
+                let from = source.dir.join(&entry.dir).join(file);
+                let to = tmp.join(file);
+                if std::fs::hard_link(&from, &to).is_err() {
+                    std::fs::copy(&from, &to).with_context(|| {
+                        format!("copying {} to {}", from.display(), to.display())
+                    })?;
+                }
+            }
+            Ok(EpisodeEntry {
+                id,
+                dir: episode_dir_name(id),
+                ..entry.clone()
+            })
+        })
+    }
+
+    /// Episode `id`'s directory, built whole in a temporary one by `fill` (which puts the array
+    /// files there and returns the entry), then its meta.json, then one rename into place.
+    fn put_episode(
+        &self,
+        id: usize,
+        fill: impl FnOnce(&Path) -> Result<EpisodeEntry>,
+    ) -> Result<EpisodeEntry> {
         let final_dir = self.episode_dir(id);
         let tmp = self.dir.join(EPISODES).join(format!(".tmp-{id:06}"));
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp)?;
         }
         std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        for file in entry.sha256.keys() {
-            let from = source.dir.join(&entry.dir).join(file);
-            let to = tmp.join(file);
-            if std::fs::hard_link(&from, &to).is_err() {
-                std::fs::copy(&from, &to)
-                    .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
-            }
-        }
-        let linked = EpisodeEntry {
-            id,
-            dir: format!("{EPISODES}/{id:06}"),
-            ..entry.clone()
-        };
-        write_synced(&tmp.join("meta.json"), &serde_json::to_vec_pretty(&linked)?)?;
+        let entry = fill(&tmp)?;
+        write_synced(&tmp.join("meta.json"), &serde_json::to_vec_pretty(&entry)?)?;
+        // The files are synced; the directory entry is synced once, by `finish`. An episode whose
+        // rename a power cut loses is simply generated again.
         std::fs::rename(&tmp, &final_dir)
             .with_context(|| format!("moving {} into place", final_dir.display()))?;
-        Ok(linked)
+        Ok(entry)
     }
 
     /// Writes index.json from the episodes on disk; fails unless every planned episode is there.

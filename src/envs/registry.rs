@@ -75,17 +75,13 @@ fn door_lock_context(task_id: u64) -> Vec<f64> {
     MultiTask::context(metaworld::DOOR_TASKS, lock, &mut SplitMix64::new(task_id))
 }
 
-fn ordering_context(order: [usize; 4]) -> Vec<f64> {
-    order.iter().map(|&t| t as f64).collect()
-}
-
 /// The kitchen's pretraining contexts: the 24 scripted orderings less the three evaluation ones
 /// (21, as the paper says; DESIGN.md §3), or all 24 in distribution.
 fn kitchen_pretrain_contexts(in_distribution: bool) -> Vec<Vec<f64>> {
     let evals = kitchen::subtasks::eval_contexts();
     kitchen::subtasks::scripted_contexts()
         .into_iter()
-        .map(ordering_context)
+        .map(|order| kitchen::subtasks::as_context(&order))
         .filter(|c| in_distribution || !evals.contains(c))
         .collect()
 }
@@ -203,8 +199,7 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 action_noise: env.action_noise,
             };
             let pretraining = kitchen_pretrain_contexts(env.in_distribution);
-            let finetuning = kitchen::subtasks::EVAL_ORDERINGS[env.finetune_task as usize];
-            let finetuning = ordering_context(kitchen::parse_ordering(finetuning)?);
+            let finetuning = kitchen::subtasks::eval_contexts().remove(env.finetune_task as usize);
             Ok(EnvSetup {
                 factory: Arc::new(move || {
                     Ok(Box::new(Kitchen::new(Some((settings, size)), options)?) as Box<dyn Env>)

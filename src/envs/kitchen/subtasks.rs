@@ -74,17 +74,16 @@ pub const RELAY_CONTEXTS: [&str; 24] = [
 /// The reference's three finetuning and evaluation orderings (`kitchen_split_{0,1,2}`).
 pub const EVAL_ORDERINGS: [&str; 3] = ["m-k-s-sl", "b-t-sl-h", "k-b-t-s"];
 
-/// The evaluation orderings as contexts (subtask indices as f64).
+/// An ordering as the env's context: its subtask indices as f64.
+pub fn as_context(order: &[usize; PER_CONTEXT]) -> Vec<f64> {
+    order.iter().map(|&t| t as f64).collect()
+}
+
+/// The evaluation orderings as contexts.
 pub fn eval_contexts() -> Vec<Vec<f64>> {
     EVAL_ORDERINGS
         .iter()
-        .map(|o| {
-            parse_ordering(o)
-                .expect("valid")
-                .iter()
-                .map(|&t| t as f64)
-                .collect()
-        })
+        .map(|o| as_context(&parse_ordering(o).expect("valid")))
         .collect()
 }
 
