@@ -70,6 +70,17 @@ pub enum EnvName {
     Kitchen,
 }
 
+impl EnvName {
+    /// Whether the first frame reveals the context (the paper's "inferrable": door and the
+    /// Meta-World splits show which task it is); in the others it is latent.
+    pub fn context_is_inferrable(self) -> bool {
+        matches!(
+            self,
+            EnvName::Door | EnvName::MetaworldMl45 | EnvName::MetaworldR3m
+        )
+    }
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
@@ -150,6 +161,10 @@ pub struct FinetuneConfig {
     pub lr: f32,
     #[serde(default = "thousand")]
     pub checkpoint_every: u64,
+    /// Which finetuning datasets (indices below `data.finetune_seeds`) this run finetunes on; all
+    /// of them when absent. A sweep gives each of its runs one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<Vec<usize>>,
 }
 
 impl FinetuneConfig {
@@ -429,6 +444,26 @@ impl Config {
                 fail("finetune.checkpoint_every", "must be at least 1".into())?;
             }
             if let Some(data) = &self.data {
+                if let Some(seeds) = &finetune.seeds {
+                    let mut sorted = seeds.clone();
+                    sorted.sort_unstable();
+                    sorted.dedup();
+                    if seeds.is_empty() || sorted.len() != seeds.len() {
+                        fail(
+                            "finetune.seeds",
+                            "must list distinct finetuning seeds".into(),
+                        )?;
+                    }
+                    if let Some(s) = seeds.iter().find(|&&s| s >= data.finetune_seeds) {
+                        fail(
+                            "finetune.seeds",
+                            format!(
+                                "has {s}, but data.finetune_seeds is {} (seeds 0..{})",
+                                data.finetune_seeds, data.finetune_seeds
+                            ),
+                        )?;
+                    }
+                }
                 if finetune.episodes == 0 || finetune.episodes > data.finetune_episodes {
                     fail(
                         "finetune.episodes",
@@ -500,6 +535,15 @@ impl Config {
         keys
     }
 
+    /// The finetuning datasets (seed indices) this run finetunes on.
+    pub fn finetune_seed_indices(&self) -> Vec<usize> {
+        let all = self.data.as_ref().map_or(0, |d| d.finetune_seeds);
+        match self.finetune.as_ref().and_then(|f| f.seeds.clone()) {
+            Some(seeds) => seeds,
+            None => (0..all).collect(),
+        }
+    }
+
     /// The pretraining shape set of one objective at its first n-step horizon.
     pub fn pretrain_key(&self, objective: Objective) -> Result<ShapeKey> {
         let nstep = self.pretrain.as_ref().map(|p| p.nsteps[0]).unwrap_or(1);
@@ -540,7 +584,7 @@ fn check_schedule(
 }
 
 /// The 1-based line of a dotted key such as `pretrain.lr`: its last part, after its section's line.
-fn line_of(text: &str, dotted: &str) -> usize {
+pub(crate) fn line_of(text: &str, dotted: &str) -> usize {
     let mut from = 0;
     let mut line = 0;
     for part in dotted.split('.') {

@@ -51,6 +51,10 @@ enum Command {
         /// Stop after the pretraining stage.
         #[arg(long)]
         pretrain_only: bool,
+        /// Keep datasets and encoders under this shared root, keyed by what determines them
+        /// (`idx sweep` passes it to its runs).
+        #[arg(long, hide = true)]
+        shared: Option<PathBuf>,
     },
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
@@ -61,6 +65,34 @@ enum Command {
         /// Worker threads (default: every core).
         #[arg(long)]
         threads: Option<usize>,
+    },
+    /// Run a grid of configs (sweeps/*.yaml) as `idx run` processes that share datasets and
+    /// encoders; finished runs are skipped on a rerun, failed ones reported at the end.
+    Sweep {
+        sweep: PathBuf,
+        /// Sweep directory (default: runs/sweep-<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once, each its own process.
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
+        /// Simulation threads per run (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Only shard I of N (I/N): runs I, I + N, … in grid order.
+        #[arg(long, value_parser = idx::sweep::parse_shard)]
+        shard: Option<(usize, usize)>,
+        /// Write an sbatch job-array script with this many array tasks (default 8) instead of
+        /// running.
+        #[arg(long, num_args = 0..=1, default_missing_value = "8")]
+        slurm: Option<usize>,
+    },
+    /// The paper's figures (PNG, SVG) and markdown tables from a sweep directory's finished runs.
+    Report {
+        sweep_dir: PathBuf,
+        /// Where to write them (default: <sweep_dir>/report).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Import demonstrations recorded elsewhere into an idx episode store.
     Import {
@@ -181,6 +213,7 @@ fn main() -> Result<()> {
             resume,
             threads,
             pretrain_only,
+            shared,
         } => {
             let options = idx::run::RunOptions {
                 out,
@@ -189,8 +222,35 @@ fn main() -> Result<()> {
                 device: cli.device,
                 artifacts_dir,
                 pretrain_only,
+                shared,
             };
             idx::run::run(&config, &options).map(|_| ())
+        }
+        Command::Sweep {
+            sweep,
+            out,
+            workers,
+            threads,
+            shard,
+            slurm,
+        } => {
+            let options = idx::sweep::SweepOptions {
+                out,
+                workers,
+                threads,
+                shard,
+                slurm,
+                device: cli.device,
+                artifacts_dir,
+            };
+            idx::sweep::sweep(&sweep, &options).map(|_| ())
+        }
+        Command::Report { sweep_dir, out } => {
+            let out = out.unwrap_or_else(|| sweep_dir.join("report"));
+            for path in idx::report::report(&sweep_dir, &out)? {
+                println!("wrote {}", path.display());
+            }
+            Ok(())
         }
         Command::Generate {
             config,

@@ -10,6 +10,11 @@
 //!                                              eval.csv eval.json
 //!             summary.json
 //! ```
+//!
+//! With `RunOptions::shared` (a sweep's runs), datasets and pretrained encoders live instead under
+//! `<shared>/data/<dataset>-<key>/` and `<shared>/pretrain/<objective>-n<k>-<key>/`, where the key
+//! hashes everything that determines the stage's result, so every run that needs the same stage
+//! finds one copy. Each shared stage is built under a [`StageLock`].
 
 mod csv_log;
 mod evaluate;
@@ -28,8 +33,10 @@ use crate::data::{Episode, EpisodeEntry, EpisodeSource, Store, StreamedStore, Tr
 use crate::envs::{EnvSetup, VecEnv};
 use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
+use crate::stage_lock::StageLock;
 use crate::train::{load_params, Inference, Learner, Schedule};
 use anyhow::{bail, ensure, Context, Result};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub struct RunOptions {
@@ -40,6 +47,9 @@ pub struct RunOptions {
     pub artifacts_dir: PathBuf,
     /// Stop after pretraining.
     pub pretrain_only: bool,
+    /// Keep datasets and pretrained encoders under this shared root, keyed by what determines
+    /// them (a sweep's runs share them).
+    pub shared: Option<PathBuf>,
 }
 
 /// A seed for `stream` at `step`, a pure function of both: resumed stages see the same batches.
@@ -53,6 +63,11 @@ struct Run {
     artifacts: Artifacts,
     client: Client,
     dir: PathBuf,
+    /// Each dataset's directory, by name (`pretrain`, `finetune-0`, …).
+    datasets: BTreeMap<String, PathBuf>,
+    /// Where pretraining stages live, and the key that names them when shared.
+    pretrain_root: PathBuf,
+    shared_key: Option<String>,
     resume: bool,
     threads: usize,
     setup: EnvSetup,
@@ -88,8 +103,14 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     let threads = options
         .threads
         .unwrap_or_else(crate::commands::default_threads);
+    let env_json = serde_json::to_string(&config.env)?;
+    let mut datasets = BTreeMap::new();
     match &data.import {
-        Some(import) => select_imported(import, &dir, &config, &data, &setup)?,
+        Some(import) => {
+            for name in select_imported(import, &dir, &config, &data, &setup)? {
+                datasets.insert(name.clone(), dir.join("data").join(name));
+            }
+        }
         None => {
             for plan in crate::data::plans(
                 &data,
@@ -97,21 +118,48 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
                 &*setup.context_of,
                 &*setup.finetune_context_of,
             ) {
-                crate::data::generate(
-                    &dir.join("data").join(&plan.name),
-                    &plan,
-                    &config.env,
-                    &setup,
-                    threads,
-                )?;
+                // Runs without an encoder to pretrain (a sweep's baselines) need no pretraining data.
+                if config.pretrain.is_none() && plan.name.starts_with("pretrain") {
+                    continue;
+                }
+                let path = match &options.shared {
+                    Some(root) => root.join("data").join(format!(
+                        "{}-{}",
+                        plan.name,
+                        short_key(&[&env_json, &plan.hash()])
+                    )),
+                    None => dir.join("data").join(&plan.name),
+                };
+                let _lock = StageLock::acquire(&path)?;
+                crate::data::generate(&path, &plan, &config.env, &setup, threads)?;
+                datasets.insert(plan.name.clone(), path);
             }
         }
     }
+    // A pretraining stage's result depends on the env, its two datasets, the schedule and the
+    // seed (the objective, n-step and batch are in its shape key).
+    let shared_key = options.shared.as_ref().map(|_| {
+        let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
+        let parts = [
+            env_json.clone(),
+            format!("{:?}", datasets.get("pretrain")),
+            format!("{:?}", datasets.get("pretrain-eval")),
+            format!("{pretrain:?} {} {}", config.seed, data.success_only),
+        ];
+        short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>())
+    });
+    let pretrain_root = match &options.shared {
+        Some(root) => root.join("pretrain"),
+        None => dir.join("pretrain"),
+    };
     let run = Run {
         client: Client::open(options.device)?,
         config,
         artifacts,
         dir,
+        datasets,
+        pretrain_root,
+        shared_key,
         resume: options.resume,
         threads,
         setup,
@@ -135,7 +183,7 @@ fn select_imported(
     config: &Config,
     data: &crate::config::DataConfig,
     setup: &EnvSetup,
-) -> Result<()> {
+) -> Result<Vec<String>> {
     let (source, index) = Store::open(import).with_context(|| {
         format!(
             "{}: data.import names no imported dataset; run `idx import kitchen --from <relay \
@@ -157,16 +205,20 @@ fn select_imported(
         false => crate::envs::kitchen::subtasks::eval_contexts(),
     };
     let finetune = (setup.finetune_context_of)(0);
+    let mut names = Vec::new();
     for selection in crate::data::relay_selections(&index, data, config.seed, &finetune, &held_out)?
     {
-        crate::data::materialize(
-            &source,
-            &index,
-            &selection,
-            &dir.join("data").join(&selection.name),
-        )?;
+        let path = dir.join("data").join(&selection.name);
+        let _lock = StageLock::acquire(&path)?;
+        crate::data::materialize(&source, &index, &selection, &path)?;
+        names.push(selection.name);
     }
-    Ok(())
+    Ok(names)
+}
+
+/// A short hex digest of `parts`, naming a shared stage.
+fn short_key(parts: &[&str]) -> String {
+    crate::data::sha256_hex(parts.join("\n").as_bytes())[..12].to_string()
 }
 
 /// Every finetuned representation needs its encoder pretrained.
@@ -189,6 +241,15 @@ fn check_stages(config: &Config) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The sampling stream of a pretraining stage: fixed by its objective and horizon, not by its
+/// place in the config, so a stage trained alone (a sweep's run) equals the same stage trained
+/// beside others.
+fn pretrain_stream(key: &ShapeKey) -> u64 {
+    let digest = crate::data::sha256_hex(key.objective.as_bytes());
+    let objective = u64::from_str_radix(&digest[..16], 16).expect("hex digits");
+    objective ^ u64::from(key.nstep) << 56
 }
 
 /// The pretraining objective behind a representation, if it has one.
@@ -226,9 +287,26 @@ pub fn finetune_dir(run_dir: &Path, representation: Representation, seed_index: 
 }
 
 impl Run {
+    fn dataset_dir(&self, dataset: &str) -> Result<&Path> {
+        self.datasets
+            .get(dataset)
+            .map(PathBuf::as_path)
+            .with_context(|| format!("the run has no dataset {dataset}"))
+    }
+
+    /// The directory of one pretraining stage: the run's own, or the sweep's shared one.
+    fn pretrain_dir(&self, key: &ShapeKey) -> PathBuf {
+        match &self.shared_key {
+            Some(shared) => self
+                .pretrain_root
+                .join(format!("{}-n{}-{shared}", key.objective, key.nstep)),
+            None => pretrain_dir(&self.dir, key),
+        }
+    }
+
     /// The store of `dataset` and the entries of its first `limit` episodes that training uses.
     fn entries(&self, dataset: &str, limit: Option<usize>) -> Result<(Store, Vec<EpisodeEntry>)> {
-        let (store, index) = Store::open(&self.dir.join("data").join(dataset))?;
+        let (store, index) = Store::open(self.dataset_dir(dataset)?)?;
         let success_only = self.config.data.as_ref().is_some_and(|d| d.success_only);
         let entries: Vec<EpisodeEntry> = index
             .episodes
@@ -286,7 +364,7 @@ impl Run {
         let keys = self.pretrain_keys();
         if keys
             .iter()
-            .all(|k| train_loop::done_path(&pretrain_dir(&self.dir, k)).exists())
+            .all(|k| train_loop::done_path(&self.pretrain_dir(k)).exists())
         {
             eprintln!("pretraining: every stage done, skipped");
             return Ok(());
@@ -295,9 +373,15 @@ impl Run {
         let val_episodes = self.source("pretrain-eval")?;
         let train_sampler = TransitionSampler::new(train_episodes.as_ref())?;
         let val_sampler = TransitionSampler::new(val_episodes.as_ref())?;
-        for (stream, key) in keys.iter().enumerate() {
+        for key in &keys {
             let set = self.artifacts.shape_set(key)?;
-            let dir = pretrain_dir(&self.dir, key);
+            let dir = self.pretrain_dir(key);
+            // Another run of a sweep may be training this very stage; wait for it.
+            let _lock = StageLock::acquire(&dir)?;
+            if train_loop::done_path(&dir).exists() {
+                eprintln!("{}: done, skipped", dir.display());
+                continue;
+            }
             let schedule = Schedule {
                 lr: pretrain.lr,
                 total_steps: pretrain.steps,
@@ -311,7 +395,7 @@ impl Run {
                 checkpoint_every: pretrain.checkpoint_every,
                 resume: self.resume,
             };
-            let stream = stream as u64;
+            let stream = pretrain_stream(key);
             train(
                 &stage,
                 &mut learner,
@@ -378,7 +462,7 @@ impl Run {
     }
 
     fn finetune_all(&self) -> Result<()> {
-        let (Some(finetune), Some(data)) = (&self.config.finetune, &self.config.data) else {
+        let (Some(finetune), Some(_)) = (&self.config.finetune, &self.config.data) else {
             return Ok(());
         };
         let envs = VecEnv::new(
@@ -386,7 +470,7 @@ impl Run {
             self.config.eval.num_envs as usize,
             self.threads,
         )?;
-        for seed_index in 0..data.finetune_seeds {
+        for seed_index in self.config.finetune_seed_indices() {
             let pending: Vec<Representation> = finetune
                 .representations
                 .iter()
@@ -436,7 +520,7 @@ impl Run {
                 let set = self
                     .artifacts
                     .shape_set(&self.config.pretrain_key(objective)?)?;
-                let params = load_params(&self.client, set, &pretrain_dir(&self.dir, &set.shape))?;
+                let params = load_params(&self.client, set, &self.pretrain_dir(&set.shape))?;
                 let encode = Inference::new(&self.artifacts, &self.client, set, "encode")?;
                 Some((encode, params))
             }
@@ -538,7 +622,7 @@ impl Run {
 
     /// The distinct contexts among a dataset's first `limit` episodes, in order.
     fn contexts(&self, dataset: &str, limit: usize) -> Result<Vec<Vec<f64>>> {
-        let (_, index) = Store::open(&self.dir.join("data").join(dataset))?;
+        let (_, index) = Store::open(self.dataset_dir(dataset)?)?;
         let mut contexts: Vec<Vec<f64>> = Vec::new();
         for entry in index.episodes.iter().take(limit) {
             if !contexts.contains(&entry.context) {

@@ -34,13 +34,13 @@ pub struct RepresentationSummary {
 
 /// Reads every evaluation of the run and writes `summary.json`.
 pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSummary>> {
-    let (Some(finetune), Some(data)) = (&config.finetune, &config.data) else {
+    let (Some(finetune), Some(_)) = (&config.finetune, &config.data) else {
         return Ok(Vec::new());
     };
     let mut out = Vec::new();
     for &representation in &finetune.representations {
         let mut seeds = Vec::new();
-        for seed_index in 0..data.finetune_seeds {
+        for seed_index in config.finetune_seed_indices() {
             let path = finetune_dir(run_dir, representation, seed_index).join("eval.json");
             let text =
                 std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;

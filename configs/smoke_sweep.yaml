@@ -1,0 +1,31 @@
+# The base of sweeps/smoke.yaml: smoke.yaml's shapes (no extra graphs to export) with fewer steps,
+# so that the test suite's sweep of 8 runs stays short.
+name: smoke_sweep
+seed: 0
+env:
+  name: point_mass
+  image_size: 48
+  action_dim: 2
+  target_dim: 2
+  state_dim: 2
+data:
+  pretrain_episodes: 8
+  finetune_episodes: 2
+  finetune_seeds: 2
+  eval_contexts: 4
+pretrain:
+  objectives: [id]
+  steps: 60
+  batch_size: 16
+  lr: 3.0e-2
+  checkpoint_every: 20
+finetune:
+  representations: [id, pixels_aug]
+  episodes: 2
+  steps: 60
+  batch_size: 16
+  lr: 3.0e-2
+  checkpoint_every: 20
+eval:
+  num_envs: 4
+  episodes: 4

@@ -1,0 +1,366 @@
+//! `idx report SWEEP_DIR`: the paper's figures (PNG and SVG) and markdown tables from a sweep's
+//! finished runs. Every number is a mean ± standard error over finetuned policies: one per
+//! finetuning seed and context (`env.finetune_task`), as in the paper.
+//!
+//! Each figure varies one axis and holds the others at the base's default point: the largest
+//! pretraining and finetuning sizes, the smallest n-step horizon and out-of-distribution
+//! evaluation, whichever of those the sweep has.
+
+mod chart;
+
+use crate::run::RepresentationSummary;
+use crate::sweep::RunFacts;
+use anyhow::{Context, Result};
+use chart::{Bar, Chart, Panel};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One finetuned policy's success rate and the run it came from.
+#[derive(Clone, Debug)]
+pub struct Record {
+    pub facts: RunFacts,
+    pub representation: String,
+    pub success: f64,
+}
+
+/// The figure files and the tables `report` writes, by stem.
+pub const FIGURES: [&str; 6] = [
+    "fig1_success",
+    "success_vs_finetune_size",
+    "success_vs_pretrain_size",
+    "success_vs_nstep",
+    "in_distribution",
+    "latent_vs_inferrable",
+];
+
+/// Reads the sweep's records, writes every figure and `report.md` under `out`, and returns the
+/// paths written.
+pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    let (records, unfinished) = load(sweep_dir)?;
+    anyhow::ensure!(
+        !records.is_empty(),
+        "{}: no finished runs to report; run `idx sweep` first",
+        sweep_dir.display()
+    );
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut markdown = format!(
+        "# Sweep report: {}\n\nSuccess rate, mean ± standard error (number of finetuned \
+         policies) over finetuning seeds and contexts.\n",
+        sweep_dir.display()
+    );
+    if !unfinished.is_empty() {
+        let _ = writeln!(
+            markdown,
+            "\nNot finished, left out: {}.",
+            unfinished.join(", ")
+        );
+    }
+    let mut written = Vec::new();
+    for (stem, chart) in FIGURES.iter().zip(charts(&records)) {
+        let path = out.join(stem);
+        chart::write(&chart, &path)?;
+        written.push(path.with_extension("png"));
+        written.push(path.with_extension("svg"));
+        markdown.push_str(&table(&chart, stem));
+    }
+    let md = out.join("report.md");
+    crate::data::write_atomic(&md, markdown.as_bytes())?;
+    written.push(md);
+    Ok(written)
+}
+
+/// Every finished run's per-policy results, and the ids of the unfinished runs.
+pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
+    let plan = sweep_dir.join("sweep.json");
+    let bytes = std::fs::read(&plan).with_context(|| {
+        format!(
+            "reading {}: is {} a sweep directory (`idx sweep --out`)?",
+            plan.display(),
+            sweep_dir.display()
+        )
+    })?;
+    let runs: Vec<RunFacts> =
+        serde_json::from_slice(&bytes).with_context(|| format!("parsing {}", plan.display()))?;
+    let mut records = Vec::new();
+    let mut unfinished = Vec::new();
+    for facts in runs {
+        let path = crate::sweep::run_dir(sweep_dir, &facts.id).join("summary.json");
+        let Ok(bytes) = std::fs::read(&path) else {
+            unfinished.push(facts.id);
+            continue;
+        };
+        let summary: Vec<RepresentationSummary> = serde_json::from_slice(&bytes)
+            .with_context(|| format!("parsing {}", path.display()))?;
+        for row in summary {
+            for seed in &row.seeds {
+                records.push(Record {
+                    facts: facts.clone(),
+                    representation: row.representation.clone(),
+                    success: seed.rate(),
+                });
+            }
+        }
+    }
+    Ok((records, unfinished))
+}
+
+/// The paper's order of representations.
+const ORDER: [&str; 7] = ["id", "bc", "fd_i", "fd_e", "cont", "pixels_aug", "states"];
+
+fn sorted_representations(records: &[&Record]) -> Vec<String> {
+    let mut names: Vec<String> = records.iter().map(|r| r.representation.clone()).collect();
+    names.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
+    names.dedup();
+    names
+}
+
+fn mean_stderr(values: &[f64]) -> Option<Bar> {
+    if values.is_empty() {
+        return None;
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let stderr = match values.len() {
+        1 => 0.0,
+        _ => (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt(),
+    };
+    Some(Bar {
+        mean,
+        stderr,
+        count: values.len(),
+    })
+}
+
+/// The axes a figure can vary, each read from a run's facts.
+#[derive(Clone, Copy, PartialEq)]
+enum Axis {
+    PretrainSize,
+    FinetuneSize,
+    Nstep,
+    InDistribution,
+}
+
+fn value(facts: &RunFacts, axis: Axis) -> i64 {
+    match axis {
+        Axis::PretrainSize => facts.pretrain_episodes as i64,
+        Axis::FinetuneSize => facts.finetune_episodes as i64,
+        Axis::Nstep => facts.nstep as i64,
+        Axis::InDistribution => facts.in_distribution as i64,
+    }
+}
+
+const AXES: [Axis; 4] = [
+    Axis::PretrainSize,
+    Axis::FinetuneSize,
+    Axis::Nstep,
+    Axis::InDistribution,
+];
+
+/// Whether a record sits at its base's default point on every axis but `free`.
+fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
+    AXES.iter().filter(|&&a| Some(a) != free).all(|&axis| {
+        let of_base = records.iter().filter(|r| r.facts.base == record.facts.base);
+        let values = of_base.map(|r| value(&r.facts, axis));
+        let default = match axis {
+            Axis::PretrainSize | Axis::FinetuneSize => values.max(),
+            Axis::Nstep | Axis::InDistribution => values.min(),
+        };
+        Some(value(&record.facts, axis)) == default
+    })
+}
+
+fn bases(records: &[Record]) -> Vec<String> {
+    let mut bases: Vec<String> = Vec::new();
+    for r in records {
+        if !bases.contains(&r.facts.base) {
+            bases.push(r.facts.base.clone());
+        }
+    }
+    bases
+}
+
+/// A panel per base: the representations' success at each value of `axis`.
+fn against(records: &[Record], axis: Axis, title: &str, x_label: &str) -> Chart {
+    let panels = bases(records)
+        .into_iter()
+        .map(|base| {
+            let rows: Vec<&Record> = records
+                .iter()
+                .filter(|r| r.facts.base == base && at_default(records, r, Some(axis)))
+                .collect();
+            let mut xs: Vec<i64> = rows.iter().map(|r| value(&r.facts, axis)).collect();
+            xs.sort_unstable();
+            xs.dedup();
+            let series = sorted_representations(&rows);
+            let bars = series
+                .iter()
+                .map(|name| {
+                    xs.iter()
+                        .map(|&x| {
+                            let values: Vec<f64> = rows
+                                .iter()
+                                .filter(|r| &r.representation == name && value(&r.facts, axis) == x)
+                                .map(|r| r.success)
+                                .collect();
+                            mean_stderr(&values)
+                        })
+                        .collect()
+                })
+                .collect();
+            let categories = xs
+                .iter()
+                .map(|&x| match axis {
+                    Axis::InDistribution => {
+                        ["out of distribution", "in distribution"][x as usize].to_string()
+                    }
+                    _ => x.to_string(),
+                })
+                .collect();
+            Panel {
+                title: base,
+                categories,
+                series,
+                bars,
+            }
+        })
+        .collect();
+    Chart {
+        title: title.into(),
+        x_label: x_label.into(),
+        panels,
+    }
+}
+
+/// One panel: representations on x, one bar per group of records.
+fn grouped(records: &[&Record], groups: &[(String, Vec<&Record>)], title: &str) -> Panel {
+    let categories = sorted_representations(records);
+    let bars = groups
+        .iter()
+        .map(|(_, members)| {
+            categories
+                .iter()
+                .map(|name| {
+                    let values: Vec<f64> = members
+                        .iter()
+                        .filter(|r| &r.representation == name)
+                        .map(|r| r.success)
+                        .collect();
+                    mean_stderr(&values)
+                })
+                .collect()
+        })
+        .collect();
+    Panel {
+        title: title.into(),
+        categories,
+        series: groups.iter().map(|(name, _)| name.clone()).collect(),
+        bars,
+    }
+}
+
+fn charts(records: &[Record]) -> Vec<Chart> {
+    let defaults: Vec<&Record> = records
+        .iter()
+        .filter(|r| at_default(records, r, None))
+        .collect();
+    let by_base: Vec<(String, Vec<&Record>)> = bases(records)
+        .into_iter()
+        .map(|b| {
+            let members = defaults
+                .iter()
+                .copied()
+                .filter(|r| r.facts.base == b)
+                .collect();
+            (b, members)
+        })
+        .collect();
+    let figure1 = Chart {
+        title: "Success by representation (Figure 1)".into(),
+        x_label: "representation".into(),
+        panels: vec![grouped(
+            &defaults,
+            &by_base,
+            "each dataset at its default sizes",
+        )],
+    };
+    let in_distribution = against(
+        records,
+        Axis::InDistribution,
+        "In-distribution ablation",
+        "evaluation context",
+    );
+    let latent: Vec<(String, Vec<&Record>)> = [("latent", false), ("inferrable", true)]
+        .into_iter()
+        .map(|(name, inferrable)| {
+            let members = defaults
+                .iter()
+                .copied()
+                .filter(|r| r.facts.inferrable == inferrable)
+                .collect();
+            (name.to_string(), members)
+        })
+        .collect();
+    let latent_chart = Chart {
+        title: "Latent against inferrable contexts".into(),
+        x_label: "representation".into(),
+        panels: vec![grouped(&defaults, &latent, "datasets grouped by context")],
+    };
+    vec![
+        figure1,
+        against(
+            records,
+            Axis::FinetuneSize,
+            "Success against finetuning size",
+            "finetuning episodes",
+        ),
+        against(
+            records,
+            Axis::PretrainSize,
+            "Success against pretraining size",
+            "pretraining episodes",
+        ),
+        against(records, Axis::Nstep, "Success against n-step horizon", "n"),
+        in_distribution,
+        latent_chart,
+    ]
+}
+
+/// A figure's numbers as markdown: a table per panel, series as rows.
+fn table(chart: &Chart, stem: &str) -> String {
+    let mut out = format!("\n## {} (`{stem}.png`)\n", chart.title);
+    for panel in &chart.panels {
+        let _ = writeln!(
+            out,
+            "\n{} — rows: series, columns: {}\n",
+            panel.title, chart.x_label
+        );
+        let _ = writeln!(out, "| | {} |", panel.categories.join(" | "));
+        let _ = writeln!(out, "|---|{}", "---|".repeat(panel.categories.len()));
+        for (name, bars) in panel.series.iter().zip(&panel.bars) {
+            let cells: Vec<String> = bars
+                .iter()
+                .map(|b| match b {
+                    Some(b) => format!("{:.3} ± {:.3} ({})", b.mean, b.stderr, b.count),
+                    None => "–".into(),
+                })
+                .collect();
+            let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn standard_error_over_policies() {
+        let bar = mean_stderr(&[0.0, 1.0, 0.5, 0.5]).unwrap();
+        assert!((bar.mean - 0.5).abs() < 1e-12);
+        // sample sd = sqrt(0.5/3); se = sd / 2
+        assert!((bar.stderr - (0.5f64 / 3.0).sqrt() / 2.0).abs() < 1e-12);
+        assert_eq!(mean_stderr(&[0.25]).unwrap().stderr, 0.0);
+        assert!(mean_stderr(&[]).is_none());
+    }
+}

@@ -1,0 +1,84 @@
+//! One builder per shared stage: an exclusive `flock` on `<stage dir>.lock`. Runs of a sweep (local
+//! workers or SLURM array tasks) share datasets and pretrained encoders; whoever takes the lock
+//! builds the stage, the others wait and then find it done. The kernel drops the lock when its
+//! holder dies, so a killed or requeued worker never leaves a stage locked.
+
+use anyhow::{Context, Result};
+use std::fs::File;
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
+
+/// Held while a stage is built; dropping it (or the process ending) releases the lock.
+pub struct StageLock {
+    _file: File,
+}
+
+impl StageLock {
+    /// Blocks until the lock of `stage_dir` is free, saying so if another process holds it.
+    pub fn acquire(stage_dir: &Path) -> Result<StageLock> {
+        let path = lock_path(stage_dir);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("creating {}", parent.display()))?;
+        }
+        let file = File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        let fd = file.as_raw_fd();
+        // SAFETY: flock on a descriptor this function owns; it touches no memory.
+        if unsafe { libc::flock(fd, libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            eprintln!(
+                "{}: another worker is building it; waiting",
+                stage_dir.display()
+            );
+            // SAFETY: as above.
+            if unsafe { libc::flock(fd, libc::LOCK_EX) } != 0 {
+                return Err(std::io::Error::last_os_error())
+                    .with_context(|| format!("locking {}", path.display()));
+            }
+        }
+        Ok(StageLock { _file: file })
+    }
+}
+
+fn lock_path(stage_dir: &Path) -> PathBuf {
+    let mut name = stage_dir
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".lock");
+    stage_dir.with_file_name(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    #[test]
+    fn a_second_holder_waits_for_the_first() {
+        let dir = tempfile::tempdir().unwrap();
+        let stage = dir.path().join("pretrain-id");
+        let first = StageLock::acquire(&stage).unwrap();
+        let released = Arc::new(AtomicBool::new(false));
+        let flag = released.clone();
+        let stage2 = stage.clone();
+        // flock locks belong to open file descriptions, so a second open in this process contends.
+        let waiter = std::thread::spawn(move || {
+            let _second = StageLock::acquire(&stage2).unwrap();
+            flag.load(Ordering::SeqCst)
+        });
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        released.store(true, Ordering::SeqCst);
+        drop(first);
+        assert!(
+            waiter.join().unwrap(),
+            "the second lock was granted while the first was held"
+        );
+        assert!(dir.path().join("pretrain-id.lock").exists());
+    }
+}

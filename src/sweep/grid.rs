@@ -1,0 +1,355 @@
+//! A sweep file: base configs and grid axes, resolved into one run config per grid point.
+//!
+//! ```yaml
+//! name: smoke
+//! base: [../configs/smoke.yaml]        # relative to the sweep file; one grid per base
+//! grid:
+//!   representation: [id, pixels_aug]   # finetune.representations (and the encoder it needs)
+//!   finetune_episodes: [1, 2]          # finetune.episodes (nested subsets of one dataset)
+//!   seed: [0, 1]                       # finetune.seeds: which finetuning dataset and head seed
+//!   # pretrain_episodes, context (env.finetune_task), nstep, in_distribution
+//! ```
+
+use crate::config::{Config, Representation};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    name: String,
+    base: Vec<PathBuf>,
+    grid: Grid,
+}
+
+/// The axes a sweep may vary; an absent axis keeps the base config's value.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Grid {
+    representation: Option<Vec<Representation>>,
+    pretrain_episodes: Option<Vec<usize>>,
+    finetune_episodes: Option<Vec<usize>>,
+    context: Option<Vec<u32>>,
+    seed: Option<Vec<usize>>,
+    nstep: Option<Vec<u32>>,
+    in_distribution: Option<Vec<bool>>,
+}
+
+/// What a run is, in the terms the report groups by.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunFacts {
+    pub id: String,
+    /// The base config's `name` and env.
+    pub base: String,
+    pub env: String,
+    /// Whether the env's context can be read from the first frame (door, Meta-World splits), as the
+    /// paper's "inferrable"; point mass, pick-place and the kitchen are latent.
+    pub inferrable: bool,
+    pub representations: Vec<String>,
+    pub pretrain_episodes: usize,
+    pub finetune_episodes: usize,
+    pub context: u32,
+    pub seeds: Vec<usize>,
+    pub nstep: u32,
+    pub in_distribution: bool,
+}
+
+pub struct PlannedRun {
+    pub facts: RunFacts,
+    pub config: Config,
+}
+
+pub struct Sweep {
+    pub name: String,
+    pub path: PathBuf,
+    pub runs: Vec<PlannedRun>,
+}
+
+impl Sweep {
+    pub fn load(path: &Path) -> Result<Sweep> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let file: SweepFile = serde_yaml::from_str(&text).map_err(|e| {
+            let at = e
+                .location()
+                .map(|l| format!(":{}:{}", l.line(), l.column()))
+                .unwrap_or_default();
+            anyhow::anyhow!("{}{at}: {e}", path.display())
+        })?;
+        let fail = |key: &str, why: &str| -> anyhow::Error {
+            anyhow::anyhow!(
+                "{}:{}: `{key}` {why}",
+                path.display(),
+                crate::config::line_of(&text, key)
+            )
+        };
+        if file.base.is_empty() {
+            return Err(fail("base", "is empty; name at least one config"));
+        }
+        let grid = &file.grid;
+        let axes: [(&str, Option<usize>, bool); 7] = [
+            (
+                "representation",
+                grid.representation.as_ref().map(Vec::len),
+                distinct(&grid.representation),
+            ),
+            (
+                "pretrain_episodes",
+                grid.pretrain_episodes.as_ref().map(Vec::len),
+                distinct(&grid.pretrain_episodes),
+            ),
+            (
+                "finetune_episodes",
+                grid.finetune_episodes.as_ref().map(Vec::len),
+                distinct(&grid.finetune_episodes),
+            ),
+            (
+                "context",
+                grid.context.as_ref().map(Vec::len),
+                distinct(&grid.context),
+            ),
+            (
+                "seed",
+                grid.seed.as_ref().map(Vec::len),
+                distinct(&grid.seed),
+            ),
+            (
+                "nstep",
+                grid.nstep.as_ref().map(Vec::len),
+                distinct(&grid.nstep),
+            ),
+            (
+                "in_distribution",
+                grid.in_distribution.as_ref().map(Vec::len),
+                distinct(&grid.in_distribution),
+            ),
+        ];
+        for (axis, len, distinct) in axes {
+            let key = format!("grid.{axis}");
+            if len == Some(0) {
+                return Err(fail(
+                    &key,
+                    "is an empty list; give it values or leave it out",
+                ));
+            }
+            if !distinct {
+                return Err(fail(&key, "repeats a value"));
+            }
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut runs = Vec::new();
+        for base_path in &file.base {
+            let base_path = dir.join(base_path);
+            let base = Config::load(&base_path)
+                .with_context(|| format!("{}: base config", path.display()))?;
+            for point in grid_points(grid) {
+                let config = point.apply(&base, grid)?;
+                let run = point
+                    .resolve(&base, config)
+                    .with_context(|| format!("{}: the run {}", path.display(), point.id(&base)))?;
+                runs.push(run);
+            }
+        }
+        let mut ids: Vec<&str> = runs.iter().map(|r| r.facts.id.as_str()).collect();
+        ids.sort_unstable();
+        if let Some(pair) = ids.windows(2).find(|w| w[0] == w[1]) {
+            bail!(
+                "{}: two runs are both named {}; give the base configs distinct names",
+                path.display(),
+                pair[0]
+            );
+        }
+        Ok(Sweep {
+            name: file.name,
+            path: path.to_path_buf(),
+            runs,
+        })
+    }
+}
+
+fn distinct<T: PartialEq>(values: &Option<Vec<T>>) -> bool {
+    values
+        .as_ref()
+        .is_none_or(|v| v.iter().enumerate().all(|(i, x)| !v[..i].contains(x)))
+}
+
+/// One grid point: a value per axis, `None` where the axis is absent.
+#[derive(Clone, Default)]
+struct Point {
+    representation: Option<Representation>,
+    pretrain_episodes: Option<usize>,
+    finetune_episodes: Option<usize>,
+    context: Option<u32>,
+    seed: Option<usize>,
+    nstep: Option<u32>,
+    in_distribution: Option<bool>,
+}
+
+/// Every combination of the grid's values, the last axis varying fastest.
+fn grid_points(grid: &Grid) -> Vec<Point> {
+    fn expand<T: Clone>(
+        points: Vec<Point>,
+        values: &Option<Vec<T>>,
+        set: impl Fn(&mut Point, T),
+    ) -> Vec<Point> {
+        let Some(values) = values else {
+            return points;
+        };
+        points
+            .into_iter()
+            .flat_map(|p| {
+                values
+                    .iter()
+                    .map(|v| {
+                        let mut q = p.clone();
+                        set(&mut q, v.clone());
+                        q
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+    let mut points = vec![Point::default()];
+    points = expand(points, &grid.representation, |p, v| {
+        p.representation = Some(v)
+    });
+    points = expand(points, &grid.pretrain_episodes, |p, v| {
+        p.pretrain_episodes = Some(v)
+    });
+    points = expand(points, &grid.finetune_episodes, |p, v| {
+        p.finetune_episodes = Some(v)
+    });
+    points = expand(points, &grid.context, |p, v| p.context = Some(v));
+    points = expand(points, &grid.nstep, |p, v| p.nstep = Some(v));
+    points = expand(points, &grid.in_distribution, |p, v| {
+        p.in_distribution = Some(v)
+    });
+    points = expand(points, &grid.seed, |p, v| p.seed = Some(v));
+    points
+}
+
+impl Point {
+    fn id(&self, base: &Config) -> String {
+        let mut parts = vec![base.name.clone()];
+        if let Some(r) = self.representation {
+            parts.push(crate::run::representation_name(r).to_string());
+        }
+        if let Some(n) = self.pretrain_episodes {
+            parts.push(format!("pt{n}"));
+        }
+        if let Some(n) = self.finetune_episodes {
+            parts.push(format!("ft{n}"));
+        }
+        if let Some(c) = self.context {
+            parts.push(format!("c{c}"));
+        }
+        if let Some(n) = self.nstep {
+            parts.push(format!("n{n}"));
+        }
+        if let Some(b) = self.in_distribution {
+            parts.push(if b { "indist" } else { "ood" }.to_string());
+        }
+        if let Some(s) = self.seed {
+            parts.push(format!("s{s}"));
+        }
+        parts.join("-")
+    }
+
+    /// The base config with this point's values. Datasets are sized for the whole grid, so that
+    /// finetuning sizes are nested subsets of one dataset and every seed's dataset exists.
+    fn apply(&self, base: &Config, grid: &Grid) -> Result<Config> {
+        let mut config = base.clone();
+        config.name = self.id(base);
+        if let Some(r) = self.representation {
+            let finetune = config.finetune.as_mut().with_context(|| {
+                format!(
+                    "{}: grid.representation needs a finetune section",
+                    base.path.display()
+                )
+            })?;
+            finetune.representations = vec![r];
+            match crate::run::encoder_of(r) {
+                Some(objective) => {
+                    let pretrain = config.pretrain.as_mut().with_context(|| {
+                        format!(
+                            "{}: grid.representation {} needs a pretrain section",
+                            base.path.display(),
+                            objective.name()
+                        )
+                    })?;
+                    pretrain.objectives = vec![objective];
+                }
+                None => config.pretrain = None,
+            }
+        }
+        let data = config.data.as_mut().with_context(|| {
+            format!(
+                "{}: a sweep's base config needs a data section",
+                base.path.display()
+            )
+        })?;
+        if let Some(n) = self.pretrain_episodes {
+            data.pretrain_episodes = n;
+        }
+        if let Some(sizes) = &grid.finetune_episodes {
+            data.finetune_episodes = data
+                .finetune_episodes
+                .max(*sizes.iter().max().expect("non-empty"));
+        }
+        if let Some(seeds) = &grid.seed {
+            data.finetune_seeds = data
+                .finetune_seeds
+                .max(seeds.iter().max().expect("non-empty") + 1);
+        }
+        if let Some(finetune) = config.finetune.as_mut() {
+            if let Some(n) = self.finetune_episodes {
+                finetune.episodes = n;
+            }
+            if let Some(s) = self.seed {
+                finetune.seeds = Some(vec![s]);
+            }
+        }
+        if let Some(c) = self.context {
+            config.env.finetune_task = c;
+        }
+        if let (Some(n), Some(pretrain)) = (self.nstep, config.pretrain.as_mut()) {
+            pretrain.nsteps = vec![n];
+        }
+        if let Some(b) = self.in_distribution {
+            config.env.in_distribution = b;
+        }
+        Ok(config)
+    }
+
+    /// Validates the run's config as if it were a file of its own, and records its facts.
+    fn resolve(&self, base: &Config, config: Config) -> Result<PlannedRun> {
+        let text = serde_yaml::to_string(&config)?;
+        let as_set = PathBuf::from(format!("{} (as the sweep sets it)", base.path.display()));
+        let mut config = Config::parse(&text, &as_set)?;
+        config.path = base.path.clone();
+        let finetune = config.finetune.as_ref();
+        let data = config.data.as_ref().expect("checked by apply");
+        let facts = RunFacts {
+            id: config.name.clone(),
+            base: base.name.clone(),
+            env: format!("{:?}", config.env.name),
+            inferrable: config.env.name.context_is_inferrable(),
+            representations: finetune
+                .map(|f| {
+                    f.representations
+                        .iter()
+                        .map(|&r| crate::run::representation_name(r).to_string())
+                        .collect()
+                })
+                .unwrap_or_default(),
+            pretrain_episodes: data.pretrain_episodes,
+            finetune_episodes: finetune.map_or(0, |f| f.episodes),
+            context: config.env.finetune_task,
+            seeds: config.finetune_seed_indices(),
+            nstep: config.pretrain.as_ref().map_or(1, |p| p.nsteps[0]),
+            in_distribution: config.env.in_distribution,
+        };
+        Ok(PlannedRun { facts, config })
+    }
+}

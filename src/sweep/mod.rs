@@ -1,0 +1,275 @@
+//! `idx sweep`: a grid over base configs, run as independent `idx run` processes that share their
+//! datasets and pretrained encoders.
+//!
+//! ```text
+//! <out>/sweep.json                 the resolved grid: every run's facts (what `idx report` reads)
+//!       runs/<id>/config.yaml      each run's resolved config, and its `idx run` directory
+//!       runs/<id>/log.txt          the run's output, appended across attempts
+//!       shared/data/…              datasets, one per distinct plan (see `run::RunOptions::shared`)
+//!       shared/pretrain/…          encoders, one per distinct pretraining stage
+//!       sweep.sbatch               with --slurm: the job-array script
+//! ```
+//!
+//! A run is finished when its `summary.json` exists; a rerun skips it. An unfinished run resumes
+//! from its checkpoints (`idx run --resume`). A worker that fails or is killed fails its run only;
+//! the others go on, and the sweep reports the failures at the end.
+
+mod grid;
+mod slurm;
+
+pub use grid::{RunFacts, Sweep};
+
+use crate::artifacts::Artifacts;
+use crate::runtime::Device;
+use anyhow::{bail, ensure, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+
+pub struct SweepOptions {
+    pub out: Option<PathBuf>,
+    /// Runs at once, each an `idx run` process.
+    pub workers: usize,
+    /// Simulation threads per run.
+    pub threads: Option<usize>,
+    /// Run only shard `i` of `n` (runs `i`, `i + n`, … in grid order).
+    pub shard: Option<(usize, usize)>,
+    /// Write a SLURM job-array script with this many array tasks instead of running.
+    pub slurm: Option<usize>,
+    pub device: Device,
+    pub artifacts_dir: PathBuf,
+}
+
+/// How one run of the sweep ended in this invocation.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunStatus {
+    /// Finished by an earlier invocation.
+    Skipped,
+    Finished,
+    Failed(String),
+}
+
+pub fn default_out(sweep: &Sweep) -> PathBuf {
+    Path::new("runs").join(format!("sweep-{}", sweep.name))
+}
+
+/// Parses `i/n`, with `i < n`.
+pub fn parse_shard(text: &str) -> Result<(usize, usize)> {
+    let parsed = text
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.parse().ok()?, n.parse().ok()?)));
+    match parsed {
+        Some((i, n)) if i < n => Ok((i, n)),
+        _ => bail!("--shard {text}: expected I/N with 0 <= I < N, e.g. 0/4"),
+    }
+}
+
+/// Resolves the grid, checks every run before any starts, then runs (or, with `--slurm`,
+/// schedules) the pending ones. Returns each selected run's status.
+pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStatus)>> {
+    let sweep = Sweep::load(path)?;
+    let artifacts = Artifacts::open(&options.artifacts_dir)?;
+    for run in &sweep.runs {
+        for key in run.config.shape_keys() {
+            artifacts.shape_set(&key).with_context(|| {
+                format!(
+                    "{}: the run {} needs a graph that is not exported",
+                    path.display(),
+                    run.facts.id
+                )
+            })?;
+        }
+    }
+    let out = options.out.clone().unwrap_or_else(|| default_out(&sweep));
+    write_plan(&out, &sweep)?;
+    if let Some(tasks) = options.slurm {
+        let script = slurm::write_script(path, &out, &sweep, tasks, options)?;
+        println!(
+            "{} runs in {tasks} array tasks; submit with: sbatch {}",
+            sweep.runs.len(),
+            script.display()
+        );
+        return Ok(Vec::new());
+    }
+    let selected: Vec<&grid::PlannedRun> = sweep
+        .runs
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| options.shard.is_none_or(|(k, n)| i % n == k))
+        .map(|(_, run)| run)
+        .collect();
+    let bar = crate::progress::bar(selected.len() as u64, &sweep.name, "runs");
+    let statuses: Mutex<Vec<(String, RunStatus)>> = Mutex::new(Vec::new());
+    let pending: Mutex<Vec<&grid::PlannedRun>> = Mutex::new(Vec::new());
+    for run in &selected {
+        if run_dir(&out, &run.facts.id).join("summary.json").exists() {
+            bar.inc(1);
+            statuses
+                .lock()
+                .expect("no panics")
+                .push((run.facts.id.clone(), RunStatus::Skipped));
+        } else {
+            pending.lock().expect("no panics").push(run);
+        }
+    }
+    pending.lock().expect("no panics").reverse();
+    crate::interrupt::install();
+    std::thread::scope(|scope| {
+        for _ in 0..options.workers.max(1) {
+            scope.spawn(|| loop {
+                if crate::interrupt::requested() {
+                    return;
+                }
+                let Some(run) = pending.lock().expect("no panics").pop() else {
+                    return;
+                };
+                say(&bar, format!("start  {}", run.facts.id));
+                let status = match execute(&out, &run.facts.id, options) {
+                    Ok(()) => RunStatus::Finished,
+                    Err(e) => RunStatus::Failed(format!("{e:#}")),
+                };
+                match &status {
+                    RunStatus::Failed(why) => say(&bar, format!("FAILED {}: {why}", run.facts.id)),
+                    _ => say(&bar, format!("done   {}", run.facts.id)),
+                }
+                bar.inc(1);
+                statuses
+                    .lock()
+                    .expect("no panics")
+                    .push((run.facts.id.clone(), status));
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut statuses = statuses.into_inner().expect("no panics");
+    let order: Vec<&str> = selected.iter().map(|r| r.facts.id.as_str()).collect();
+    statuses.sort_by_key(|(id, _)| order.iter().position(|o| o == id));
+    print_statuses(&out, &statuses);
+    let failed: Vec<&str> = statuses
+        .iter()
+        .filter(|(_, s)| matches!(s, RunStatus::Failed(_)))
+        .map(|(id, _)| id.as_str())
+        .collect();
+    ensure!(
+        failed.is_empty(),
+        "{} of {} runs failed ({}); their logs are runs/<id>/log.txt under {}; rerun the same \
+         `idx sweep` to retry them (finished runs are skipped)",
+        failed.len(),
+        statuses.len(),
+        failed.join(", "),
+        out.display()
+    );
+    ensure!(
+        !crate::interrupt::requested(),
+        "interrupted; rerun the same `idx sweep` to continue"
+    );
+    Ok(statuses)
+}
+
+/// A per-run status line: above the bar on a terminal, else plainly on stderr (a hidden bar
+/// would swallow it).
+fn say(bar: &indicatif::ProgressBar, line: String) {
+    match bar.is_hidden() {
+        true => eprintln!("{line}"),
+        false => bar.println(line),
+    }
+}
+
+pub fn run_dir(out: &Path, id: &str) -> PathBuf {
+    out.join("runs").join(id)
+}
+
+/// `sweep.json` and every run's config; a different grid in the same directory is refused.
+fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let facts: Vec<&RunFacts> = sweep.runs.iter().map(|r| &r.facts).collect();
+    let plan = serde_json::to_vec_pretty(&facts)?;
+    let plan_path = out.join("sweep.json");
+    match std::fs::read(&plan_path) {
+        Ok(existing) if existing != plan => bail!(
+            "{} holds another sweep's grid ({}); choose another --out or delete it",
+            out.display(),
+            plan_path.display()
+        ),
+        Ok(_) => {}
+        Err(_) => crate::data::write_atomic(&plan_path, &plan)?,
+    }
+    for run in &sweep.runs {
+        let dir = run_dir(out, &run.facts.id);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join("config.yaml");
+        if !path.exists() {
+            crate::data::write_atomic(&path, serde_yaml::to_string(&run.config)?.as_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+/// One run as an `idx run` child process, its output appended to the run's `log.txt`.
+fn execute(out: &Path, id: &str, options: &SweepOptions) -> Result<()> {
+    let dir = run_dir(out, id);
+    let log_path = dir.join("log.txt");
+    let log = std::fs::File::options()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("opening {}", log_path.display()))?;
+    let exe = std::env::current_exe().context("finding the idx binary")?;
+    let mut command = Command::new(exe);
+    command
+        .arg("--artifacts")
+        .arg(&options.artifacts_dir)
+        .arg("--device")
+        .arg(options.device.name())
+        .arg("run")
+        .arg(dir.join("config.yaml"))
+        .arg("--out")
+        .arg(&dir)
+        .arg("--resume")
+        .arg("--shared")
+        .arg(out.join("shared"))
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log);
+    if let Some(threads) = options.threads {
+        command.arg("--threads").arg(threads.to_string());
+    }
+    let mut child = command.spawn().context("starting idx run")?;
+    let pid_path = dir.join("worker.pid");
+    crate::data::write_atomic(&pid_path, child.id().to_string().as_bytes())?;
+    let status = child.wait().context("waiting for idx run")?;
+    let _ = std::fs::remove_file(&pid_path);
+    ensure!(
+        status.success(),
+        "idx run ended with {status}; see {}",
+        log_path.display()
+    );
+    ensure!(
+        dir.join("summary.json").exists(),
+        "idx run wrote no summary.json; see {}",
+        log_path.display()
+    );
+    Ok(())
+}
+
+fn print_statuses(out: &Path, statuses: &[(String, RunStatus)]) {
+    println!("{:<40} {:<9} success by representation", "run", "status");
+    for (id, status) in statuses {
+        let label = match status {
+            RunStatus::Skipped => "skipped",
+            RunStatus::Finished => "finished",
+            RunStatus::Failed(_) => "FAILED",
+        };
+        let summary = std::fs::read(run_dir(out, id).join("summary.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Vec<crate::run::RepresentationSummary>>(&b).ok())
+            .map(|rows| {
+                rows.iter()
+                    .map(|r| format!("{} {:.3}", r.representation, r.success_mean))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .unwrap_or_default();
+        println!("{id:<40} {label:<9} {summary}");
+    }
+}
