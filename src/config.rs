@@ -261,13 +261,7 @@ impl Config {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Config> {
-        let mut config: Config = serde_yaml::from_str(text).map_err(|e| {
-            let at = e
-                .location()
-                .map(|l| format!(":{}:{}", l.line(), l.column()))
-                .unwrap_or_default();
-            anyhow::anyhow!("{}{at}: {e}", path.display())
-        })?;
+        let mut config: Config = serde_yaml::from_str(text).map_err(|e| yaml_error(path, e))?;
         config.path = path.to_path_buf();
         config.validate(text)?;
         Ok(config)
@@ -581,6 +575,15 @@ fn check_schedule(
         )?;
     }
     Ok(())
+}
+
+/// A YAML parse error (unknown key, wrong type) as `file:line:column: message`.
+pub(crate) fn yaml_error(path: &Path, e: serde_yaml::Error) -> anyhow::Error {
+    let at = e
+        .location()
+        .map(|l| format!(":{}:{}", l.line(), l.column()))
+        .unwrap_or_default();
+    anyhow::anyhow!("{}{at}: {e}", path.display())
 }
 
 /// The 1-based line of a dotted key such as `pretrain.lr`: its last part, after its section's line.

@@ -70,13 +70,8 @@ impl Sweep {
     pub fn load(path: &Path) -> Result<Sweep> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let file: SweepFile = serde_yaml::from_str(&text).map_err(|e| {
-            let at = e
-                .location()
-                .map(|l| format!(":{}:{}", l.line(), l.column()))
-                .unwrap_or_default();
-            anyhow::anyhow!("{}{at}: {e}", path.display())
-        })?;
+        let file: SweepFile =
+            serde_yaml::from_str(&text).map_err(|e| crate::config::yaml_error(path, e))?;
         let fail = |key: &str, why: &str| -> anyhow::Error {
             anyhow::anyhow!(
                 "{}:{}: `{key}` {why}",
@@ -88,54 +83,17 @@ impl Sweep {
             return Err(fail("base", "is empty; name at least one config"));
         }
         let grid = &file.grid;
-        let axes: [(&str, Option<usize>, bool); 7] = [
-            (
-                "representation",
-                grid.representation.as_ref().map(Vec::len),
-                distinct(&grid.representation),
-            ),
-            (
-                "pretrain_episodes",
-                grid.pretrain_episodes.as_ref().map(Vec::len),
-                distinct(&grid.pretrain_episodes),
-            ),
-            (
-                "finetune_episodes",
-                grid.finetune_episodes.as_ref().map(Vec::len),
-                distinct(&grid.finetune_episodes),
-            ),
-            (
-                "context",
-                grid.context.as_ref().map(Vec::len),
-                distinct(&grid.context),
-            ),
-            (
-                "seed",
-                grid.seed.as_ref().map(Vec::len),
-                distinct(&grid.seed),
-            ),
-            (
-                "nstep",
-                grid.nstep.as_ref().map(Vec::len),
-                distinct(&grid.nstep),
-            ),
-            (
-                "in_distribution",
-                grid.in_distribution.as_ref().map(Vec::len),
-                distinct(&grid.in_distribution),
-            ),
+        let axes = [
+            ("representation", problem(&grid.representation)),
+            ("pretrain_episodes", problem(&grid.pretrain_episodes)),
+            ("finetune_episodes", problem(&grid.finetune_episodes)),
+            ("context", problem(&grid.context)),
+            ("seed", problem(&grid.seed)),
+            ("nstep", problem(&grid.nstep)),
+            ("in_distribution", problem(&grid.in_distribution)),
         ];
-        for (axis, len, distinct) in axes {
-            let key = format!("grid.{axis}");
-            if len == Some(0) {
-                return Err(fail(
-                    &key,
-                    "is an empty list; give it values or leave it out",
-                ));
-            }
-            if !distinct {
-                return Err(fail(&key, "repeats a value"));
-            }
+        if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
+            return Err(fail(&format!("grid.{axis}"), why));
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut runs = Vec::new();
@@ -168,10 +126,17 @@ impl Sweep {
     }
 }
 
-fn distinct<T: PartialEq>(values: &Option<Vec<T>>) -> bool {
-    values
-        .as_ref()
-        .is_none_or(|v| v.iter().enumerate().all(|(i, x)| !v[..i].contains(x)))
+/// What is wrong with an axis's values, if anything.
+fn problem<T: PartialEq>(values: &Option<Vec<T>>) -> Option<&'static str> {
+    let values = values.as_ref()?;
+    if values.is_empty() {
+        return Some("is an empty list; give it values or leave it out");
+    }
+    let repeats = values
+        .iter()
+        .enumerate()
+        .any(|(i, x)| values[..i].contains(x));
+    repeats.then_some("repeats a value")
 }
 
 /// One grid point: a value per axis, `None` where the axis is absent.
@@ -351,5 +316,73 @@ impl Point {
             in_distribution: config.env.in_distribution,
         };
         Ok(PlannedRun { facts, config })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep_file(grid: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke_sweep.yaml");
+        let path = dir.path().join("sweep.yaml");
+        let text = format!("name: t\nbase: [{}]\ngrid:\n{grid}", base.display());
+        std::fs::write(&path, text).unwrap();
+        (dir, path)
+    }
+
+    #[test]
+    fn the_grid_is_every_combination_sized_for_the_whole_grid() {
+        let (_dir, path) = sweep_file(
+            "  representation: [id, pixels_aug]\n  finetune_episodes: [1, 3]\n  seed: [0, 2]\n",
+        );
+        let sweep = Sweep::load(&path).unwrap();
+        assert_eq!(sweep.runs.len(), 8);
+        let ids: Vec<&str> = sweep.runs.iter().map(|r| r.facts.id.as_str()).collect();
+        assert_eq!(ids[0], "smoke_sweep-id-ft1-s0");
+        assert_eq!(ids[7], "smoke_sweep-pixels_aug-ft3-s2");
+        for run in &sweep.runs {
+            let data = run.config.data.as_ref().unwrap();
+            // One finetuning dataset per seed serves every size: the largest, nested.
+            assert_eq!(data.finetune_episodes, 3);
+            assert_eq!(data.finetune_seeds, 3);
+            assert_eq!(run.config.finetune_seed_indices(), run.facts.seeds);
+            assert_eq!(run.facts.seeds.len(), 1);
+            let pretrains = run.config.pretrain.as_ref().map(|p| p.objectives.clone());
+            match run.facts.representations[0].as_str() {
+                "id" => assert_eq!(pretrains, Some(vec![crate::config::Objective::Id])),
+                _ => assert_eq!(pretrains, None),
+            }
+        }
+    }
+
+    #[test]
+    fn malformed_grids_name_the_line() {
+        let (_dir, path) = sweep_file("  representation: [id]\n  seeds: [0, 1]\n");
+        let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+        assert!(
+            err.contains("sweep.yaml:5") && err.contains("seeds"),
+            "{err}"
+        );
+
+        let (_dir, path) = sweep_file("  representation: [id]\n  seed: []\n");
+        let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+        assert!(
+            err.contains("sweep.yaml:5: `grid.seed` is an empty list"),
+            "{err}"
+        );
+
+        let (_dir, path) = sweep_file("  seed: [1, 1]\n");
+        let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+        assert!(err.contains("`grid.seed` repeats a value"), "{err}");
+
+        // A value the base config cannot take fails before anything runs, naming the run.
+        let (_dir, path) = sweep_file("  context: [0, 3]\n");
+        let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+        assert!(
+            err.contains("smoke_sweep-c3") && err.contains("env.finetune_task"),
+            "{err}"
+        );
     }
 }

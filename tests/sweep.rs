@@ -1,0 +1,244 @@
+//! `idx sweep` and `idx report` through the real binary: the smoke sweep (2 representations × 2
+//! finetuning sizes × 2 seeds on the real point mass) with one worker killed part-way, the rerun
+//! that completes it without repeating a finished run, deduplication (one pretraining), and every
+//! figure and table of the report. `IDX_SAVE_FIGURES=DIR` keeps the figures (docs/sweep_report).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn idx(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
+    command.current_dir(root()).args(args);
+    command
+}
+
+/// The modification time and bytes of every finished run's summary.
+fn finished(out: &Path) -> BTreeMap<String, (SystemTime, Vec<u8>)> {
+    let mut done = BTreeMap::new();
+    let Ok(entries) = std::fs::read_dir(out.join("runs")) else {
+        return done;
+    };
+    for entry in entries {
+        let dir = entry.unwrap().path();
+        let summary = dir.join("summary.json");
+        if let Ok(meta) = std::fs::metadata(&summary) {
+            let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+            done.insert(
+                name,
+                (meta.modified().unwrap(), std::fs::read(&summary).unwrap()),
+            );
+        }
+    }
+    done
+}
+
+/// The pid of a run in progress, once at least one other run has finished.
+fn running_worker(out: &Path) -> Option<(String, i32)> {
+    if finished(out).is_empty() {
+        return None;
+    }
+    for entry in std::fs::read_dir(out.join("runs")).ok()? {
+        let dir = entry.ok()?.path();
+        if let Ok(pid) = std::fs::read_to_string(dir.join("worker.pid")) {
+            let name = dir.file_name()?.to_string_lossy().into_owned();
+            return Some((name, pid.trim().parse().ok()?));
+        }
+    }
+    None
+}
+
+fn steps(csv: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("sweep");
+    let out_arg = out.to_str().unwrap();
+    let args = [
+        "sweep",
+        "sweeps/smoke.yaml",
+        "--out",
+        out_arg,
+        "--workers",
+        "2",
+        "--threads",
+        "1",
+    ];
+
+    // First attempt: kill one worker (an `idx run` process) while it runs.
+    let mut sweep = idx(&args).stdout(Stdio::piped()).spawn().unwrap();
+    let started = Instant::now();
+    let (victim, pid) = loop {
+        if let Some(found) = running_worker(&out) {
+            break found;
+        }
+        assert!(sweep.try_wait().unwrap().is_none(), "the sweep ended early");
+        assert!(
+            started.elapsed() < Duration::from_secs(600),
+            "no run finished"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    // SAFETY: a plain kill(2) of the worker's pid.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    let first = sweep.wait_with_output().unwrap();
+    assert!(!first.status.success(), "a killed run must fail the sweep");
+    let before = finished(&out);
+    assert!(!before.contains_key(&victim), "{victim} finished anyway");
+    let killed_log = std::fs::read_to_string(out.join("runs").join(&victim).join("log.txt"));
+    assert!(killed_log.is_ok(), "the killed run keeps its log");
+
+    // The rerun completes the grid and repeats no finished run.
+    let second = idx(&args).output().unwrap();
+    let stdout = String::from_utf8_lossy(&second.stdout);
+    assert!(
+        second.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    let after = finished(&out);
+    assert_eq!(after.len(), 8, "{stdout}");
+    for (run, summary) in &before {
+        assert_eq!(&after[run], summary, "{run} ran again");
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with(run.as_str()) && l.contains("skipped")),
+            "{stdout}"
+        );
+    }
+    for (run, (_, bytes)) in &after {
+        let rows: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+        for row in rows.as_array().unwrap() {
+            let success = row["success_mean"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&success), "{run}: {success}");
+        }
+        // The killed run resumed its stage: no training step logged twice or skipped.
+        for csv in glob_csvs(&out.join("runs").join(run)) {
+            let logged = steps(&csv);
+            let mut unique = logged.clone();
+            unique.dedup();
+            assert_eq!(logged, unique, "{}", csv.display());
+        }
+    }
+
+    // Deduplication: one pretraining for the one pretrained representation, one copy of each
+    // dataset (two finetuning seeds, each with its validation split, and the pretraining pair).
+    let pretrained: Vec<PathBuf> = dirs(&out.join("shared/pretrain"));
+    assert_eq!(pretrained.len(), 1, "{pretrained:?}");
+    assert!(pretrained[0].join("done.json").exists());
+    assert_eq!(
+        steps(&pretrained[0].join("train.csv")),
+        (1..=6).map(|i| i * 10).collect::<Vec<_>>()
+    );
+    assert_eq!(dirs(&out.join("shared/data")).len(), 6);
+
+    // The report: every figure as PNG and SVG, and the tables.
+    let report = out.join("report");
+    let output = idx(&["report", out_arg, "--out", report.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    for stem in idx::report::FIGURES {
+        for ext in ["png", "svg"] {
+            let path = report.join(format!("{stem}.{ext}"));
+            let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+            assert!(size > 1000, "{} is missing or empty", path.display());
+        }
+    }
+    let markdown = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(markdown.contains("| | 1 | 2 |"), "{markdown}");
+    assert!(
+        markdown.contains("| id |") && markdown.contains("| pixels_aug |"),
+        "{markdown}"
+    );
+    if let Some(keep) = std::env::var_os("IDX_SAVE_FIGURES") {
+        let keep = PathBuf::from(keep);
+        std::fs::create_dir_all(&keep).unwrap();
+        for entry in std::fs::read_dir(&report).unwrap() {
+            let path = entry.unwrap().path();
+            std::fs::copy(&path, keep.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+}
+
+fn dirs(path: &Path) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(path)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    dirs
+}
+
+fn glob_csvs(run: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    let mut stack = vec![run.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path
+                .file_name()
+                .is_some_and(|n| n == "train.csv" || n == "val.csv")
+            {
+                found.push(path);
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn a_malformed_grid_is_refused_before_anything_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = tmp.path().join("bad.yaml");
+    let base = root().join("configs/smoke_sweep.yaml");
+    let out = tmp.path().join("out");
+    for (grid, expected) in [
+        (
+            "  representation: [id]\n  learning_rate: [1]\n",
+            "unknown field `learning_rate`",
+        ),
+        (
+            "  finetune_episodes: []\n",
+            "`grid.finetune_episodes` is an empty list",
+        ),
+    ] {
+        let text = format!("name: bad\nbase: [{}]\ngrid:\n{grid}", base.display());
+        std::fs::write(&sweep, text).unwrap();
+        let output = idx(&[
+            "sweep",
+            sweep.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success());
+        assert!(
+            stderr.contains("bad.yaml:") && stderr.contains(expected),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "a refused sweep created {}", out.display());
+    }
+}
