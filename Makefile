@@ -10,6 +10,7 @@ STAMPS := .stamps
 IDX := target/release/idx
 EXPORT_SOURCES := $(shell find jax_export -name '*.py' -not -path '*/__pycache__/*')
 CONFIGS := $(wildcard configs/*.yaml)
+SWEEPS := $(wildcard sweeps/*.yaml)
 RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
@@ -79,8 +80,8 @@ setup-cuda: setup
 
 export: artifacts/manifest.json
 
-artifacts/manifest.json: $(EXPORT_SOURCES) $(CONFIGS) $(STAMPS)/venv
-	$(PY) jax_export/export.py --configs 'configs/*.yaml' --out artifacts --jobs $(JOBS)
+artifacts/manifest.json: $(EXPORT_SOURCES) $(CONFIGS) $(SWEEPS) $(STAMPS)/venv
+	$(PY) jax_export/export.py --configs 'configs/*.yaml' --sweeps 'sweeps/*.yaml' --out artifacts --jobs $(JOBS)
 
 build: $(IDX)
 

@@ -1,6 +1,6 @@
 """`make export`: write artifacts/ with one StableHLO module per graph, and manifest.json.
 
-Usage: python jax_export/export.py --configs 'configs/*.yaml' --out artifacts
+Usage: python jax_export/export.py --configs 'configs/*.yaml' --sweeps 'sweeps/*.yaml' --out artifacts
 
 Every graph is written as `<shape key>/<graph>.<platform>.mlirbc` (the raw module that Rust compiles
 through PJRT) and, for the CPU, `<graph>.jaxexport` (the serialized jax.export.Exported, which the
@@ -24,7 +24,7 @@ import jaxlib
 import jaxlib.mlir.dialects.stablehlo as stablehlo
 
 from graphs import ShapeSet, export
-from shapes import shapes_for_configs, source_hash
+from shapes import shapes_for_configs, shapes_for_sweeps, source_hash
 
 PLATFORMS = ("cpu", "cuda")
 MANIFEST_FORMAT = 1
@@ -95,6 +95,7 @@ def export_shape_set(shape, out: pathlib.Path) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", default="configs/*.yaml", help="glob of configs whose shapes to export")
+    parser.add_argument("--sweeps", default="", help="glob of sweeps whose runs' shapes to export too")
     parser.add_argument("--out", default="artifacts", type=pathlib.Path)
     parser.add_argument("--jobs", default=1, type=int, help="shape sets exported in parallel")
     args = parser.parse_args()
@@ -102,7 +103,8 @@ def main():
     config_paths = sorted(glob.glob(args.configs))
     if not config_paths:
         sys.exit(f"export: no config matches {args.configs!r}")
-    shapes = shapes_for_configs(config_paths)
+    sweep_paths = sorted(glob.glob(args.sweeps)) if args.sweeps else []
+    shapes = dict(sorted({**shapes_for_configs(config_paths), **shapes_for_sweeps(sweep_paths)}.items()))
     manifest = {
         "format": MANIFEST_FORMAT,
         "jax_version": jax.__version__,
@@ -110,6 +112,7 @@ def main():
         "stablehlo_version": stablehlo.get_current_version(),
         "source_hash": source_hash(SOURCES),
         "configs": config_paths,
+        "sweeps": sweep_paths,
         "compile_options": write_compile_options(args.out),
         "shape_sets": {},
     }

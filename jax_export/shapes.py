@@ -1,4 +1,4 @@
-"""The shape sets a config needs exported, read from configs/*.yaml.
+"""The shape sets a config needs exported, read from configs/*.yaml and the sweeps over them.
 
 A shape set is one objective at fixed static shapes. Its key is a canonical string that the Rust side
 derives from the same config keys (src/config/graph_keys.rs); the two must agree, which a test checks
@@ -69,6 +69,28 @@ def shapes_for_configs(paths) -> dict[str, Shape]:
             config = yaml.safe_load(f)
         for shape in shapes_for_config(config):
             shapes[shape.key] = shape
+    return dict(sorted(shapes.items()))
+
+
+def shapes_for_sweeps(paths) -> dict[str, Shape]:
+    """The shapes of sweeps/*.yaml's runs: a grid's `nstep` axis sets its bases' pretrain.nsteps
+    (src/sweep/grid.rs), and `representation` narrows pretrain.objectives; the other axes change
+    sizes and seeds, not shapes."""
+    shapes = {}
+    for path in sorted(paths):
+        with open(path) as f:
+            sweep = yaml.safe_load(f)
+        for grid in sweep.get("grids", []):
+            for base in grid.get("base", []):
+                with open(pathlib.Path(path).parent / base) as f:
+                    config = yaml.safe_load(f)
+                if "representation" in grid and "pretrain" in config:
+                    pretrained = [r for r in grid["representation"] if r in PRETRAIN_OBJECTIVES]
+                    config["pretrain"]["objectives"] = pretrained
+                if "nstep" in grid and "pretrain" in config:
+                    config["pretrain"]["nsteps"] = grid["nstep"]
+                for shape in shapes_for_config(config):
+                    shapes[shape.key] = shape
     return dict(sorted(shapes.items()))
 
 

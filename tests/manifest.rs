@@ -1,5 +1,6 @@
-//! The manifest serves every shipped config: Rust derives the same shape keys from configs/*.yaml as
-//! the exporter did, and every graph's module is on disk.
+//! The manifest serves every shipped config and sweep: Rust derives the same shape keys from
+//! configs/*.yaml and the runs of sweeps/*.yaml as the exporter did, and every graph's module is on
+//! disk.
 
 use idx::artifacts::Artifacts;
 use idx::config::Config;
@@ -10,9 +11,16 @@ use std::path::Path;
 fn rust_and_exporter_derive_the_same_shape_sets() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let artifacts = Artifacts::open(&root.join("artifacts")).unwrap();
-    let mut needed = BTreeSet::new();
+    let mut configs = Vec::new();
     for entry in std::fs::read_dir(root.join("configs")).unwrap() {
-        let config = Config::load(&entry.unwrap().path()).unwrap();
+        configs.push(Config::load(&entry.unwrap().path()).unwrap());
+    }
+    for entry in std::fs::read_dir(root.join("sweeps")).unwrap() {
+        let sweep = idx::sweep::Sweep::load(&entry.unwrap().path()).unwrap();
+        configs.extend(sweep.runs.into_iter().map(|run| run.config));
+    }
+    let mut needed = BTreeSet::new();
+    for config in configs {
         for key in config.shape_keys() {
             let set = artifacts.shape_set(&key).unwrap();
             for (graph, spec) in &set.graphs {

@@ -215,15 +215,15 @@ fn a_malformed_grid_is_refused_before_anything_runs() {
     let out = tmp.path().join("out");
     for (grid, expected) in [
         (
-            "  representation: [id]\n  learning_rate: [1]\n",
+            "    representation: [id]\n    learning_rate: [1]\n",
             "unknown field `learning_rate`",
         ),
         (
-            "  finetune_episodes: []\n",
-            "`grid.finetune_episodes` is an empty list",
+            "    finetune_episodes: []\n",
+            "`grids[0].finetune_episodes` is an empty list",
         ),
     ] {
-        let text = format!("name: bad\nbase: [{}]\ngrid:\n{grid}", base.display());
+        let text = format!("name: bad\ngrids:\n  - base: [{}]\n{grid}", base.display());
         std::fs::write(&sweep, text).unwrap();
         let output = idx(&[
             "sweep",

@@ -1,13 +1,14 @@
-//! A sweep file: base configs and grid axes, resolved into one run config per grid point.
+//! A sweep file: grids of axes over base configs, resolved into one run config per grid point.
 //!
 //! ```yaml
 //! name: smoke
-//! base: [../configs/smoke.yaml]        # relative to the sweep file; one grid per base
-//! grid:
-//!   representation: [id, pixels_aug]   # finetune.representations (and the encoder it needs)
-//!   finetune_episodes: [1, 2]          # finetune.episodes (nested subsets of one dataset)
-//!   seed: [0, 1]                       # finetune.seeds: which finetuning dataset and head seed
-//!   # pretrain_episodes, context (env.finetune_task), nstep, in_distribution
+//! grids:
+//!   - base: [../configs/smoke.yaml]      # relative to the sweep file; the grid runs per base
+//!     representation: [id, pixels_aug]   # finetune.representations (and the encoder it needs)
+//!     finetune_episodes: [1, 2]          # finetune.episodes (nested subsets of one dataset)
+//!     seed: [0, 1]                       # finetune.seeds: which finetuning dataset and head seed
+//!     # pretrain_episodes, context (env.finetune_task), nstep, in_distribution
+//!   - base: [...]                        # another grid, e.g. other sizes for another dataset
 //! ```
 
 use crate::config::{Config, Representation};
@@ -19,14 +20,14 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 struct SweepFile {
     name: String,
-    base: Vec<PathBuf>,
-    grid: Grid,
+    grids: Vec<Grid>,
 }
 
-/// The axes a sweep may vary; an absent axis keeps the base config's value.
+/// Base configs and the axes varied over each; an absent axis keeps the base config's value.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Grid {
+    base: Vec<PathBuf>,
     representation: Option<Vec<Representation>>,
     pretrain_episodes: Option<Vec<usize>>,
     finetune_episodes: Option<Vec<usize>>,
@@ -72,41 +73,49 @@ impl Sweep {
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let file: SweepFile =
             serde_yaml::from_str(&text).map_err(|e| crate::config::yaml_error(path, e))?;
-        let fail = |key: &str, why: &str| -> anyhow::Error {
+        // Errors name the line of the key within its grid (the i-th `- ` item under `grids:`).
+        let fail = |grid: usize, key: &str, why: &str| -> anyhow::Error {
             anyhow::anyhow!(
-                "{}:{}: `{key}` {why}",
+                "{}:{}: `grids[{grid}].{key}` {why}",
                 path.display(),
-                crate::config::line_of(&text, key)
+                grid_line(&text, grid, key)
             )
         };
-        if file.base.is_empty() {
-            return Err(fail("base", "is empty; name at least one config"));
-        }
-        let grid = &file.grid;
-        let axes = [
-            ("representation", problem(&grid.representation)),
-            ("pretrain_episodes", problem(&grid.pretrain_episodes)),
-            ("finetune_episodes", problem(&grid.finetune_episodes)),
-            ("context", problem(&grid.context)),
-            ("seed", problem(&grid.seed)),
-            ("nstep", problem(&grid.nstep)),
-            ("in_distribution", problem(&grid.in_distribution)),
-        ];
-        if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
-            return Err(fail(&format!("grid.{axis}"), why));
+        if file.grids.is_empty() {
+            bail!(
+                "{}: `grids` is empty; give at least one grid",
+                path.display()
+            );
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut runs = Vec::new();
-        for base_path in &file.base {
-            let base_path = dir.join(base_path);
-            let base = Config::load(&base_path)
-                .with_context(|| format!("{}: base config", path.display()))?;
-            for point in grid_points(grid) {
-                let config = point.apply(&base, grid)?;
-                let run = point
-                    .resolve(&base, config)
-                    .with_context(|| format!("{}: the run {}", path.display(), point.id(&base)))?;
-                runs.push(run);
+        for (g, grid) in file.grids.iter().enumerate() {
+            if grid.base.is_empty() {
+                return Err(fail(g, "base", "is empty; name at least one config"));
+            }
+            let axes = [
+                ("representation", problem(&grid.representation)),
+                ("pretrain_episodes", problem(&grid.pretrain_episodes)),
+                ("finetune_episodes", problem(&grid.finetune_episodes)),
+                ("context", problem(&grid.context)),
+                ("seed", problem(&grid.seed)),
+                ("nstep", problem(&grid.nstep)),
+                ("in_distribution", problem(&grid.in_distribution)),
+            ];
+            if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
+                return Err(fail(g, axis, why));
+            }
+            for base_path in &grid.base {
+                let base_path = dir.join(base_path);
+                let base = Config::load(&base_path)
+                    .with_context(|| format!("{}: base config", path.display()))?;
+                for point in grid_points(grid) {
+                    let config = point.apply(&base, grid)?;
+                    let run = point.resolve(&base, config).with_context(|| {
+                        format!("{}: the run {}", path.display(), point.id(&base))
+                    })?;
+                    runs.push(run);
+                }
             }
         }
         let mut ids: Vec<&str> = runs.iter().map(|r| r.facts.id.as_str()).collect();
@@ -124,6 +133,28 @@ impl Sweep {
             runs,
         })
     }
+}
+
+/// The 1-based line of `key` in the `grid`-th item of `grids:`, or of the item itself.
+fn grid_line(text: &str, grid: usize, key: &str) -> usize {
+    let lines: Vec<&str> = text.lines().collect();
+    let start = lines
+        .iter()
+        .position(|l| l.starts_with("grids:"))
+        .unwrap_or(0);
+    let items: Vec<usize> = (start + 1..lines.len())
+        .filter(|&i| lines[i].trim_start().starts_with("- "))
+        .collect();
+    let Some(&from) = items.get(grid) else {
+        return start + 1;
+    };
+    let to = items.get(grid + 1).copied().unwrap_or(lines.len());
+    let key_line = (from..to).find(|&i| {
+        let line = lines[i].trim_start();
+        let line = line.strip_prefix("- ").unwrap_or(line);
+        line.starts_with(&format!("{key}:"))
+    });
+    key_line.unwrap_or(from) + 1
 }
 
 /// What is wrong with an axis's values, if anything.
@@ -327,7 +358,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke_sweep.yaml");
         let path = dir.path().join("sweep.yaml");
-        let text = format!("name: t\nbase: [{}]\ngrid:\n{grid}", base.display());
+        let text = format!("name: t\ngrids:\n  - base: [{}]\n{grid}", base.display());
         std::fs::write(&path, text).unwrap();
         (dir, path)
     }
@@ -335,7 +366,7 @@ mod tests {
     #[test]
     fn the_grid_is_every_combination_sized_for_the_whole_grid() {
         let (_dir, path) = sweep_file(
-            "  representation: [id, pixels_aug]\n  finetune_episodes: [1, 3]\n  seed: [0, 2]\n",
+            "    representation: [id, pixels_aug]\n    finetune_episodes: [1, 3]\n    seed: [0, 2]\n",
         );
         let sweep = Sweep::load(&path).unwrap();
         assert_eq!(sweep.runs.len(), 8);
@@ -359,30 +390,42 @@ mod tests {
 
     #[test]
     fn malformed_grids_name_the_line() {
-        let (_dir, path) = sweep_file("  representation: [id]\n  seeds: [0, 1]\n");
+        let (_dir, path) = sweep_file("    representation: [id]\n    seeds: [0, 1]\n");
         let err = format!("{:#}", Sweep::load(&path).err().unwrap());
         assert!(
             err.contains("sweep.yaml:5") && err.contains("seeds"),
             "{err}"
         );
 
-        let (_dir, path) = sweep_file("  representation: [id]\n  seed: []\n");
+        // The second grid's empty axis is named, with its own line.
+        let text = "    representation: [id]\n  - base: [x.yaml]\n    seed: []\n";
+        let (_dir, path) = sweep_file(text);
         let err = format!("{:#}", Sweep::load(&path).err().unwrap());
         assert!(
-            err.contains("sweep.yaml:5: `grid.seed` is an empty list"),
+            err.contains("sweep.yaml:6: `grids[1].seed` is an empty list"),
             "{err}"
         );
 
-        let (_dir, path) = sweep_file("  seed: [1, 1]\n");
+        let (_dir, path) = sweep_file("    seed: [1, 1]\n");
         let err = format!("{:#}", Sweep::load(&path).err().unwrap());
-        assert!(err.contains("`grid.seed` repeats a value"), "{err}");
+        assert!(err.contains("`grids[0].seed` repeats a value"), "{err}");
 
         // A value the base config cannot take fails before anything runs, naming the run.
-        let (_dir, path) = sweep_file("  context: [0, 3]\n");
+        let (_dir, path) = sweep_file("    context: [0, 3]\n");
         let err = format!("{:#}", Sweep::load(&path).err().unwrap());
         assert!(
             err.contains("smoke_sweep-c3") && err.contains("env.finetune_task"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn shipped_sweeps_resolve() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            let sweep = Sweep::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            assert!(!sweep.runs.is_empty(), "{}", path.display());
+        }
     }
 }
