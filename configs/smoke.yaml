@@ -24,6 +24,8 @@ pretrain:
   checkpoint_every: 50
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
+  # The head also exported vmapped over 4 heads (tests/heads.rs) and 80 (`idx bench heads`).
+  head_batches: [4, 80]
   episodes: 2
   steps: 150
   batch_size: 16

@@ -165,7 +165,25 @@ class ShapeSet:
 
             out = ("embedding", (shape.infer_batch, 64), "float32")
             graphs.append(Graph("encode", encode, self.param_specs + [pixels], [out], [], []))
+        if shape.heads > 1:
+            return [over_heads(graph, shape.heads) for graph in graphs]
         return graphs
+
+
+def over_heads(graph: Graph, heads: int) -> Graph:
+    """The graph vmapped over a new leading axis of `heads` independent models: every input and
+    output gains it except the shared schedule (`hparams`). Head h computes exactly what the
+    unbatched graph computes from head h's slices."""
+    axes = tuple(None if name == "hparams" else 0 for name, _, _ in graph.inputs)
+
+    def lead(spec):
+        name, shape, dtype = spec
+        return spec if name == "hparams" else (name, (heads,) + tuple(shape), dtype)
+
+    fn = jax.vmap(graph.fn, in_axes=axes)
+    return Graph(
+        graph.name, fn, [lead(s) for s in graph.inputs], [lead(s) for s in graph.outputs], graph.donated, graph.metrics
+    )
 
 
 def export(graph: Graph, platform: str):

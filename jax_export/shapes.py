@@ -25,12 +25,14 @@ class Shape:
     nstep: int
     batch: int  # training batch
     infer_batch: int  # batch of the encode and act graphs
+    heads: int = 1  # independent models trained side by side (vmapped), for sweeps
 
     @property
     def key(self) -> str:
+        heads = f"-h{self.heads}" if self.heads > 1 else ""
         return (
             f"{self.objective}-px{self.image_size}-a{self.action_dim}-t{self.target_dim}"
-            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}"
+            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}{heads}"
         )
 
     @property
@@ -55,6 +57,8 @@ def shapes_for_config(config: dict) -> list[Shape]:
     for representation in finetune.get("representations", []):
         if representation in PRETRAIN_OBJECTIVES:
             out.append(Shape("finetune_bc", 0, action, 0, 64, 1, batch, infer))
+            for heads in finetune.get("head_batches", []):
+                out.append(Shape("finetune_bc", 0, action, 0, 64, 1, batch, infer, heads))
         elif representation == "pixels_aug":
             out.append(Shape("pixels_aug", image, action, 0, 0, 1, batch, infer))
         elif representation == "states":

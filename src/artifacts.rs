@@ -58,13 +58,24 @@ pub struct ShapeKey {
     pub nstep: u32,
     pub batch: u32,
     pub infer_batch: u32,
+    /// Independent models vmapped side by side: every array gains a leading axis of this size.
+    #[serde(default = "one_head")]
+    pub heads: u32,
+}
+
+fn one_head() -> u32 {
+    1
 }
 
 impl ShapeKey {
     /// The canonical key string; jax_export/shapes.py builds the same one.
     pub fn key(&self) -> String {
+        let heads = match self.heads {
+            0 | 1 => String::new(),
+            h => format!("-h{h}"),
+        };
         format!(
-            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}",
+            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}{heads}",
             self.objective,
             self.image_size,
             self.action_dim,
@@ -88,6 +99,7 @@ pub struct ShapeSet {
     pub param_counts: BTreeMap<String, u64>,
     pub num_params: usize,
     pub num_state: usize,
+    /// One model's batch; a vmapped set (`heads` > 1) takes them stacked ([`Self::stacked_batch`]).
     pub batch: Vec<TensorSpec>,
     pub graphs: BTreeMap<String, GraphSpec>,
 }
@@ -97,6 +109,12 @@ impl ShapeSet {
         self.graphs
             .get(name)
             .with_context(|| format!("shape set {} has no graph {name:?}", self.shape.key()))
+    }
+
+    /// train_step's batch inputs: `batch` with the leading head axis of a vmapped set.
+    pub fn stacked_batch(&self) -> Result<Vec<TensorSpec>> {
+        let inputs = &self.graph("train_step")?.inputs;
+        Ok(inputs[self.num_state..self.num_state + self.batch.len()].to_vec())
     }
 
     pub fn total_params(&self) -> u64 {

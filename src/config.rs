@@ -161,6 +161,10 @@ pub struct FinetuneConfig {
     pub lr: f32,
     #[serde(default = "thousand")]
     pub checkpoint_every: u64,
+    /// Widths at which `make export` also exports the finetuning head vmapped over that many
+    /// independent heads (`idx bench heads`, batched sweeps).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub head_batches: Vec<u32>,
     /// Which finetuning datasets (indices below `data.finetune_seeds`) this run finetunes on; all
     /// of them when absent. A sweep gives each of its runs one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -430,6 +434,12 @@ impl Config {
             }
         }
         if let Some(finetune) = &self.finetune {
+            if finetune.head_batches.iter().any(|&h| h < 2) {
+                fail(
+                    "finetune.head_batches",
+                    "lists widths of at least 2 heads (1 is the plain head)".into(),
+                )?;
+            }
             if finetune.batch_size == 0 {
                 fail("finetune.batch_size", "must be at least 1".into())?;
             }
@@ -488,6 +498,7 @@ impl Config {
             nstep,
             batch,
             infer_batch: infer,
+            heads: 1,
         };
         let mut keys = Vec::new();
         if let Some(pretrain) = &self.pretrain {
@@ -522,6 +533,14 @@ impl Config {
                     Representation::States => key("states", 0, 0, env.state_dim, 1, batch),
                     _ => key("finetune_bc", 0, 0, 64, 1, batch),
                 });
+                if encoder_of_representation(*representation) {
+                    for &heads in &finetune.head_batches {
+                        keys.push(ShapeKey {
+                            heads,
+                            ..key("finetune_bc", 0, 0, 64, 1, batch)
+                        });
+                    }
+                }
             }
         }
         keys.sort_by_key(|k| k.key());
@@ -575,6 +594,14 @@ fn check_schedule(
         )?;
     }
     Ok(())
+}
+
+/// Whether a representation is a pretrained encoder with a finetuned head (not a scratch baseline).
+fn encoder_of_representation(representation: Representation) -> bool {
+    !matches!(
+        representation,
+        Representation::PixelsAug | Representation::States
+    )
 }
 
 /// A YAML parse error (unknown key, wrong type) as `file:line:column: message`.

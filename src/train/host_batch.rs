@@ -48,4 +48,17 @@ impl HostBatch {
     pub fn upload(&self, client: &Client) -> Result<Vec<Buffer>> {
         self.0.iter().map(|array| array.upload(client)).collect()
     }
+
+    /// One batch per head, stacked along the leading head axis of a vmapped shape set's `specs`.
+    pub fn stack(heads: &[HostBatch], specs: &[TensorSpec]) -> Result<HostBatch> {
+        let arrays = specs
+            .iter()
+            .enumerate()
+            .map(|(i, spec)| {
+                let bytes = heads.iter().flat_map(|h| h.0[i].bytes.iter().copied());
+                HostArray::new(spec, bytes.collect())
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(HostBatch(arrays))
+    }
 }

@@ -27,6 +27,17 @@ impl Metrics {
     pub fn loss(&self) -> f32 {
         self.get("loss").expect("every objective reports `loss`")
     }
+
+    /// A vmapped shape set's metrics (heads × names, row-major), one `Metrics` per head.
+    pub fn per_head(&self) -> Vec<Metrics> {
+        self.values
+            .chunks(self.names.len().max(1))
+            .map(|values| Metrics {
+                names: self.names.clone(),
+                values: values.to_vec(),
+            })
+            .collect()
+    }
 }
 
 /// Schedule settings, passed to train_step as `hparams` = (base lr, schedule length).
@@ -57,10 +68,31 @@ impl Learner {
         seed: u64,
         schedule: Schedule,
     ) -> Result<Learner> {
+        Learner::with_seeds(artifacts, client, set, &[seed], schedule)
+    }
+
+    /// As [`Learner::new`], for a shape set of `seeds.len()` vmapped heads: head h starts from
+    /// seeds[h] exactly as a plain learner seeded with it would.
+    pub fn with_seeds(
+        artifacts: &Artifacts,
+        client: &Client,
+        set: &ShapeSet,
+        seeds: &[u64],
+        schedule: Schedule,
+    ) -> Result<Learner> {
+        let heads = set.shape.heads.max(1) as usize;
+        ensure!(
+            seeds.len() == heads,
+            "{} has {heads} heads, given {} seeds",
+            set.shape.key(),
+            seeds.len()
+        );
         let init = artifacts.compile(client, set, "init")?;
         let train = artifacts.compile(client, set, "train_step")?;
         let eval = artifacts.compile(client, set, "eval_step")?;
-        let rng = client.upload_u32(&jax_key_data(seed), &[2])?;
+        let keys: Vec<u32> = seeds.iter().flat_map(|&s| jax_key_data(s)).collect();
+        let rng_shape = &set.graph("init")?.inputs[0].shape;
+        let rng = client.upload_u32(&keys, rng_shape)?;
         let state = init.execute(Vec::new(), &[&rng]).context("running init")?;
         if state.len() != set.num_state {
             bail!(
