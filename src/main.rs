@@ -156,6 +156,25 @@ enum Bench {
         #[arg(long, default_value_t = 1)]
         groups: usize,
     },
+    /// Finetuning plus evaluating S BC heads on one frozen encoder: one vmapped learner and one
+    /// rollout loop over S x K environments, against the S heads one after another.
+    Heads {
+        /// The config whose env, shapes and finetune.head_batches to use.
+        #[arg(long, default_value = "configs/smoke.yaml")]
+        config: PathBuf,
+        /// Heads (the paper's 80 finetuning datasets per representation).
+        #[arg(long, default_value_t = 80)]
+        heads: usize,
+        /// Finetuning steps per head.
+        #[arg(long, default_value_t = 200)]
+        steps: u64,
+        /// Evaluation episodes per head (a multiple of eval.num_envs).
+        #[arg(long, default_value_t = 4)]
+        episodes: usize,
+        /// Alternating (batched, one after another) pairs.
+        #[arg(long, default_value_t = 3)]
+        pairs: usize,
+    },
     /// Transition batches/s from an episode store: in memory, streamed warm, streamed cold.
     Sampler {
         /// Where to write the synthetic store (reused if present).
@@ -289,6 +308,26 @@ fn main() -> Result<()> {
             cli.device,
             pairs,
             groups,
+        ),
+        Command::Bench {
+            bench:
+                Bench::Heads {
+                    config,
+                    heads,
+                    steps,
+                    episodes,
+                    pairs,
+                },
+        } => idx::bench::heads(
+            &idx::bench::HeadsBench {
+                config: &config,
+                heads,
+                steps,
+                episodes,
+                pairs,
+            },
+            &artifacts_dir,
+            cli.device,
         ),
         Command::Bench {
             bench: Bench::Sampler { dir, sizes },

@@ -94,7 +94,12 @@ fn a_vmapped_head_trains_as_separate_heads_do() {
     }
 
     let worst_loss = (0..HEADS)
-        .flat_map(|h| separate[h].iter().zip(&together[h]).map(|(a, b)| (a - b).abs()))
+        .flat_map(|h| {
+            separate[h]
+                .iter()
+                .zip(&together[h])
+                .map(|(a, b)| (a - b).abs())
+        })
         .fold(0.0f32, f32::max);
     eprintln!("max |loss difference| over {HEADS} heads x {STEPS} steps: {worst_loss:e}");
     for head in 0..HEADS {

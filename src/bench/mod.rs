@@ -15,10 +15,12 @@ use std::path::Path;
 use std::time::Instant;
 
 mod eval;
+mod heads;
 mod render;
 mod sampler;
 
 pub use eval::eval;
+pub use heads::{heads, HeadsBench};
 pub use render::render;
 pub use sampler::{sampler, SamplerBench};
 

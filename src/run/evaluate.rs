@@ -1,6 +1,7 @@
 //! Policy rollouts: K environments step in lockstep with one batched policy call per step (the
 //! frozen encoder's `encode`, then the head's `act`), dropout off and actions clipped to [-1, 1].
-//! An episode succeeds if it is solved at any step.
+//! An episode succeeds if it is solved at any step. A vmapped head of S heads steps S × K
+//! environments, head h driving environments h·K..(h+1)·K.
 
 use crate::envs::{Observation, VecEnv};
 use crate::runtime::{bytes_of, Buffer};
@@ -41,11 +42,14 @@ impl Policy<'_> {
     fn call(&self, observed: &[(Observation, bool)]) -> Result<Vec<Vec<f32>>> {
         let obs: Vec<u8> = match &self.input {
             PolicyInput::Encoded(encode, encoder) => {
-                let pixels: Vec<u8> = observed
-                    .iter()
-                    .flat_map(|(o, _)| o.pixels.clone())
-                    .collect();
-                bytes_of(&encode.run(encoder, &pixels)?).to_vec()
+                // A vmapped head's call spans several encoder batches (one per head).
+                let mut features = Vec::new();
+                for chunk in observed.chunks(encode.batch()) {
+                    let pixels: Vec<u8> =
+                        chunk.iter().flat_map(|(o, _)| o.pixels.clone()).collect();
+                    features.extend(encode.run(encoder, &pixels)?);
+                }
+                bytes_of(&features).to_vec()
             }
             PolicyInput::Pixels => observed
                 .iter()

@@ -12,8 +12,11 @@ pub struct Inference {
     client: Client,
     /// The graph's last input: the pixels or observations of `infer_batch` samples.
     pub input: TensorSpec,
-    /// Its single output: embeddings or actions, (batch, width).
+    /// Its single output: embeddings or actions, (batch, width), or (heads, batch, width) for a
+    /// vmapped shape set.
     pub output: TensorSpec,
+    /// Leading axes that index samples: 2 (head, row) for a vmapped set, else 1.
+    batch_axes: usize,
 }
 
 impl Inference {
@@ -36,20 +39,21 @@ impl Inference {
             .clone();
         Ok(Inference {
             output,
+            batch_axes: if set.shape.heads > 1 { 2 } else { 1 },
             executable: artifacts.compile(client, set, graph)?,
             client: client.clone(),
             input,
         })
     }
 
-    /// Rows of the graph's batch.
+    /// Rows of the graph's batch: all heads' rows of a vmapped set, head-major.
     pub fn batch(&self) -> usize {
-        self.input.shape[0] as usize
+        self.input.shape[..self.batch_axes].iter().product::<i64>() as usize
     }
 
     /// Values per row of the output.
     pub fn output_width(&self) -> usize {
-        self.output.shape[1..].iter().product::<i64>() as usize
+        self.output.shape[self.batch_axes..].iter().product::<i64>() as usize
     }
 
     /// Runs the graph on `params` (borrowed) and one input batch, returning its flat f32 output.
