@@ -25,7 +25,25 @@ pub struct Panel {
 pub struct Chart {
     pub title: String,
     pub x_label: String,
+    pub y_label: String,
     pub panels: Vec<Panel>,
+}
+
+impl Chart {
+    /// The y axis's top: 1.05 for rates, else a little above the largest bar.
+    fn y_max(&self) -> f64 {
+        let highest = self
+            .panels
+            .iter()
+            .flat_map(|p| p.bars.iter().flatten().flatten())
+            .map(|b| b.mean + b.stderr)
+            .fold(0.0, f64::max);
+        if highest <= 1.0 {
+            1.05
+        } else {
+            highest * 1.1
+        }
+    }
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -59,7 +77,7 @@ where
     let root = root.titled(&chart.title, ("sans-serif", 20)).map_err(err)?;
     let panels = root.split_evenly((1, chart.panels.len().max(1)));
     for (area, panel) in panels.iter().zip(&chart.panels) {
-        draw_panel(area, panel, &chart.x_label).map_err(err)?;
+        draw_panel(area, panel, chart).map_err(err)?;
     }
     root.present().map_err(err)?;
     Ok(())
@@ -68,15 +86,16 @@ where
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
-    x_label: &str,
+    chart_spec: &Chart,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let groups = panel.categories.len().max(1) as f64;
+    let y_max = chart_spec.y_max();
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 15))
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(44)
-        .build_cartesian_2d(0f64..groups, 0f64..1.05f64)?;
+        .build_cartesian_2d(0f64..groups, 0f64..y_max)?;
     let categories = panel.categories.clone();
     chart
         .configure_mesh()
@@ -89,8 +108,8 @@ fn draw_panel<DB: DrawingBackend>(
                 false => String::new(),
             }
         })
-        .y_desc("success rate")
-        .x_desc(x_label)
+        .y_desc(chart_spec.y_label.as_str())
+        .x_desc(chart_spec.x_label.as_str())
         .draw()?;
     let series = panel.series.len().max(1) as f64;
     let width = 0.8 / series;
@@ -106,7 +125,7 @@ fn draw_panel<DB: DrawingBackend>(
                 color.filled(),
             ));
             let mid = left + width * 0.45;
-            let (low, high) = (bar.mean - bar.stderr, (bar.mean + bar.stderr).min(1.05));
+            let (low, high) = (bar.mean - bar.stderr, (bar.mean + bar.stderr).min(y_max));
             whiskers.push(PathElement::new(
                 vec![(mid, low.max(0.0)), (mid, high)],
                 BLACK,

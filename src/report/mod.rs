@@ -1,6 +1,7 @@
 //! `idx report SWEEP_DIR`: the paper's figures (PNG and SVG) and markdown tables from a sweep's
-//! finished runs. Every number is a mean ± standard error over finetuned policies: one per
-//! finetuning seed and context (`env.finetune_task`), as in the paper.
+//! finished runs, and the action-prediction probe from their finetuning logs. Every number is a
+//! mean ± standard error over finetuned policies: one per finetuning seed and context
+//! (`env.finetune_task`), as in the paper.
 //!
 //! Each figure varies one axis and holds the others at the base's default point: the largest
 //! pretraining and finetuning sizes, the smallest n-step horizon and out-of-distribution
@@ -15,22 +16,27 @@ use chart::{Bar, Chart, Panel};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// One finetuned policy's success rate and the run it came from.
+/// One finetuned policy's success rate, its last logged BC losses, and the run it came from.
 #[derive(Clone, Debug)]
 pub struct Record {
     pub facts: RunFacts,
     pub representation: String,
     pub success: f64,
+    /// The last `actor_loss` of its train.csv (dropout on) and val.csv (the action-prediction
+    /// probe, REFERENCE.md §6).
+    pub train_loss: Option<f64>,
+    pub val_loss: Option<f64>,
 }
 
 /// The figure files and the tables `report` writes, by stem.
-pub const FIGURES: [&str; 6] = [
+pub const FIGURES: [&str; 7] = [
     "fig1_success",
     "success_vs_finetune_size",
     "success_vs_pretrain_size",
     "success_vs_nstep",
     "in_distribution",
     "latent_vs_inferrable",
+    "probe_action_prediction",
 ];
 
 /// Reads the sweep's records, writes every figure and `report.md` under `out`, and returns the
@@ -44,8 +50,8 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     );
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut markdown = format!(
-        "# Sweep report: {}\n\nSuccess rate, mean ± standard error (number of finetuned \
-         policies) over finetuning seeds and contexts.\n",
+        "# Sweep report: {}\n\nEach cell: mean ± standard error (number of finetuned policies) \
+         over finetuning seeds and contexts; success rates, except the probe's losses.\n",
         sweep_dir.display()
     );
     if !unfinished.is_empty() {
@@ -91,17 +97,32 @@ pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
         };
         let summary: Vec<RepresentationSummary> = serde_json::from_slice(&bytes)
             .with_context(|| format!("parsing {}", path.display()))?;
+        let run = crate::sweep::run_dir(sweep_dir, &facts.id);
         for row in summary {
             for seed in &row.seeds {
+                let dir = run
+                    .join("finetune")
+                    .join(&row.representation)
+                    .join(format!("seed-{}", seed.seed_index));
                 records.push(Record {
                     facts: facts.clone(),
                     representation: row.representation.clone(),
                     success: seed.rate(),
+                    train_loss: last_value(&dir.join("train.csv"), "actor_loss"),
+                    val_loss: last_value(&dir.join("val.csv"), "actor_loss"),
                 });
             }
         }
     }
     Ok((records, unfinished))
+}
+
+/// The last row's value of `column` in a CSV log, if the log has it.
+fn last_value(path: &Path, column: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let index = lines.next()?.split(',').position(|c| c == column)?;
+    lines.last()?.split(',').nth(index)?.parse().ok()
 }
 
 /// The paper's order of representations.
@@ -227,6 +248,7 @@ fn against(records: &[Record], axis: Axis, title: &str, x_label: &str) -> Chart 
     Chart {
         title: title.into(),
         x_label: x_label.into(),
+        y_label: "success rate".into(),
         panels,
     }
 }
@@ -277,6 +299,7 @@ fn charts(records: &[Record]) -> Vec<Chart> {
     let figure1 = Chart {
         title: "Success by representation (Figure 1)".into(),
         x_label: "representation".into(),
+        y_label: "success rate".into(),
         panels: vec![grouped(
             &defaults,
             &by_base,
@@ -303,6 +326,7 @@ fn charts(records: &[Record]) -> Vec<Chart> {
     let latent_chart = Chart {
         title: "Latent against inferrable contexts".into(),
         x_label: "representation".into(),
+        y_label: "success rate".into(),
         panels: vec![grouped(&defaults, &latent, "datasets grouped by context")],
     };
     vec![
@@ -322,7 +346,68 @@ fn charts(records: &[Record]) -> Vec<Chart> {
         against(records, Axis::Nstep, "Success against n-step horizon", "n"),
         in_distribution,
         latent_chart,
+        action_probe(records),
     ]
+}
+
+/// The action-prediction probe: each base's BC train and validation losses at its default point,
+/// divided by the mean Pixels+Aug validation loss of that base when the sweep has it.
+fn action_probe(records: &[Record]) -> Chart {
+    let mut normalized = true;
+    let panels = bases(records)
+        .into_iter()
+        .map(|base| {
+            let rows: Vec<&Record> = records
+                .iter()
+                .filter(|r| r.facts.base == base && at_default(records, r, None))
+                .collect();
+            let scratch: Vec<f64> = rows
+                .iter()
+                .filter(|r| r.representation == "pixels_aug")
+                .filter_map(|r| r.val_loss)
+                .collect();
+            let scale = match mean_stderr(&scratch) {
+                Some(bar) if bar.mean > 0.0 => bar.mean,
+                _ => {
+                    normalized = false;
+                    1.0
+                }
+            };
+            let categories = sorted_representations(&rows);
+            let bars = [|r: &Record| r.train_loss, |r: &Record| r.val_loss]
+                .iter()
+                .map(|loss| {
+                    categories
+                        .iter()
+                        .map(|name| {
+                            let values: Vec<f64> = rows
+                                .iter()
+                                .filter(|r| &r.representation == name)
+                                .filter_map(|r| loss(r))
+                                .map(|l| l / scale)
+                                .collect();
+                            mean_stderr(&values)
+                        })
+                        .collect()
+                })
+                .collect();
+            Panel {
+                title: base,
+                categories,
+                series: vec!["train".into(), "validation".into()],
+                bars,
+            }
+        })
+        .collect();
+    Chart {
+        title: "Action prediction probe (BC loss of the finetuned head)".into(),
+        x_label: "representation".into(),
+        y_label: match normalized {
+            true => "loss / Pixels+Aug validation loss".into(),
+            false => "loss (no Pixels+Aug run to normalize by)".into(),
+        },
+        panels,
+    }
 }
 
 /// A figure's numbers as markdown: a table per panel, series as rows.
