@@ -29,3 +29,11 @@ finetune:
 eval:
   num_envs: 4
   episodes: 4
+# The representation probes, tiny: state and ID features regressed each way (4 probes, shared by
+# the sweep's ID runs).
+probe:
+  episodes: 8
+  steps: 60
+  batch_size: 16
+  lr: 3.0e-2
+  checkpoint_every: 20

@@ -63,6 +63,15 @@ def shapes_for_config(config: dict) -> list[Shape]:
             out.append(Shape("pixels_aug", image, action, 0, 0, 1, batch, infer))
         elif representation == "states":
             out.append(Shape("states", 0, action, 0, state, 1, batch, infer))
+    probe = config.get("probe")
+    if probe and pretrain:
+        # The representation probes: 64-d features and the state, regressed each way.
+        b = probe["batch_size"]
+        if pretrain.get("objectives"):
+            out.append(Shape("finetune_bc", 0, 64, 0, 64, 1, b, infer))
+            out.append(Shape("finetune_bc", 0, state, 0, 64, 1, b, infer))
+            out.append(Shape("states", 0, 64, 0, state, 1, b, infer))
+        out.append(Shape("states", 0, state, 0, state, 1, b, infer))
     return out
 
 
@@ -93,6 +102,8 @@ def shapes_for_sweeps(paths) -> dict[str, Shape]:
                     config["pretrain"]["objectives"] = pretrained
                 if "nstep" in grid and "pretrain" in config:
                     config["pretrain"]["nsteps"] = grid["nstep"]
+                if "probe" in grid:
+                    config["probe"] = grid["probe"]
                 for shape in shapes_for_config(config):
                     shapes[shape.key] = shape
     return dict(sorted(shapes.items()))

@@ -248,9 +248,26 @@ pub struct Config {
     pub data: Option<DataConfig>,
     pub pretrain: Option<PretrainConfig>,
     pub finetune: Option<FinetuneConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe: Option<ProbeConfig>,
     pub eval: EvalConfig,
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// The representation probes of REFERENCE.md §6: BC heads (MLP 256-256, dropout 0.1, tanh output)
+/// that regress one representation, or the low-dimensional state, from another, on the pretraining
+/// data; the metric is the last validation loss on `pretrain-eval`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeConfig {
+    /// Pretraining episodes the probes train on (the first ones; the reference's 200).
+    pub episodes: usize,
+    pub steps: u64,
+    pub batch_size: u32,
+    pub lr: f32,
+    #[serde(default = "thousand")]
+    pub checkpoint_every: u64,
 }
 
 fn one_step() -> Vec<u32> {
@@ -479,6 +496,21 @@ impl Config {
                 }
             }
         }
+        if let Some(probe) = &self.probe {
+            if self.pretrain.is_none() {
+                fail(
+                    "probe",
+                    "needs a pretrain section: probes read the pretrained encoders".into(),
+                )?;
+            }
+            if probe.episodes == 0 || probe.batch_size == 0 || probe.checkpoint_every == 0 {
+                fail(
+                    "probe",
+                    "episodes, batch_size and checkpoint_every must be at least 1".into(),
+                )?;
+            }
+            check_schedule(&fail, "probe", probe.steps, probe.lr)?;
+        }
         if self.eval.episodes == 0 {
             fail("eval.episodes", "must be at least 1".into())?;
         }
@@ -542,6 +574,22 @@ impl Config {
                     }
                 }
             }
+        }
+        if let (Some(probe), Some(pretrain)) = (&self.probe, &self.pretrain) {
+            // Regressions between the 64-d features and the state, each way (ProbePair).
+            let batch = probe.batch_size;
+            let head = |input: u32, output: u32| ShapeKey {
+                action_dim: output,
+                ..key("finetune_bc", 0, 0, input, 1, batch)
+            };
+            let states = |output: u32| ShapeKey {
+                action_dim: output,
+                ..key("states", 0, 0, env.state_dim, 1, batch)
+            };
+            if !pretrain.objectives.is_empty() {
+                keys.extend([head(64, 64), head(64, env.state_dim), states(64)]);
+            }
+            keys.push(states(env.state_dim));
         }
         keys.sort_by_key(|k| k.key());
         keys.dedup();

@@ -45,6 +45,10 @@ fn running_worker(out: &Path) -> Option<(String, i32)> {
     }
     for entry in std::fs::read_dir(out.join("runs")).ok()? {
         let dir = entry.ok()?.path();
+        // A run still under way: its process exists and has not written its summary.
+        if dir.join("summary.json").exists() {
+            continue;
+        }
         if let Ok(pid) = std::fs::read_to_string(dir.join("worker.pid")) {
             let name = dir.file_name()?.to_string_lossy().into_owned();
             return Some((name, pid.trim().parse().ok()?));
@@ -78,7 +82,11 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     ];
 
     // First attempt: kill one worker (an `idx run` process) while it runs.
-    let mut sweep = idx(&args).stdout(Stdio::piped()).spawn().unwrap();
+    let mut sweep = idx(&args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let started = Instant::now();
     let (victim, pid) = loop {
         if let Some(found) = running_worker(&out) {
@@ -96,7 +104,12 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     let first = sweep.wait_with_output().unwrap();
     assert!(!first.status.success(), "a killed run must fail the sweep");
     let before = finished(&out);
-    assert!(!before.contains_key(&victim), "{victim} finished anyway");
+    // (The victim may have written its summary in the instant before the kill; then it counts as
+    // finished and the rerun keeps it.)
+    assert!(
+        String::from_utf8_lossy(&first.stderr).contains(&format!("FAILED {victim}")),
+        "the killed run is reported"
+    );
     let killed_log = std::fs::read_to_string(out.join("runs").join(&victim).join("log.txt"));
     assert!(killed_log.is_ok(), "the killed run keeps its log");
 
@@ -145,6 +158,33 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     );
     assert_eq!(dirs(&out.join("shared/data")).len(), 6);
 
+    // The probes: state and ID regressed each way, trained once, read by every ID run.
+    assert_eq!(dirs(&out.join("shared/probe")).len(), 4);
+    for run in after.keys().filter(|run| run.contains("-id-")) {
+        let path = out.join("runs").join(run).join("probes.json");
+        let probes: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+        let probes = probes.as_array().unwrap();
+        let pairs: Vec<String> = probes
+            .iter()
+            .map(|p| {
+                format!(
+                    "{}>{}",
+                    p["source"].as_str().unwrap(),
+                    p["target"].as_str().unwrap()
+                )
+            })
+            .collect();
+        assert_eq!(
+            pairs,
+            ["state>state", "state>id", "id>state", "id>id"],
+            "{run}"
+        );
+        for p in probes {
+            assert!(p["val_loss"].as_f64().unwrap().is_finite(), "{run}: {p}");
+        }
+    }
+
     // The report: every figure as PNG and SVG, and the tables.
     let report = out.join("report");
     let output = idx(&["report", out_arg, "--out", report.to_str().unwrap()])
@@ -167,6 +207,10 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     assert!(
         markdown.contains("| id |") && markdown.contains("| pixels_aug |"),
         "{markdown}"
+    );
+    assert!(
+        markdown.contains("| | state | id |"),
+        "the cross-representation table: {markdown}"
     );
     if let Some(keep) = std::env::var_os("IDX_SAVE_FIGURES") {
         let keep = PathBuf::from(keep);

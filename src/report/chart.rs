@@ -145,3 +145,108 @@ fn draw_panel<DB: DrawingBackend>(
         .draw()?;
     Ok(())
 }
+
+/// One matrix of a heatmap: `values[row][column]`, `None` where there is no value.
+pub struct Matrix {
+    pub title: String,
+    pub rows: Vec<String>,
+    pub columns: Vec<String>,
+    pub values: Vec<Vec<Option<f64>>>,
+}
+
+/// Matrices drawn as coloured cells with their numbers, one panel each.
+pub struct Heatmap {
+    pub title: String,
+    pub panels: Vec<Matrix>,
+}
+
+/// Writes `<stem>.png` and `<stem>.svg`.
+pub fn write_heatmap(heatmap: &Heatmap, stem: &Path) -> Result<()> {
+    let size = ((460 * heatmap.panels.len().max(1)) as u32, 440);
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    draw_heatmap(BitMapBackend::new(&png, size).into_drawing_area(), heatmap)?;
+    draw_heatmap(SVGBackend::new(&svg, size).into_drawing_area(), heatmap)?;
+    Ok(())
+}
+
+fn draw_heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, heatmap: &Heatmap) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing {}: {e:?}", heatmap.title);
+    root.fill(&WHITE).map_err(err)?;
+    let root = root
+        .titled(&heatmap.title, ("sans-serif", 18))
+        .map_err(err)?;
+    let areas = root.split_evenly((1, heatmap.panels.len().max(1)));
+    for (area, matrix) in areas.iter().zip(&heatmap.panels) {
+        let Matrix {
+            title,
+            rows,
+            columns,
+            values,
+        } = matrix;
+        let (nr, nc) = (rows.len().max(1) as f64, columns.len().max(1) as f64);
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 14))
+            .margin(8)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..nc, 0f64..nr)
+            .map_err(err)?;
+        let (rows_c, columns_c) = (rows.clone(), columns.clone());
+        let label = |labels: Vec<String>| {
+            move |x: &f64| match (x - x.floor() - 0.5).abs() < 1e-6 {
+                true => labels.get(x.floor() as usize).cloned().unwrap_or_default(),
+                false => String::new(),
+            }
+        };
+        let (x_label, y_label) = (
+            label(columns_c),
+            label(rows_c.iter().rev().cloned().collect()),
+        );
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(columns.len() * 2 + 1)
+            .y_labels(rows.len() * 2 + 1)
+            .x_label_formatter(&x_label)
+            .y_label_formatter(&y_label)
+            .x_desc("target")
+            .y_desc("source")
+            .draw()
+            .map_err(err)?;
+        let finite: Vec<f64> = values.iter().flatten().flatten().copied().collect();
+        let (low, high) = finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+                (l.min(v), h.max(v))
+            });
+        let span = (high - low).max(1e-12);
+        for (r, row) in values.iter().enumerate() {
+            for (c, value) in row.iter().enumerate() {
+                let Some(value) = value else { continue };
+                let y = nr - 1.0 - r as f64;
+                // Low loss (well predicted) is dark blue, high loss pale.
+                let shade = (value - low) / span;
+                let color = RGBColor(
+                    (30.0 + 200.0 * shade) as u8,
+                    (80.0 + 160.0 * shade) as u8,
+                    (180.0 + 70.0 * shade) as u8,
+                );
+                let cell =
+                    Rectangle::new([(c as f64, y), (c as f64 + 1.0, y + 1.0)], color.filled());
+                chart.draw_series(std::iter::once(cell)).map_err(err)?;
+                let text = Text::new(
+                    format!("{value:.2}"),
+                    (c as f64 + 0.3, y + 0.55),
+                    ("sans-serif", 13).into_font(),
+                );
+                chart.draw_series(std::iter::once(text)).map_err(err)?;
+            }
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}

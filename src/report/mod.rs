@@ -29,7 +29,7 @@ pub struct Record {
 }
 
 /// The figure files and the tables `report` writes, by stem.
-pub const FIGURES: [&str; 7] = [
+pub const FIGURES: [&str; 9] = [
     "fig1_success",
     "success_vs_finetune_size",
     "success_vs_pretrain_size",
@@ -37,6 +37,8 @@ pub const FIGURES: [&str; 7] = [
     "in_distribution",
     "latent_vs_inferrable",
     "probe_action_prediction",
+    "probe_state_prediction",
+    "probe_cross_representation",
 ];
 
 /// Reads the sweep's records, writes every figure and `report.md` under `out`, and returns the
@@ -52,7 +54,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let mut markdown = format!(
         "# Sweep report: {}\n\nEach cell: mean ± standard error (number of finetuned policies) \
          over finetuning seeds and contexts; success rates, except the probe's losses.\n",
-        sweep_dir.display()
+        sweep_dir.file_name().unwrap_or_default().to_string_lossy()
     );
     if !unfinished.is_empty() {
         let _ = writeln!(
@@ -62,12 +64,20 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         );
     }
     let mut written = Vec::new();
-    for (stem, chart) in FIGURES.iter().zip(charts(&records)) {
+    let probes = load_probes(sweep_dir)?;
+    let mut bars = charts(&records);
+    bars.push(state_probe(&probes));
+    for (stem, chart) in FIGURES.iter().zip(&bars) {
         let path = out.join(stem);
-        chart::write(&chart, &path)?;
-        written.push(path.with_extension("png"));
-        written.push(path.with_extension("svg"));
-        markdown.push_str(&table(&chart, stem));
+        chart::write(chart, &path)?;
+        markdown.push_str(&table(chart, stem));
+    }
+    let heatmap = cross_probe(&probes);
+    chart::write_heatmap(&heatmap, &out.join(FIGURES[8]))?;
+    markdown.push_str(&heatmap_table(&heatmap, FIGURES[8]));
+    for stem in FIGURES {
+        written.push(out.join(stem).with_extension("png"));
+        written.push(out.join(stem).with_extension("svg"));
     }
     let md = out.join("report.md");
     crate::data::write_atomic(&md, markdown.as_bytes())?;
@@ -77,16 +87,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
 
 /// Every finished run's per-policy results, and the ids of the unfinished runs.
 pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
-    let plan = sweep_dir.join("sweep.json");
-    let bytes = std::fs::read(&plan).with_context(|| {
-        format!(
-            "reading {}: is {} a sweep directory (`idx sweep --out`)?",
-            plan.display(),
-            sweep_dir.display()
-        )
-    })?;
-    let runs: Vec<RunFacts> =
-        serde_json::from_slice(&bytes).with_context(|| format!("parsing {}", plan.display()))?;
+    let runs = load_plan(sweep_dir)?;
     let mut records = Vec::new();
     let mut unfinished = Vec::new();
     for facts in runs {
@@ -108,8 +109,8 @@ pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
                     facts: facts.clone(),
                     representation: row.representation.clone(),
                     success: seed.rate(),
-                    train_loss: last_value(&dir.join("train.csv"), "actor_loss"),
-                    val_loss: last_value(&dir.join("val.csv"), "actor_loss"),
+                    train_loss: crate::run::last_value(&dir.join("train.csv"), "actor_loss"),
+                    val_loss: crate::run::last_value(&dir.join("val.csv"), "actor_loss"),
                 });
             }
         }
@@ -117,12 +118,170 @@ pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
     Ok((records, unfinished))
 }
 
-/// The last row's value of `column` in a CSV log, if the log has it.
-fn last_value(path: &Path, column: &str) -> Option<f64> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let index = lines.next()?.split(',').position(|c| c == column)?;
-    lines.last()?.split(',').nth(index)?.parse().ok()
+/// The sweep's runs, from its `sweep.json`.
+fn load_plan(sweep_dir: &Path) -> Result<Vec<RunFacts>> {
+    let plan = sweep_dir.join("sweep.json");
+    let bytes = std::fs::read(&plan).with_context(|| {
+        format!(
+            "reading {}: is {} a sweep directory (`idx sweep --out`)?",
+            plan.display(),
+            sweep_dir.display()
+        )
+    })?;
+    let runs: Vec<RunFacts> =
+        serde_json::from_slice(&bytes).with_context(|| format!("parsing {}", plan.display()))?;
+    Ok(runs)
+}
+
+/// One probe of a finished run (its `probes.json`), with the run's base.
+struct ProbeRecord {
+    base: String,
+    result: crate::run::ProbeResult,
+}
+
+fn load_probes(sweep_dir: &Path) -> Result<Vec<ProbeRecord>> {
+    let runs = load_plan(sweep_dir)?;
+    let mut out = Vec::new();
+    for facts in runs {
+        let run = crate::sweep::run_dir(sweep_dir, &facts.id);
+        for result in crate::run::read_probes(&run).unwrap_or_default() {
+            // Runs that share a probe stage list the same result; count it once.
+            let seen = out.iter().any(|p: &ProbeRecord| {
+                p.base == facts.base
+                    && p.result.source == result.source
+                    && p.result.target == result.target
+                    && p.result.val_loss.to_bits() == result.val_loss.to_bits()
+                    && p.result.train_loss.to_bits() == result.train_loss.to_bits()
+            });
+            if !seen {
+                out.push(ProbeRecord {
+                    base: facts.base.clone(),
+                    result,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn probe_bases(probes: &[ProbeRecord]) -> Vec<String> {
+    let mut bases: Vec<String> = Vec::new();
+    for p in probes {
+        if !bases.contains(&p.base) {
+            bases.push(p.base.clone());
+        }
+    }
+    bases
+}
+
+/// Representation → state: each source's train and validation loss, divided by ID's train loss of
+/// the same base (REFERENCE.md §6) when the sweep has it.
+fn state_probe(probes: &[ProbeRecord]) -> Chart {
+    let mut normalized = true;
+    let panels = probe_bases(probes)
+        .into_iter()
+        .map(|base| {
+            let rows: Vec<&crate::run::ProbeResult> = probes
+                .iter()
+                .filter(|p| p.base == base && p.result.target == "state")
+                .map(|p| &p.result)
+                .collect();
+            let id_train: Vec<f64> = rows
+                .iter()
+                .filter(|r| r.source == "id")
+                .map(|r| r.train_loss)
+                .collect();
+            let scale = positive_mean(&id_train).unwrap_or_else(|| {
+                normalized = false;
+                1.0
+            });
+            let losses: Vec<Losses> = rows
+                .iter()
+                .map(|r| (r.source.clone(), Some(r.train_loss), Some(r.val_loss)))
+                .collect();
+            loss_panel(base, &losses, scale)
+        })
+        .collect();
+    Chart {
+        title: "State prediction probe (representation → state)".into(),
+        x_label: "source".into(),
+        y_label: match normalized {
+            true => "loss / ID's train loss".into(),
+            false => "loss (no ID probe to normalize by)".into(),
+        },
+        panels,
+    }
+}
+
+/// Every source → target validation loss, divided by the mean of its base's matrix.
+fn cross_probe(probes: &[ProbeRecord]) -> chart::Heatmap {
+    let panels = probe_bases(probes)
+        .into_iter()
+        .map(|base| {
+            let mine: Vec<&crate::run::ProbeResult> = probes
+                .iter()
+                .filter(|p| p.base == base)
+                .map(|p| &p.result)
+                .collect();
+            let mut sides: Vec<String> = mine.iter().map(|r| r.source.clone()).collect();
+            sides.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
+            sides.dedup();
+            let cell = |s: &String, t: &String| {
+                let values: Vec<f64> = mine
+                    .iter()
+                    .filter(|r| &r.source == s && &r.target == t)
+                    .map(|r| r.val_loss)
+                    .collect();
+                mean_stderr(&values).map(|b| b.mean)
+            };
+            let raw: Vec<Vec<Option<f64>>> = sides
+                .iter()
+                .map(|s| sides.iter().map(|t| cell(s, t)).collect())
+                .collect();
+            let all: Vec<f64> = raw.iter().flatten().flatten().copied().collect();
+            let mean = mean_stderr(&all).map_or(1.0, |b| b.mean.max(1e-12));
+            let values = raw
+                .into_iter()
+                .map(|row| row.into_iter().map(|v| v.map(|v| v / mean)).collect())
+                .collect();
+            chart::Matrix {
+                title: base,
+                rows: sides.clone(),
+                columns: sides,
+                values,
+            }
+        })
+        .collect();
+    chart::Heatmap {
+        title: "Cross-representation probe: validation loss / matrix mean".into(),
+        panels,
+    }
+}
+
+fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
+    let mut out = format!("\n## {} (`{stem}.png`)\n", heatmap.title);
+    if heatmap.panels.is_empty() {
+        out.push_str("\nNo run of this sweep has a `probe` section.\n");
+    }
+    for chart::Matrix {
+        title,
+        rows,
+        columns,
+        values,
+    } in &heatmap.panels
+    {
+        let _ = writeln!(out, "\n{title} — rows: source, columns: target\n");
+        let _ = writeln!(out, "| | {} |", columns.join(" | "));
+        let _ = writeln!(out, "|---|{}", "---|".repeat(columns.len()));
+        for (name, row) in rows.iter().zip(values) {
+            let cells: Vec<String> = row
+                .iter()
+                .map(|v| v.map_or("–".into(), |v| format!("{v:.3}")))
+                .collect();
+            let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+        }
+    }
+    out
 }
 
 /// The paper's order of representations.
@@ -366,37 +525,15 @@ fn action_probe(records: &[Record]) -> Chart {
                 .filter(|r| r.representation == "pixels_aug")
                 .filter_map(|r| r.val_loss)
                 .collect();
-            let scale = match mean_stderr(&scratch) {
-                Some(bar) if bar.mean > 0.0 => bar.mean,
-                _ => {
-                    normalized = false;
-                    1.0
-                }
-            };
-            let categories = sorted_representations(&rows);
-            let bars = [|r: &Record| r.train_loss, |r: &Record| r.val_loss]
+            let scale = positive_mean(&scratch).unwrap_or_else(|| {
+                normalized = false;
+                1.0
+            });
+            let losses: Vec<Losses> = rows
                 .iter()
-                .map(|loss| {
-                    categories
-                        .iter()
-                        .map(|name| {
-                            let values: Vec<f64> = rows
-                                .iter()
-                                .filter(|r| &r.representation == name)
-                                .filter_map(|r| loss(r))
-                                .map(|l| l / scale)
-                                .collect();
-                            mean_stderr(&values)
-                        })
-                        .collect()
-                })
+                .map(|r| (r.representation.clone(), r.train_loss, r.val_loss))
                 .collect();
-            Panel {
-                title: base,
-                categories,
-                series: vec!["train".into(), "validation".into()],
-                bars,
-            }
+            loss_panel(base, &losses, scale)
         })
         .collect();
     Chart {
@@ -407,6 +544,44 @@ fn action_probe(records: &[Record]) -> Chart {
             false => "loss (no Pixels+Aug run to normalize by)".into(),
         },
         panels,
+    }
+}
+
+/// The mean of `values`, if there are any and it is positive (a loss to normalize by).
+fn positive_mean(values: &[f64]) -> Option<f64> {
+    mean_stderr(values).map(|b| b.mean).filter(|&m| m > 0.0)
+}
+
+/// A category (representation or probe source) with one policy's train and validation loss.
+type Losses = (String, Option<f64>, Option<f64>);
+
+/// Train and validation bars per category, in the paper's order, each loss divided by `scale`.
+fn loss_panel(title: String, losses: &[Losses], scale: f64) -> Panel {
+    let mut categories: Vec<String> = losses.iter().map(|l| l.0.clone()).collect();
+    categories.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
+    categories.dedup();
+    let bars = [|l: &Losses| l.1, |l: &Losses| l.2]
+        .iter()
+        .map(|loss| {
+            categories
+                .iter()
+                .map(|name| {
+                    let values: Vec<f64> = losses
+                        .iter()
+                        .filter(|l| &l.0 == name)
+                        .filter_map(loss)
+                        .map(|v| v / scale)
+                        .collect();
+                    mean_stderr(&values)
+                })
+                .collect()
+        })
+        .collect();
+    Panel {
+        title,
+        categories,
+        series: vec!["train".into(), "validation".into()],
+        bars,
     }
 }
 

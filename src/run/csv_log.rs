@@ -65,3 +65,11 @@ impl CsvLog {
             .with_context(|| format!("writing {}", self.path.display()))
     }
 }
+
+/// The last row's value of `column` in a CSV log, if the log has it.
+pub fn last_value(path: &Path, column: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let index = lines.next()?.split(',').position(|c| c == column)?;
+    lines.last()?.split(',').nth(index)?.parse().ok()
+}

@@ -6,6 +6,8 @@
 //! runs/<name>/config.yaml                      the resolved config
 //!             data/<dataset>/                  episode stores (see `data::Store`)
 //!             pretrain/<objective>-n<k>/       train.csv val.csv checkpoint.* probe_*.npy done.json
+//!             probe/<source>-to-<target>/      with a `probe` section: train.csv val.csv done.json
+//!             probes.json                      each probe's last train and validation loss
 //!             finetune/<representation>/seed-<i>/   train.csv val.csv checkpoint.* done.json
 //!                                              eval.csv eval.json
 //!             summary.json
@@ -19,11 +21,14 @@
 mod csv_log;
 mod evaluate;
 mod policy_data;
+mod probe;
 mod summary;
 mod train_loop;
 
+pub use csv_log::last_value;
 pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
+pub use probe::{read_probes, ProbeResult};
 pub use summary::{summarize, RepresentationSummary, SeedResult};
 pub use train_loop::{train, Done, Stage};
 
@@ -165,6 +170,7 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
         setup,
     };
     run.pretrain_all()?;
+    run.probe_all()?;
     if options.pretrain_only {
         return Ok(Vec::new());
     }
@@ -216,6 +222,29 @@ fn select_imported(
     Ok(names)
 }
 
+/// Trains a head on (observation, target) rows, batches drawn from `seed`'s streams per step.
+fn train_on_rows(
+    stage: &Stage,
+    learner: &mut Learner,
+    seed: u64,
+    train_rows: &Rows,
+    val_rows: &Rows,
+) -> Result<()> {
+    let specs = learner.set.batch.clone();
+    train(
+        stage,
+        learner,
+        &|step| {
+            let mut rng = SplitMix64::new(step_seed(seed, 0, step));
+            train_rows.sample(&specs, &mut rng)
+        },
+        &|step| {
+            let mut rng = SplitMix64::new(step_seed(seed, 1, step));
+            val_rows.sample(&specs, &mut rng)
+        },
+    )
+}
+
 /// A short hex digest of `parts`, naming a shared stage.
 fn short_key(parts: &[&str]) -> String {
     crate::data::sha256_hex(parts.join("\n").as_bytes())[..12].to_string()
@@ -247,9 +276,13 @@ fn check_stages(config: &Config) -> Result<()> {
 /// place in the config, so a stage trained alone (a sweep's run) equals the same stage trained
 /// beside others.
 fn pretrain_stream(key: &ShapeKey) -> u64 {
-    let digest = crate::data::sha256_hex(key.objective.as_bytes());
-    let objective = u64::from_str_radix(&digest[..16], 16).expect("hex digits");
-    objective ^ u64::from(key.nstep) << 56
+    stream_of(&key.objective) ^ u64::from(key.nstep) << 56
+}
+
+/// A sampling stream named by `name`, the same wherever the stage sits in a config.
+fn stream_of(name: &str) -> u64 {
+    let digest = crate::data::sha256_hex(name.as_bytes());
+    u64::from_str_radix(&digest[..16], 16).expect("hex digits")
 }
 
 /// The pretraining objective behind a representation, if it has one.
@@ -559,18 +592,7 @@ impl Run {
             checkpoint_every: finetune.checkpoint_every,
             resume: self.resume,
         };
-        train(
-            &stage,
-            &mut learner,
-            &|step| {
-                let mut rng = SplitMix64::new(step_seed(seed, 0, step));
-                train_rows.sample(&head.batch, &mut rng)
-            },
-            &|step| {
-                let mut rng = SplitMix64::new(step_seed(seed, 1, step));
-                val_rows.sample(&head.batch, &mut rng)
-            },
-        )?;
+        train_on_rows(&stage, &mut learner, seed, &train_rows, &val_rows)?;
 
         // Evaluation on the finetuning contexts, from fresh seeded initial states.
         let act = Inference::new(&self.artifacts, &self.client, head, "act")?;

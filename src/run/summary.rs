@@ -34,11 +34,9 @@ pub struct RepresentationSummary {
 
 /// Reads every evaluation of the run and writes `summary.json`.
 pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSummary>> {
-    let (Some(finetune), Some(_)) = (&config.finetune, &config.data) else {
-        return Ok(Vec::new());
-    };
     let mut out = Vec::new();
-    for &representation in &finetune.representations {
+    let representations = config.finetune.iter().flat_map(|f| &f.representations);
+    for &representation in representations {
         let mut seeds = Vec::new();
         for seed_index in config.finetune_seed_indices() {
             let path = finetune_dir(run_dir, representation, seed_index).join("eval.json");

@@ -8,6 +8,7 @@
 //!     finetune_episodes: [1, 2]          # finetune.episodes (nested subsets of one dataset)
 //!     seed: [0, 1]                       # finetune.seeds: which finetuning dataset and head seed
 //!     # pretrain_episodes, context (env.finetune_task), nstep, in_distribution
+//!     # probe: {episodes, steps, batch_size, lr}   not an axis: the probes for these runs
 //!   - base: [...]                        # another grid, e.g. other sizes for another dataset
 //! ```
 
@@ -35,6 +36,8 @@ struct Grid {
     seed: Option<Vec<usize>>,
     nstep: Option<Vec<u32>>,
     in_distribution: Option<Vec<bool>>,
+    /// Not an axis: the representation probes (a config's `probe` section) for every run here.
+    probe: Option<crate::config::ProbeConfig>,
 }
 
 /// What a run is, in the terms the report groups by.
@@ -314,6 +317,13 @@ impl Point {
         }
         if let Some(b) = self.in_distribution {
             config.env.in_distribution = b;
+        }
+        if grid.probe.is_some() {
+            config.probe = grid.probe.clone();
+        }
+        // Probes read pretrained encoders; a scratch baseline's run has none.
+        if config.pretrain.is_none() {
+            config.probe = None;
         }
         Ok(config)
     }
