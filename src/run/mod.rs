@@ -147,8 +147,13 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
         let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
         let parts = [
             env_json.clone(),
-            format!("{:?}", datasets.get("pretrain")),
-            format!("{:?}", datasets.get("pretrain-eval")),
+            // The datasets' directory names (their plan hashes), not their paths: the same
+            // sweep reached by a relative or an absolute --out shares its encoders.
+            format!("{:?}", datasets.get("pretrain").and_then(|p| p.file_name())),
+            format!(
+                "{:?}",
+                datasets.get("pretrain-eval").and_then(|p| p.file_name())
+            ),
             format!("{pretrain:?} {} {}", config.seed, data.success_only),
         ];
         short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>())
