@@ -400,3 +400,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     Ok(())
 }
+
+/// Writes `bytes` to `path` (atomically) unless the file exists; returns whether the file now
+/// holds exactly `bytes`, so a directory claimed by one config or grid refuses another.
+pub fn write_or_compare(path: &Path, bytes: &[u8]) -> Result<bool> {
+    match std::fs::read(path) {
+        Ok(existing) => Ok(existing == bytes),
+        Err(_) => write_atomic(path, bytes).map(|()| true),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn write_or_compare_claims_a_file_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.yaml");
+        assert!(write_or_compare(&path, b"a: 1\n").unwrap());
+        assert!(write_or_compare(&path, b"a: 1\n").unwrap());
+        assert!(!write_or_compare(&path, b"a: 2\n").unwrap());
+        assert_eq!(std::fs::read(&path).unwrap(), b"a: 1\n");
+    }
+}

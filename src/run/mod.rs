@@ -40,7 +40,7 @@ use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
 use crate::stage_lock::StageLock;
 use crate::train::{load_params, Inference, Learner, Schedule};
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -94,15 +94,12 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let resolved = serde_yaml::to_string(&config)?;
     let resolved_path = dir.join("config.yaml");
-    match std::fs::read_to_string(&resolved_path) {
-        Ok(existing) if existing != resolved => bail!(
-            "{} holds a run of another config ({}); choose another --out or delete it",
-            dir.display(),
-            resolved_path.display()
-        ),
-        Ok(_) => {}
-        Err(_) => crate::data::write_atomic(&resolved_path, resolved.as_bytes())?,
-    }
+    ensure!(
+        crate::data::write_or_compare(&resolved_path, resolved.as_bytes())?,
+        "{} holds a run of another config ({}); choose another --out or delete it",
+        dir.display(),
+        resolved_path.display()
+    );
     crate::interrupt::install();
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
     let threads = options

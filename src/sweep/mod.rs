@@ -185,15 +185,12 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     let facts: Vec<&RunFacts> = sweep.runs.iter().map(|r| &r.facts).collect();
     let plan = serde_json::to_vec_pretty(&facts)?;
     let plan_path = out.join("sweep.json");
-    match std::fs::read(&plan_path) {
-        Ok(existing) if existing != plan => bail!(
-            "{} holds another sweep's grid ({}); choose another --out or delete it",
-            out.display(),
-            plan_path.display()
-        ),
-        Ok(_) => {}
-        Err(_) => crate::data::write_atomic(&plan_path, &plan)?,
-    }
+    ensure!(
+        crate::data::write_or_compare(&plan_path, &plan)?,
+        "{} holds another sweep's grid ({}); choose another --out or delete it",
+        out.display(),
+        plan_path.display()
+    );
     for run in &sweep.runs {
         let dir = run_dir(out, &run.facts.id);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
