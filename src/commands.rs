@@ -12,15 +12,21 @@ use std::path::Path;
 pub fn open(config: &Path, artifacts_dir: &Path) -> Result<(Config, Artifacts)> {
     let config = Config::load(config)?;
     let artifacts = Artifacts::open(artifacts_dir)?;
-    for key in config.shape_keys() {
-        artifacts.shape_set(&key).with_context(|| {
-            format!(
-                "{} needs a graph that is not exported",
-                config.path.display()
-            )
-        })?;
-    }
+    check_exported(&config, &artifacts).with_context(|| {
+        format!(
+            "{} needs a graph that is not exported",
+            config.path.display()
+        )
+    })?;
     Ok((config, artifacts))
+}
+
+/// Every shape set `config` needs is in the manifest (the error says how to export it).
+pub fn check_exported(config: &Config, artifacts: &Artifacts) -> Result<()> {
+    for key in config.shape_keys() {
+        artifacts.shape_set(&key)?;
+    }
+    Ok(())
 }
 
 pub fn check(config: &Path, artifacts_dir: &Path, device: Device) -> Result<()> {

@@ -58,6 +58,20 @@ pub enum Representation {
     States,
 }
 
+impl Representation {
+    /// The pretraining objective behind a representation; none for the scratch baselines.
+    pub fn encoder(self) -> Option<Objective> {
+        Some(match self {
+            Representation::Id => Objective::Id,
+            Representation::Bc => Objective::Bc,
+            Representation::FdI => Objective::FdI,
+            Representation::FdE => Objective::FdE,
+            Representation::Cont => Objective::Cont,
+            Representation::PixelsAug | Representation::States => return None,
+        })
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EnvName {
@@ -565,7 +579,7 @@ impl Config {
                     Representation::States => key("states", 0, 0, env.state_dim, 1, batch),
                     _ => key("finetune_bc", 0, 0, 64, 1, batch),
                 });
-                if encoder_of_representation(*representation) {
+                if representation.encoder().is_some() {
                     for &heads in &finetune.head_batches {
                         keys.push(ShapeKey {
                             heads,
@@ -642,14 +656,6 @@ fn check_schedule(
         )?;
     }
     Ok(())
-}
-
-/// Whether a representation is a pretrained encoder with a finetuned head (not a scratch baseline).
-fn encoder_of_representation(representation: Representation) -> bool {
-    !matches!(
-        representation,
-        Representation::PixelsAug | Representation::States
-    )
 }
 
 /// A YAML parse error (unknown key, wrong type) as `file:line:column: message`.

@@ -33,7 +33,7 @@ pub use summary::{summarize, RepresentationSummary, SeedResult};
 pub use train_loop::{train, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
-use crate::config::{Config, Objective, Representation};
+use crate::config::{Config, Representation};
 use crate::data::{Episode, EpisodeEntry, EpisodeSource, Store, StreamedStore, TransitionSampler};
 use crate::envs::{EnvSetup, VecEnv};
 use crate::runtime::{Client, Device};
@@ -258,7 +258,7 @@ fn check_stages(config: &Config) -> Result<()> {
         return Ok(());
     };
     for representation in &finetune.representations {
-        if let Some(objective) = encoder_of(*representation) {
+        if let Some(objective) = representation.encoder() {
             let pretrained = config
                 .pretrain
                 .as_ref()
@@ -287,23 +287,11 @@ fn stream_of(name: &str) -> u64 {
     u64::from_str_radix(&digest[..16], 16).expect("hex digits")
 }
 
-/// The pretraining objective behind a representation, if it has one.
-pub fn encoder_of(representation: Representation) -> Option<Objective> {
-    Some(match representation {
-        Representation::Id => Objective::Id,
-        Representation::Bc => Objective::Bc,
-        Representation::FdI => Objective::FdI,
-        Representation::FdE => Objective::FdE,
-        Representation::Cont => Objective::Cont,
-        Representation::PixelsAug | Representation::States => return None,
-    })
-}
-
 pub fn representation_name(representation: Representation) -> &'static str {
     match representation {
         Representation::PixelsAug => "pixels_aug",
         Representation::States => "states",
-        other => encoder_of(other).expect("pretrained").name(),
+        other => other.encoder().expect("pretrained").name(),
     }
 }
 
@@ -550,7 +538,7 @@ impl Run {
             .expect("checked by the caller");
         let dir = finetune_dir(&self.dir, representation, seed_index);
         let head = self.head_set(representation)?;
-        let encoder = match encoder_of(representation) {
+        let encoder = match representation.encoder() {
             Some(objective) => {
                 let set = self
                     .artifacts

@@ -268,7 +268,7 @@ impl Point {
                 )
             })?;
             finetune.representations = vec![r];
-            match crate::run::encoder_of(r) {
+            match r.encoder() {
                 Some(objective) => {
                     let pretrain = config.pretrain.as_mut().with_context(|| {
                         format!(

@@ -70,15 +70,13 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
     let sweep = Sweep::load(path)?;
     let artifacts = Artifacts::open(&options.artifacts_dir)?;
     for run in &sweep.runs {
-        for key in run.config.shape_keys() {
-            artifacts.shape_set(&key).with_context(|| {
-                format!(
-                    "{}: the run {} needs a graph that is not exported",
-                    path.display(),
-                    run.facts.id
-                )
-            })?;
-        }
+        crate::commands::check_exported(&run.config, &artifacts).with_context(|| {
+            format!(
+                "{}: the run {} needs a graph that is not exported",
+                path.display(),
+                run.facts.id
+            )
+        })?;
     }
     let out = options.out.clone().unwrap_or_else(|| default_out(&sweep));
     write_plan(&out, &sweep)?;
