@@ -63,6 +63,13 @@ pub fn step_seed(base: u64, stream: u64, step: u64) -> u64 {
     rng.next_u64() ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
+/// Where a sweep's runs keep the stages they share, and the key of this run's pretraining
+/// (see the module docs).
+struct SharedStages {
+    root: PathBuf,
+    key: String,
+}
+
 struct Run {
     config: Config,
     artifacts: Artifacts,
@@ -70,9 +77,8 @@ struct Run {
     dir: PathBuf,
     /// Each dataset's directory, by name (`pretrain`, `finetune-0`, …).
     datasets: BTreeMap<String, PathBuf>,
-    /// Where pretraining stages live, and the key that names them when shared.
-    pretrain_root: PathBuf,
-    shared_key: Option<String>,
+    /// A sweep's shared stages, if this run is one of its runs.
+    shared: Option<SharedStages>,
     resume: bool,
     threads: usize,
     setup: EnvSetup,
@@ -140,7 +146,7 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
     }
     // A pretraining stage's result depends on the env, its two datasets, the schedule and the
     // seed (the objective, n-step and batch are in its shape key).
-    let shared_key = options.shared.as_ref().map(|_| {
+    let shared = options.shared.as_ref().map(|root| {
         let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
         let parts = [
             env_json.clone(),
@@ -153,20 +159,18 @@ pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<Representatio
             ),
             format!("{pretrain:?} {} {}", config.seed, data.success_only),
         ];
-        short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>())
+        SharedStages {
+            root: root.clone(),
+            key: short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>()),
+        }
     });
-    let pretrain_root = match &options.shared {
-        Some(root) => root.join("pretrain"),
-        None => dir.join("pretrain"),
-    };
     let run = Run {
         client: Client::open(options.device)?,
         config,
         artifacts,
         dir,
         datasets,
-        pretrain_root,
-        shared_key,
+        shared,
         resume: options.resume,
         threads,
         setup,
@@ -319,10 +323,11 @@ impl Run {
 
     /// The directory of one pretraining stage: the run's own, or the sweep's shared one.
     fn pretrain_dir(&self, key: &ShapeKey) -> PathBuf {
-        match &self.shared_key {
-            Some(shared) => self
-                .pretrain_root
-                .join(format!("{}-n{}-{shared}", key.objective, key.nstep)),
+        match &self.shared {
+            Some(shared) => shared
+                .root
+                .join("pretrain")
+                .join(format!("{}-n{}-{}", key.objective, key.nstep, shared.key)),
             None => pretrain_dir(&self.dir, key),
         }
     }
@@ -485,7 +490,7 @@ impl Run {
     }
 
     fn finetune_all(&self) -> Result<()> {
-        let (Some(finetune), Some(_)) = (&self.config.finetune, &self.config.data) else {
+        let Some(finetune) = &self.config.finetune else {
             return Ok(());
         };
         let envs = VecEnv::new(

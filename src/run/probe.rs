@@ -110,14 +110,12 @@ impl Run {
     /// encoders, data and probe settings.
     fn probe_dir(&self, source: &str, target: &str) -> PathBuf {
         let name = format!("{source}-to-{target}");
-        match &self.shared_key {
+        match &self.shared {
             Some(shared) => {
                 let probe = format!("{:?}", self.config.probe);
                 let nstep = self.config.pretrain.as_ref().map_or(1, |p| p.nsteps[0]);
-                let key = super::short_key(&[shared, &probe, &nstep.to_string()]);
-                self.pretrain_root
-                    .with_file_name("probe")
-                    .join(format!("{name}-{key}"))
+                let key = super::short_key(&[&shared.key, &probe, &nstep.to_string()]);
+                shared.root.join("probe").join(format!("{name}-{key}"))
             }
             None => self.dir.join("probe").join(name),
         }
