@@ -44,7 +44,8 @@ pub const FIGURES: [&str; 9] = [
 /// Reads the sweep's records, writes every figure and `report.md` under `out`, and returns the
 /// paths written.
 pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
-    let (records, unfinished) = load(sweep_dir)?;
+    let runs = load_plan(sweep_dir)?;
+    let (records, unfinished) = load(sweep_dir, &runs)?;
     anyhow::ensure!(
         !records.is_empty(),
         "{}: no finished runs to report; run `idx sweep` first",
@@ -64,7 +65,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         );
     }
     let mut written = Vec::new();
-    let probes = load_probes(sweep_dir)?;
+    let probes = load_probes(sweep_dir, &runs);
     let mut bars = charts(&records);
     bars.push(state_probe(&probes));
     for (stem, chart) in FIGURES.iter().zip(&bars) {
@@ -86,14 +87,13 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Every finished run's per-policy results, and the ids of the unfinished runs.
-pub fn load(sweep_dir: &Path) -> Result<(Vec<Record>, Vec<String>)> {
-    let runs = load_plan(sweep_dir)?;
+fn load(sweep_dir: &Path, runs: &[RunFacts]) -> Result<(Vec<Record>, Vec<String>)> {
     let mut records = Vec::new();
     let mut unfinished = Vec::new();
     for facts in runs {
         let path = crate::sweep::run_dir(sweep_dir, &facts.id).join("summary.json");
         let Ok(bytes) = std::fs::read(&path) else {
-            unfinished.push(facts.id);
+            unfinished.push(facts.id.clone());
             continue;
         };
         let summary: Vec<RepresentationSummary> = serde_json::from_slice(&bytes)
@@ -139,8 +139,7 @@ struct ProbeRecord {
     result: crate::run::ProbeResult,
 }
 
-fn load_probes(sweep_dir: &Path) -> Result<Vec<ProbeRecord>> {
-    let runs = load_plan(sweep_dir)?;
+fn load_probes(sweep_dir: &Path, runs: &[RunFacts]) -> Vec<ProbeRecord> {
     let mut out = Vec::new();
     for facts in runs {
         let run = crate::sweep::run_dir(sweep_dir, &facts.id);
@@ -161,24 +160,14 @@ fn load_probes(sweep_dir: &Path) -> Result<Vec<ProbeRecord>> {
             }
         }
     }
-    Ok(out)
-}
-
-fn probe_bases(probes: &[ProbeRecord]) -> Vec<String> {
-    let mut bases: Vec<String> = Vec::new();
-    for p in probes {
-        if !bases.contains(&p.base) {
-            bases.push(p.base.clone());
-        }
-    }
-    bases
+    out
 }
 
 /// Representation → state: each source's train and validation loss, divided by ID's train loss of
 /// the same base (REFERENCE.md §6) when the sweep has it.
 fn state_probe(probes: &[ProbeRecord]) -> Chart {
     let mut normalized = true;
-    let panels = probe_bases(probes)
+    let panels = first_seen(probes.iter().map(|p| p.base.clone()))
         .into_iter()
         .map(|base| {
             let rows: Vec<&crate::run::ProbeResult> = probes
@@ -215,7 +204,7 @@ fn state_probe(probes: &[ProbeRecord]) -> Chart {
 
 /// Every source → target validation loss, divided by the mean of its base's matrix.
 fn cross_probe(probes: &[ProbeRecord]) -> chart::Heatmap {
-    let panels = probe_bases(probes)
+    let panels = first_seen(probes.iter().map(|p| p.base.clone()))
         .into_iter()
         .map(|base| {
             let mine: Vec<&crate::run::ProbeResult> = probes
@@ -223,9 +212,7 @@ fn cross_probe(probes: &[ProbeRecord]) -> chart::Heatmap {
                 .filter(|p| p.base == base)
                 .map(|p| &p.result)
                 .collect();
-            let mut sides: Vec<String> = mine.iter().map(|r| r.source.clone()).collect();
-            sides.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
-            sides.dedup();
+            let sides = in_paper_order(mine.iter().map(|r| r.source.clone()));
             let cell = |s: &String, t: &String| {
                 let values: Vec<f64> = mine
                     .iter()
@@ -287,23 +274,35 @@ fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
 /// The paper's order of representations.
 const ORDER: [&str; 7] = ["id", "bc", "fd_i", "fd_e", "cont", "pixels_aug", "states"];
 
-fn sorted_representations(records: &[&Record]) -> Vec<String> {
-    let mut names: Vec<String> = records.iter().map(|r| r.representation.clone()).collect();
+/// The distinct names, representations in the paper's order (others, such as `state`, after).
+fn in_paper_order(names: impl IntoIterator<Item = String>) -> Vec<String> {
+    let mut names: Vec<String> = names.into_iter().collect();
     names.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
     names.dedup();
     names
 }
 
+fn sorted_representations(records: &[&Record]) -> Vec<String> {
+    in_paper_order(records.iter().map(|r| r.representation.clone()))
+}
+
+/// The distinct values, in the order they first occur.
+fn first_seen(values: impl IntoIterator<Item = String>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for value in values {
+        if !out.contains(&value) {
+            out.push(value);
+        }
+    }
+    out
+}
+
+/// A bar over `values`, with the same mean and standard error as a run's `summary.json`.
 fn mean_stderr(values: &[f64]) -> Option<Bar> {
     if values.is_empty() {
         return None;
     }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let stderr = match values.len() {
-        1 => 0.0,
-        _ => (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt(),
-    };
+    let (mean, stderr) = crate::run::mean_and_stderr(values);
     Some(Bar {
         mean,
         stderr,
@@ -350,13 +349,7 @@ fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
 }
 
 fn bases(records: &[Record]) -> Vec<String> {
-    let mut bases: Vec<String> = Vec::new();
-    for r in records {
-        if !bases.contains(&r.facts.base) {
-            bases.push(r.facts.base.clone());
-        }
-    }
-    bases
+    first_seen(records.iter().map(|r| r.facts.base.clone()))
 }
 
 /// A panel per base: the representations' success at each value of `axis`.
@@ -557,9 +550,7 @@ type Losses = (String, Option<f64>, Option<f64>);
 
 /// Train and validation bars per category, in the paper's order, each loss divided by `scale`.
 fn loss_panel(title: String, losses: &[Losses], scale: f64) -> Panel {
-    let mut categories: Vec<String> = losses.iter().map(|l| l.0.clone()).collect();
-    categories.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
-    categories.dedup();
+    let categories = in_paper_order(losses.iter().map(|l| l.0.clone()));
     let bars = [|l: &Losses| l.1, |l: &Losses| l.2]
         .iter()
         .map(|loss| {

@@ -29,7 +29,7 @@ pub use csv_log::last_value;
 pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
 pub use probe::{read_probes, ProbeResult};
-pub use summary::{summarize, RepresentationSummary, SeedResult};
+pub use summary::{mean_and_stderr, summarize, RepresentationSummary, SeedResult};
 pub use train_loop::{train, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};

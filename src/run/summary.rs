@@ -45,13 +45,7 @@ pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSu
             seeds.push(serde_json::from_slice::<SeedResult>(&text)?);
         }
         let rates: Vec<f64> = seeds.iter().map(SeedResult::rate).collect();
-        let n = rates.len() as f64;
-        let mean = rates.iter().sum::<f64>() / n;
-        let stderr = if rates.len() > 1 {
-            (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
-        } else {
-            0.0
-        };
+        let (mean, stderr) = mean_and_stderr(&rates);
         out.push(RepresentationSummary {
             representation: representation_name(representation).into(),
             success_mean: mean,
@@ -65,6 +59,18 @@ pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSu
         &serde_json::to_vec_pretty(&out)?,
     )?;
     Ok(out)
+}
+
+/// The mean of `values` and its standard error, from the sample standard deviation (n − 1);
+/// 0 for a single value. NaN for no values.
+pub fn mean_and_stderr(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let stderr = match values.len() {
+        0 | 1 => 0.0,
+        _ => (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt(),
+    };
+    (mean, stderr)
 }
 
 pub fn print_table(summary: &[RepresentationSummary]) {
