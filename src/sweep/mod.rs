@@ -97,20 +97,25 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
         .map(|(_, run)| run)
         .collect();
     let bar = crate::progress::bar(selected.len() as u64, &sweep.name, "runs");
-    let statuses: Mutex<Vec<(String, RunStatus)>> = Mutex::new(Vec::new());
-    let pending: Mutex<Vec<&grid::PlannedRun>> = Mutex::new(Vec::new());
-    for run in &selected {
-        if run_dir(&out, &run.facts.id).join("summary.json").exists() {
-            bar.inc(1);
-            statuses
-                .lock()
-                .expect("no panics")
-                .push((run.facts.id.clone(), RunStatus::Skipped));
-        } else {
-            pending.lock().expect("no panics").push(run);
-        }
-    }
-    pending.lock().expect("no panics").reverse();
+    // One status per selected run, by its place in `selected`; workers take pending places in order.
+    let statuses: Vec<Mutex<Option<RunStatus>>> = selected
+        .iter()
+        .map(|run| {
+            let done = run_dir(&out, &run.facts.id).join("summary.json").exists();
+            Mutex::new(done.then_some(RunStatus::Skipped))
+        })
+        .collect();
+    bar.inc(
+        statuses
+            .iter()
+            .filter(|s| s.lock().expect("no panics").is_some())
+            .count() as u64,
+    );
+    let pending: Mutex<std::collections::VecDeque<usize>> = Mutex::new(
+        (0..selected.len())
+            .filter(|&i| statuses[i].lock().expect("no panics").is_none())
+            .collect(),
+    );
     crate::interrupt::install();
     std::thread::scope(|scope| {
         for _ in 0..options.workers.max(1) {
@@ -118,30 +123,34 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
                 if crate::interrupt::requested() {
                     return;
                 }
-                let Some(run) = pending.lock().expect("no panics").pop() else {
+                let Some(i) = pending.lock().expect("no panics").pop_front() else {
                     return;
                 };
-                say(&bar, format!("start  {}", run.facts.id));
-                let status = match execute(&out, &run.facts.id, options) {
+                let id = &selected[i].facts.id;
+                say(&bar, format!("start  {id}"));
+                let status = match execute(&out, id, options) {
                     Ok(()) => RunStatus::Finished,
                     Err(e) => RunStatus::Failed(format!("{e:#}")),
                 };
                 match &status {
-                    RunStatus::Failed(why) => say(&bar, format!("FAILED {}: {why}", run.facts.id)),
-                    _ => say(&bar, format!("done   {}", run.facts.id)),
+                    RunStatus::Failed(why) => say(&bar, format!("FAILED {id}: {why}")),
+                    _ => say(&bar, format!("done   {id}")),
                 }
                 bar.inc(1);
-                statuses
-                    .lock()
-                    .expect("no panics")
-                    .push((run.facts.id.clone(), status));
+                *statuses[i].lock().expect("no panics") = Some(status);
             });
         }
     });
     bar.finish_and_clear();
-    let mut statuses = statuses.into_inner().expect("no panics");
-    let order: Vec<&str> = selected.iter().map(|r| r.facts.id.as_str()).collect();
-    statuses.sort_by_key(|(id, _)| order.iter().position(|o| o == id));
+    // Runs an interrupt kept from starting have no status and are left out.
+    let statuses: Vec<(String, RunStatus)> = selected
+        .iter()
+        .zip(statuses)
+        .filter_map(|(run, status)| {
+            let status = status.into_inner().expect("no panics")?;
+            Some((run.facts.id.clone(), status))
+        })
+        .collect();
     print_statuses(&out, &statuses);
     let failed: Vec<&str> = statuses
         .iter()
