@@ -21,6 +21,9 @@ pretrain:
   checkpoint_every: 20
 finetune:
   representations: [id, pixels_aug]
+  # The sweep's four ID runs (2 sizes x 2 seeds) share one process and, where measurement says
+  # it pays, one vmapped learner of 4 heads (exported for smoke.yaml).
+  head_batches: [4]
   episodes: 2
   steps: 60
   batch_size: 16

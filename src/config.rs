@@ -179,6 +179,11 @@ pub struct FinetuneConfig {
     /// independent heads (`idx bench heads`, batched sweeps).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub head_batches: Vec<u32>,
+    /// How many heads one vmapped learner trains: 1 (never batch) or one of `head_batches`.
+    /// Absent: chosen per device and shape by measuring a few train steps at each width
+    /// (`run::heads`), the fastest per head.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub head_width: Option<u32>,
     /// Which finetuning datasets (indices below `data.finetune_seeds`) this run finetunes on; all
     /// of them when absent. A sweep gives each of its runs one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -470,6 +475,17 @@ impl Config {
                     "finetune.head_batches",
                     "lists widths of at least 2 heads (1 is the plain head)".into(),
                 )?;
+            }
+            if let Some(width) = finetune.head_width {
+                if width != 1 && !finetune.head_batches.contains(&width) {
+                    fail(
+                        "finetune.head_width",
+                        format!(
+                            "is {width}; give 1 (no batching) or one of finetune.head_batches ({:?})",
+                            finetune.head_batches
+                        ),
+                    )?;
+                }
             }
             if finetune.batch_size == 0 {
                 fail("finetune.batch_size", "must be at least 1".into())?;
@@ -771,6 +787,21 @@ eval:
             err.contains(&format!("test.yaml:{line}: `pretrain.lr`")),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_head_width_must_be_exported() {
+        let text = SMOKE.replace(
+            "  representations: [id, states]",
+            "  representations: [id, states]\n  head_batches: [4]\n  head_width: 8",
+        );
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        let line = text.lines().position(|l| l == "  head_width: 8").unwrap() + 1;
+        assert!(
+            err.contains(&format!("test.yaml:{line}: `finetune.head_width` is 8")),
+            "{err}"
+        );
+        assert!(parse(&text.replace("head_width: 8", "head_width: 4")).is_ok());
     }
 
     #[test]

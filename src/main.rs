@@ -56,6 +56,16 @@ enum Command {
         #[arg(long, hide = true)]
         shared: Option<PathBuf>,
     },
+    /// Several of a sweep's runs in one process, each in a directory holding its config.yaml, so
+    /// that their heads finetune together (`idx sweep` starts it; always resumes).
+    #[command(hide = true)]
+    RunGroup {
+        dirs: Vec<PathBuf>,
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long)]
+        shared: Option<PathBuf>,
+    },
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
         config: PathBuf,
@@ -244,6 +254,22 @@ fn main() -> Result<()> {
                 shared,
             };
             idx::run::run(&config, &options).map(|_| ())
+        }
+        Command::RunGroup {
+            dirs,
+            threads,
+            shared,
+        } => {
+            let options = idx::run::RunOptions {
+                out: None,
+                resume: true,
+                threads,
+                device: cli.device,
+                artifacts_dir,
+                pretrain_only: false,
+                shared,
+            };
+            idx::run::run_group(&dirs, &options)
         }
         Command::Sweep {
             sweep,

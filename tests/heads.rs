@@ -130,3 +130,87 @@ fn a_vmapped_head_trains_as_separate_heads_do() {
     }
     assert_ne!(separate[0], separate[1]);
 }
+
+/// The smoke sweep's base config, finetuning ID only on `seeds` datasets with a fixed head width.
+fn run_config(dir: &Path, width: u32, seeds: usize) -> std::path::PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("configs/smoke_sweep.yaml")).unwrap();
+    let text = text
+        .replace("finetune_seeds: 2", &format!("finetune_seeds: {seeds}"))
+        .replace("representations: [id, pixels_aug]", "representations: [id]")
+        .replace(
+            "head_batches: [4]",
+            &format!("head_batches: [4]\n  head_width: {width}"),
+        );
+    assert!(
+        text.contains("head_width"),
+        "smoke_sweep.yaml changed shape"
+    );
+    let path = dir.join(format!("width-{width}.yaml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn csv_column(path: &Path, column: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == column).unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// `idx run` on 4 finetuning seeds: one vmapped learner of 4 heads and one rollout loop over
+/// 4 × 4 environments gives every head the training losses and the evaluation that 4 heads
+/// trained and evaluated one after another give (on the same datasets and encoder).
+#[test]
+fn a_run_batching_its_heads_equals_one_that_does_not() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let mut outs = Vec::new();
+    for width in [4, 1] {
+        let out = tmp.path().join(format!("run-{width}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_idx"))
+            .current_dir(root)
+            .arg("run")
+            .arg(run_config(tmp.path(), width, 4))
+            .arg("--out")
+            .arg(&out)
+            .args(["--threads", "2"])
+            // The second run reuses the first's datasets and encoder.
+            .arg("--shared")
+            .arg(tmp.path().join("shared"))
+            .status()
+            .unwrap();
+        assert!(status.success());
+        outs.push(out);
+    }
+    let seed_dir = |out: &Path, seed: usize| out.join(format!("finetune/id/seed-{seed}"));
+    for seed in 0..4 {
+        // The batched heads' weights live in one chunk; each head points at its place in it.
+        let pointer: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(seed_dir(&outs[0], seed).join("head.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(pointer["index"], seed, "{pointer}");
+        assert!(!seed_dir(&outs[1], seed).join("head.json").exists());
+        for (file, column) in [("train.csv", "loss"), ("val.csv", "loss")] {
+            let batched = csv_column(&seed_dir(&outs[0], seed).join(file), column);
+            let alone = csv_column(&seed_dir(&outs[1], seed).join(file), column);
+            assert_eq!(batched.len(), alone.len());
+            for (a, b) in batched.iter().zip(&alone) {
+                assert!((a - b).abs() <= 1e-5, "seed {seed} {file}: {a} vs {b}");
+            }
+        }
+        let eval =
+            |out: &Path| std::fs::read_to_string(seed_dir(out, seed).join("eval.csv")).unwrap();
+        assert_eq!(
+            eval(&outs[0]),
+            eval(&outs[1]),
+            "seed {seed}: the rollouts differ"
+        );
+    }
+    let losses = csv_column(&seed_dir(&outs[0], 0).join("train.csv"), "loss");
+    assert!(losses.last() < losses.first(), "{losses:?}");
+}

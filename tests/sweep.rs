@@ -158,6 +158,35 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     );
     assert_eq!(dirs(&out.join("shared/data")).len(), 6);
 
+    // Batched heads: the four ID runs (2 sizes x 2 seeds) share a process, which measured the
+    // head widths 1 and 4 once; each ID head trained alone or as one of a chunk of 4.
+    let widths: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("shared/head_widths.json")).unwrap())
+            .unwrap();
+    let (shape, times) = widths.as_object().unwrap().iter().next().unwrap();
+    assert!(shape.contains("finetune_bc"), "{widths}");
+    let measured: Vec<&String> = times["seconds_per_head_step"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .collect();
+    assert_eq!(measured, ["1", "4"], "{widths}");
+    let chunks = match out.join("shared/finetune").exists() {
+        true => dirs(&out.join("shared/finetune")),
+        false => Vec::new(),
+    };
+    for run in after.keys().filter(|run| run.contains("-id-")) {
+        let seed = run.chars().last().unwrap();
+        let head = out
+            .join("runs")
+            .join(run)
+            .join(format!("finetune/id/seed-{seed}"));
+        let in_chunk = head.join("head.json").exists();
+        assert_eq!(in_chunk, !chunks.is_empty(), "{run}");
+        assert_eq!(!in_chunk, head.join("done.json").exists(), "{run}");
+    }
+    assert!(chunks.len() <= 1, "{chunks:?}");
+
     // The probes: state and ID regressed each way, trained once, read by every ID run.
     assert_eq!(dirs(&out.join("shared/probe")).len(), 4);
     for run in after.keys().filter(|run| run.contains("-id-")) {

@@ -20,6 +20,7 @@
 
 mod csv_log;
 mod evaluate;
+mod heads;
 mod policy_data;
 mod probe;
 mod summary;
@@ -35,15 +36,16 @@ pub use train_loop::{train, Done, Stage};
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
 use crate::config::{Config, Representation};
 use crate::data::{Episode, EpisodeEntry, EpisodeSource, Store, StreamedStore, TransitionSampler};
-use crate::envs::{EnvSetup, VecEnv};
+use crate::envs::EnvSetup;
 use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
 use crate::stage_lock::StageLock;
-use crate::train::{load_params, Inference, Learner, Schedule};
+use crate::train::{Inference, Learner, Schedule};
 use anyhow::{ensure, Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+#[derive(Clone)]
 pub struct RunOptions {
     pub out: Option<PathBuf>,
     pub resume: bool,
@@ -85,105 +87,137 @@ struct Run {
 }
 
 pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<RepresentationSummary>> {
-    let (config, artifacts) = crate::commands::open(config_path, &options.artifacts_dir)?;
-    let data = config.data.clone().with_context(|| {
-        format!(
-            "{}: `idx run` needs a `data` section (what to generate)",
-            config.path.display()
-        )
-    })?;
-    check_stages(&config)?;
-    let dir = options
-        .out
-        .clone()
-        .unwrap_or_else(|| crate::commands::default_run_dir(&config));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let resolved = serde_yaml::to_string(&config)?;
-    let resolved_path = dir.join("config.yaml");
-    ensure!(
-        crate::data::write_or_compare(&resolved_path, resolved.as_bytes())?,
-        "{} holds a run of another config ({}); choose another --out or delete it",
-        dir.display(),
-        resolved_path.display()
-    );
-    crate::interrupt::install();
-    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
-    let threads = options
-        .threads
-        .unwrap_or_else(crate::commands::default_threads);
-    let env_json = serde_json::to_string(&config.env)?;
-    let mut datasets = BTreeMap::new();
-    match &data.import {
-        Some(import) => {
-            for name in select_imported(import, &dir, &config, &data, &setup)? {
-                datasets.insert(name.clone(), dir.join("data").join(name));
-            }
-        }
-        None => {
-            for plan in crate::data::plans(
-                &data,
-                config.seed,
-                &*setup.context_of,
-                &*setup.finetune_context_of,
-            ) {
-                // Runs without an encoder to pretrain (a sweep's baselines) need no pretraining data.
-                if config.pretrain.is_none() && plan.name.starts_with("pretrain") {
-                    continue;
-                }
-                let path = match &options.shared {
-                    Some(root) => root.join("data").join(format!(
-                        "{}-{}",
-                        plan.name,
-                        short_key(&[&env_json, &plan.hash()])
-                    )),
-                    None => dir.join("data").join(&plan.name),
-                };
-                let _lock = StageLock::acquire(&path)?;
-                crate::data::generate(&path, &plan, &config.env, &setup, threads)?;
-                datasets.insert(plan.name.clone(), path);
-            }
-        }
-    }
-    // A pretraining stage's result depends on the env, its two datasets, the schedule and the
-    // seed (the objective, n-step and batch are in its shape key).
-    let shared = options.shared.as_ref().map(|root| {
-        let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
-        let parts = [
-            env_json.clone(),
-            // The datasets' directory names (their plan hashes), not their paths: the same
-            // sweep reached by a relative or an absolute --out shares its encoders.
-            format!("{:?}", datasets.get("pretrain").and_then(|p| p.file_name())),
-            format!(
-                "{:?}",
-                datasets.get("pretrain-eval").and_then(|p| p.file_name())
-            ),
-            format!("{pretrain:?} {} {}", config.seed, data.success_only),
-        ];
-        SharedStages {
-            root: root.clone(),
-            key: short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>()),
-        }
-    });
-    let run = Run {
-        client: Client::open(options.device)?,
-        config,
-        artifacts,
-        dir,
-        datasets,
-        shared,
-        resume: options.resume,
-        threads,
-        setup,
-    };
+    let client = Client::open(options.device)?;
+    let run = Run::open(config_path, options, &client)?;
     run.pretrain_all()?;
     run.probe_all()?;
     if options.pretrain_only {
         return Ok(Vec::new());
     }
-    run.finetune_all()?;
+    heads::finetune_heads(std::slice::from_ref(&run))?;
     let summary = summarize(&run.dir, &run.config)?;
     summary::print_table(&summary);
     Ok(summary)
+}
+
+/// Several runs of a sweep in one process, each in its directory (`<dir>/config.yaml`): each
+/// run's own stages, then every run's heads finetuned together, so that heads of different runs
+/// on one encoder share vmapped learners (see `heads`).
+pub fn run_group(dirs: &[PathBuf], options: &RunOptions) -> Result<()> {
+    let client = Client::open(options.device)?;
+    let mut runs = Vec::new();
+    for dir in dirs {
+        let options = RunOptions {
+            out: Some(dir.clone()),
+            ..options.clone()
+        };
+        let run = Run::open(&dir.join("config.yaml"), &options, &client)?;
+        run.pretrain_all()?;
+        run.probe_all()?;
+        runs.push(run);
+    }
+    heads::finetune_heads(&runs)?;
+    for run in &runs {
+        eprintln!("{}:", run.config.name);
+        summary::print_table(&summarize(&run.dir, &run.config)?);
+    }
+    Ok(())
+}
+
+impl Run {
+    /// The run's config resolved and written to its directory, and its datasets generated.
+    fn open(config_path: &Path, options: &RunOptions, client: &Client) -> Result<Run> {
+        let (config, artifacts) = crate::commands::open(config_path, &options.artifacts_dir)?;
+        let data = config.data.clone().with_context(|| {
+            format!(
+                "{}: `idx run` needs a `data` section (what to generate)",
+                config.path.display()
+            )
+        })?;
+        check_stages(&config)?;
+        let dir = options
+            .out
+            .clone()
+            .unwrap_or_else(|| crate::commands::default_run_dir(&config));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let resolved = serde_yaml::to_string(&config)?;
+        let resolved_path = dir.join("config.yaml");
+        ensure!(
+            crate::data::write_or_compare(&resolved_path, resolved.as_bytes())?,
+            "{} holds a run of another config ({}); choose another --out or delete it",
+            dir.display(),
+            resolved_path.display()
+        );
+        crate::interrupt::install();
+        let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+        let threads = options
+            .threads
+            .unwrap_or_else(crate::commands::default_threads);
+        let env_json = serde_json::to_string(&config.env)?;
+        let mut datasets = BTreeMap::new();
+        match &data.import {
+            Some(import) => {
+                for name in select_imported(import, &dir, &config, &data, &setup)? {
+                    datasets.insert(name.clone(), dir.join("data").join(name));
+                }
+            }
+            None => {
+                for plan in crate::data::plans(
+                    &data,
+                    config.seed,
+                    &*setup.context_of,
+                    &*setup.finetune_context_of,
+                ) {
+                    // Runs without an encoder to pretrain (a sweep's baselines) need no pretraining data.
+                    if config.pretrain.is_none() && plan.name.starts_with("pretrain") {
+                        continue;
+                    }
+                    let path = match &options.shared {
+                        Some(root) => root.join("data").join(format!(
+                            "{}-{}",
+                            plan.name,
+                            short_key(&[&env_json, &plan.hash()])
+                        )),
+                        None => dir.join("data").join(&plan.name),
+                    };
+                    let _lock = StageLock::acquire(&path)?;
+                    crate::data::generate(&path, &plan, &config.env, &setup, threads)?;
+                    datasets.insert(plan.name.clone(), path);
+                }
+            }
+        }
+        // A pretraining stage's result depends on the env, its two datasets, the schedule and the
+        // seed (the objective, n-step and batch are in its shape key).
+        let shared = options.shared.as_ref().map(|root| {
+            let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
+            let parts = [
+                env_json.clone(),
+                // The datasets' directory names (their plan hashes), not their paths: the same
+                // sweep reached by a relative or an absolute --out shares its encoders.
+                format!("{:?}", datasets.get("pretrain").and_then(|p| p.file_name())),
+                format!(
+                    "{:?}",
+                    datasets.get("pretrain-eval").and_then(|p| p.file_name())
+                ),
+                format!("{pretrain:?} {} {}", config.seed, data.success_only),
+            ];
+            SharedStages {
+                root: root.clone(),
+                key: short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>()),
+            }
+        });
+        Ok(Run {
+            client: client.clone(),
+            config,
+            artifacts,
+            dir,
+            datasets,
+            shared,
+            resume: options.resume,
+            threads,
+            setup,
+        })
+    }
 }
 
 /// The run's datasets drawn from an imported kitchen store (`data.import`) by the reference's
@@ -422,6 +456,7 @@ impl Run {
                 steps: pretrain.steps,
                 checkpoint_every: pretrain.checkpoint_every,
                 resume: self.resume,
+                head_dirs: Vec::new(),
             };
             let stream = pretrain_stream(key);
             train(
@@ -489,152 +524,26 @@ impl Run {
         self.artifacts.shape_set(&key)
     }
 
-    fn finetune_all(&self) -> Result<()> {
-        let Some(finetune) = &self.config.finetune else {
-            return Ok(());
-        };
-        let envs = VecEnv::new(
-            self.setup.factory.clone(),
-            self.config.eval.num_envs as usize,
-            self.threads,
-        )?;
-        for seed_index in self.config.finetune_seed_indices() {
-            let pending: Vec<Representation> = finetune
-                .representations
-                .iter()
-                .copied()
-                .filter(|&r| {
-                    !finetune_dir(&self.dir, r, seed_index)
-                        .join("eval.json")
-                        .exists()
-                })
-                .collect();
-            if pending.is_empty() {
-                continue;
-            }
-            let name = format!("finetune-{seed_index}");
-            let train_episodes = self.load(&name, Some(finetune.episodes))?;
-            let val_episodes = self.load(&format!("{name}-eval"), None)?;
-            for representation in pending {
-                self.finetune_one(
-                    representation,
-                    seed_index,
-                    &train_episodes,
-                    &val_episodes,
-                    &envs,
-                )?;
-            }
-        }
-        Ok(())
-    }
-
-    fn finetune_one(
-        &self,
-        representation: Representation,
-        seed_index: usize,
-        train_episodes: &[Episode],
-        val_episodes: &[Episode],
-        envs: &VecEnv,
-    ) -> Result<()> {
-        let finetune = self
-            .config
-            .finetune
-            .as_ref()
-            .expect("checked by the caller");
-        let dir = finetune_dir(&self.dir, representation, seed_index);
-        let head = self.head_set(representation)?;
-        let encoder = match representation.encoder() {
-            Some(objective) => {
-                let set = self
-                    .artifacts
-                    .shape_set(&self.config.pretrain_key(objective)?)?;
-                let params = load_params(&self.client, set, &self.pretrain_dir(&set.shape))?;
-                let encode = Inference::new(&self.artifacts, &self.client, set, "encode")?;
-                Some((encode, params))
-            }
-            None => None,
-        };
-        let (input, train_rows, val_rows) = match &encoder {
-            Some((encode, params)) => (
-                PolicyInput::Encoded(encode, params),
-                feature_rows(train_episodes, encode, params)?,
-                feature_rows(val_episodes, encode, params)?,
-            ),
-            None if representation == Representation::PixelsAug => (
-                PolicyInput::Pixels,
-                pixel_rows(train_episodes),
-                pixel_rows(val_episodes),
-            ),
-            None => (
-                PolicyInput::States,
-                state_rows(train_episodes),
-                state_rows(val_episodes),
-            ),
-        };
-        let seed = self.config.seed ^ crate::data::finetune_seed(seed_index);
-        let schedule = Schedule {
-            lr: finetune.lr,
-            total_steps: finetune.steps_for(representation),
-        };
-        let mut learner = Learner::new(&self.artifacts, &self.client, head, seed, schedule)?;
-        let stage = Stage {
-            dir: dir.clone(),
-            label: format!(
-                "finetune {} seed {seed_index}",
-                representation_name(representation)
-            ),
-            steps: finetune.steps_for(representation),
-            checkpoint_every: finetune.checkpoint_every,
-            resume: self.resume,
-        };
-        train_on_rows(&stage, &mut learner, seed, &train_rows, &val_rows)?;
-
-        // Evaluation on the finetuning contexts, from fresh seeded initial states.
-        let act = Inference::new(&self.artifacts, &self.client, head, "act")?;
-        let policy = Policy {
-            input,
-            act: &act,
-            params: learner.params(),
-        };
+    /// The evaluation starts (seed, context) of the head finetuned on dataset `seed_index`: fresh
+    /// seeded initial states on the finetuning contexts.
+    fn eval_starts(&self, seed_index: usize, episodes: usize) -> Result<Vec<(u64, Vec<f64>)>> {
         let mut seeds = SplitMix64::new(step_seed(self.config.seed, 7, seed_index as u64));
-        let starts: Vec<(u64, Vec<f64>)> = if self.setup.eval_draws_layouts {
+        let count = self.config.eval.episodes;
+        if self.setup.eval_draws_layouts {
             // Task splits evaluate the finetuning task on fresh seeded layouts (DESIGN.md §3),
             // from task ids of their own stream, not the demos'.
             let mut ids = SplitMix64::new(step_seed(self.config.seed, 8, seed_index as u64));
-            (0..self.config.eval.episodes)
+            return Ok((0..count)
                 .map(|_| {
                     let context = (self.setup.finetune_context_of)(ids.next_u64() >> 33);
                     (seeds.next_u64() >> 33, context)
                 })
-                .collect()
-        } else {
-            let contexts = self.contexts(&format!("finetune-{seed_index}"), finetune.episodes)?;
-            (0..self.config.eval.episodes)
-                .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
-                .collect()
-        };
-        let rollouts = evaluate(&policy, envs, &starts, self.setup.max_steps)?;
-        let columns = ["episode", "seed", "success", "first_success_step"].map(String::from);
-        let mut log = csv_log::CsvLog::open(&dir.join("eval.csv"), &columns, None)?;
-        for (episode, rollout) in rollouts.iter().enumerate() {
-            let first = rollout.first_success.map_or(-1.0, |s| s as f64);
-            let success = if rollout.success { 1.0 } else { 0.0 };
-            let row = [episode as f64, rollout.seed as f64, success, first];
-            log.row(learner.steps_done, &row)?;
+                .collect());
         }
-        let result = SeedResult {
-            seed_index,
-            episodes: rollouts.len(),
-            successes: rollouts.iter().filter(|r| r.success).count(),
-        };
-        eprintln!(
-            "evaluate {} seed {seed_index}: success {}/{}",
-            representation_name(representation),
-            result.successes,
-            result.episodes
-        );
-        crate::data::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)?;
-        Ok(())
+        let contexts = self.contexts(&format!("finetune-{seed_index}"), episodes)?;
+        Ok((0..count)
+            .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
+            .collect())
     }
 
     /// The distinct contexts among a dataset's first `limit` episodes, in order.

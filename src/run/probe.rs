@@ -152,6 +152,7 @@ impl Run {
             steps: probe.steps,
             checkpoint_every: probe.checkpoint_every,
             resume: self.resume,
+            head_dirs: Vec::new(),
         };
         super::train_on_rows(&stage, &mut learner, seed, &train_rows, &val_rows)?;
         Ok(())

@@ -1,6 +1,7 @@
 //! One training stage (pretraining an encoder, or finetuning a policy): the exported train step in a
 //! loop, with train.csv every 10 steps, val.csv every 100, checkpoints, resume, and a clean stop on
-//! SIGINT or a non-finite loss that leaves the last good checkpoint in place.
+//! SIGINT or a non-finite loss that leaves the last good checkpoint in place. A vmapped learner of
+//! S heads logs each head's metrics to that head's own directory (`Stage::head_dirs`).
 
 use super::csv_log::CsvLog;
 use crate::checkpoint;
@@ -31,11 +32,15 @@ pub struct Stage {
     pub steps: u64,
     pub checkpoint_every: u64,
     pub resume: bool,
+    /// Where a vmapped learner's heads log their train.csv and val.csv, one directory per head;
+    /// empty for a plain learner, which logs to `dir`.
+    pub head_dirs: Vec<PathBuf>,
 }
 
+/// One train and one val log per head.
 struct Logs {
-    train: CsvLog,
-    val: CsvLog,
+    train: Vec<CsvLog>,
+    val: Vec<CsvLog>,
 }
 
 pub fn done_path(dir: &Path) -> PathBuf {
@@ -84,17 +89,29 @@ pub fn train(
     let val_names = learner.set.graph("eval_step")?.metrics.clone();
     let mut train_columns = train_names.clone();
     train_columns.push("steps_per_second".into());
-    let train_log = CsvLog::open(&stage.dir.join("train.csv"), &train_columns, resume_from)?;
-    let val_log = CsvLog::open(&stage.dir.join("val.csv"), &val_names, resume_from)?;
+    let log_dirs = match stage.head_dirs.is_empty() {
+        true => std::slice::from_ref(&stage.dir),
+        false => stage.head_dirs.as_slice(),
+    };
+    let mut logs = Logs {
+        train: Vec::new(),
+        val: Vec::new(),
+    };
+    for dir in log_dirs {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        logs.train.push(CsvLog::open(
+            &dir.join("train.csv"),
+            &train_columns,
+            resume_from,
+        )?);
+        logs.val
+            .push(CsvLog::open(&dir.join("val.csv"), &val_names, resume_from)?);
+    }
 
     let bar = crate::progress::bar(stage.steps, &stage.label, "steps");
     bar.set_position(learner.steps_done);
     let start = Instant::now();
     let first = learner.steps_done + 1;
-    let mut logs = Logs {
-        train: train_log,
-        val: val_log,
-    };
     let loss = std::thread::scope(|scope| {
         let (sender, batches) = std::sync::mpsc::sync_channel(PREFETCH);
         scope.spawn(move || {
@@ -146,20 +163,26 @@ fn run_steps(
                 .unwrap_or_else(|_| "no checkpoint was written yet".into());
             e.context(format!("{}: stopped at step {step}; {last}", stage.label))
         })?;
-        loss = metrics.loss();
+        let heads = metrics.per_head();
+        // The mean over heads: a plain learner's loss, a vmapped one's average.
+        loss = heads.iter().map(|m| m.loss()).sum::<f32>() / heads.len() as f32;
         window_steps += 1;
         if step.is_multiple_of(TRAIN_LOG_EVERY) || step == stage.steps {
             let rate = window_steps as f64 / window_start.elapsed().as_secs_f64();
-            let mut row: Vec<f64> = metrics.values.iter().map(|&v| v as f64).collect();
-            row.push(rate);
-            logs.train.row(step, &row)?;
+            for (log, head) in logs.train.iter_mut().zip(&heads) {
+                let mut row: Vec<f64> = head.values.iter().map(|&v| v as f64).collect();
+                row.push(rate);
+                log.row(step, &row)?;
+            }
             (window_start, window_steps) = (Instant::now(), 0);
             bar.set_message(format!("loss {loss:.4}"));
         }
         if step.is_multiple_of(VAL_EVERY) || step == stage.steps {
             let val = learner.evaluate(&val_batch(step)?.upload(&client)?)?;
-            let row: Vec<f64> = val.values.iter().map(|&v| v as f64).collect();
-            logs.val.row(step, &row)?;
+            for (log, head) in logs.val.iter_mut().zip(val.per_head()) {
+                let row: Vec<f64> = head.values.iter().map(|&v| v as f64).collect();
+                log.row(step, &row)?;
+            }
         }
         bar.inc(1);
         let interrupted = crate::interrupt::requested();

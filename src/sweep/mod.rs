@@ -1,5 +1,6 @@
-//! `idx sweep`: a grid over base configs, run as independent `idx run` processes that share their
-//! datasets and pretrained encoders.
+//! `idx sweep`: a grid over base configs, run as `idx run` processes that share their datasets and
+//! pretrained encoders. Runs that differ only in finetuning size and seed, and batch heads, run as
+//! one process (`idx run-group`), so that their heads train as vmapped learners (`run::heads`).
 //!
 //! ```text
 //! <out>/sweep.json                 the resolved grid: every run's facts (what `idx report` reads)
@@ -7,6 +8,7 @@
 //!       runs/<id>/log.txt          the run's output, appended across attempts
 //!       shared/data/…              datasets, one per distinct plan (see `run::RunOptions::shared`)
 //!       shared/pretrain/…          encoders, one per distinct pretraining stage
+//!       shared/finetune/…          chunks of batched heads; shared/head_widths.json
 //!       sweep.sbatch               with --slurm: the job-array script
 //! ```
 //!
@@ -111,11 +113,20 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
             .filter(|s| s.lock().expect("no panics").is_some())
             .count() as u64,
     );
-    let pending: Mutex<std::collections::VecDeque<usize>> = Mutex::new(
-        (0..selected.len())
-            .filter(|&i| statuses[i].lock().expect("no panics").is_none())
-            .collect(),
-    );
+    // Pending runs in groups that run as one process, so that their heads batch (see `group_key`).
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut keys: Vec<Option<String>> = Vec::new();
+    for i in (0..selected.len()).filter(|&i| statuses[i].lock().expect("no panics").is_none()) {
+        let key = group_key(&selected[i].config)?;
+        match keys.iter().position(|k| key.is_some() && k == &key) {
+            Some(g) => groups[g].push(i),
+            None => {
+                groups.push(vec![i]);
+                keys.push(key);
+            }
+        }
+    }
+    let pending = Mutex::new(std::collections::VecDeque::from(groups));
     crate::interrupt::install();
     std::thread::scope(|scope| {
         for _ in 0..options.workers.max(1) {
@@ -123,21 +134,31 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
                 if crate::interrupt::requested() {
                     return;
                 }
-                let Some(i) = pending.lock().expect("no panics").pop_front() else {
+                let Some(group) = pending.lock().expect("no panics").pop_front() else {
                     return;
                 };
-                let id = &selected[i].facts.id;
-                say(&bar, format!("start  {id}"));
-                let status = match execute(&out, id, options) {
-                    Ok(()) => RunStatus::Finished,
-                    Err(e) => RunStatus::Failed(format!("{e:#}")),
-                };
-                match &status {
-                    RunStatus::Failed(why) => say(&bar, format!("FAILED {id}: {why}")),
-                    _ => say(&bar, format!("done   {id}")),
+                let ids: Vec<&str> = group
+                    .iter()
+                    .map(|&i| selected[i].facts.id.as_str())
+                    .collect();
+                for id in &ids {
+                    say(&bar, format!("start  {id}"));
                 }
-                bar.inc(1);
-                *statuses[i].lock().expect("no panics") = Some(status);
+                let ended = execute(&out, &ids, options);
+                for (&i, id) in group.iter().zip(&ids) {
+                    let done = run_dir(&out, id).join("summary.json").exists();
+                    let status = match &ended {
+                        Ok(()) if done => RunStatus::Finished,
+                        Ok(()) => RunStatus::Failed("wrote no summary.json".into()),
+                        Err(e) => RunStatus::Failed(format!("{e:#}")),
+                    };
+                    match &status {
+                        RunStatus::Failed(why) => say(&bar, format!("FAILED {id}: {why}")),
+                        _ => say(&bar, format!("done   {id}")),
+                    }
+                    bar.inc(1);
+                    *statuses[i].lock().expect("no panics") = Some(status);
+                }
             });
         }
     });
@@ -209,27 +230,66 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     Ok(())
 }
 
-/// One run as an `idx run` child process, its output appended to the run's `log.txt`.
-fn execute(out: &Path, id: &str, options: &SweepOptions) -> Result<()> {
-    let dir = run_dir(out, id);
-    let log_path = dir.join("log.txt");
-    let log = std::fs::File::options()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .with_context(|| format!("opening {}", log_path.display()))?;
+/// Runs that may share a process: those whose configs differ only in their name, finetuning size
+/// and finetuning seeds, when they batch heads (`finetune.head_batches`). `None`: a run alone.
+fn group_key(config: &crate::config::Config) -> Result<Option<String>> {
+    let Some(finetune) = &config.finetune else {
+        return Ok(None);
+    };
+    let encoders = finetune
+        .representations
+        .iter()
+        .all(|r| r.encoder().is_some());
+    if finetune.head_batches.is_empty() || finetune.head_width == Some(1) || !encoders {
+        return Ok(None);
+    }
+    let mut key = config.clone();
+    key.name.clear();
+    let finetune = key.finetune.as_mut().expect("checked above");
+    finetune.episodes = 0;
+    finetune.seeds = None;
+    Ok(Some(serde_yaml::to_string(&key)?))
+}
+
+/// A group of runs as one child process: `idx run` for one, `idx run-group` for several. The
+/// output goes to the first run's `log.txt`; the others' logs say where it is.
+fn execute(out: &Path, ids: &[&str], options: &SweepOptions) -> Result<()> {
+    let dirs: Vec<PathBuf> = ids.iter().map(|id| run_dir(out, id)).collect();
+    let log_path = dirs[0].join("log.txt");
+    let open_log = |path: &Path| {
+        std::fs::File::options()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {}", path.display()))
+    };
+    let log = open_log(&log_path)?;
+    for dir in &dirs[1..] {
+        use std::io::Write;
+        writeln!(
+            open_log(&dir.join("log.txt"))?,
+            "finetuned in one process with {}; its output is in {}",
+            ids.join(", "),
+            log_path.display()
+        )?;
+    }
     let exe = std::env::current_exe().context("finding the idx binary")?;
     let mut command = Command::new(exe);
     command
         .arg("--artifacts")
         .arg(&options.artifacts_dir)
         .arg("--device")
-        .arg(options.device.name())
-        .arg("run")
-        .arg(dir.join("config.yaml"))
-        .arg("--out")
-        .arg(&dir)
-        .arg("--resume")
+        .arg(options.device.name());
+    match dirs.as_slice() {
+        [dir] => command
+            .arg("run")
+            .arg(dir.join("config.yaml"))
+            .arg("--out")
+            .arg(dir)
+            .arg("--resume"),
+        _ => command.arg("run-group").args(&dirs),
+    };
+    command
         .arg("--shared")
         .arg(out.join("shared"))
         .stdin(Stdio::null())
@@ -239,18 +299,17 @@ fn execute(out: &Path, id: &str, options: &SweepOptions) -> Result<()> {
         command.arg("--threads").arg(threads.to_string());
     }
     let mut child = command.spawn().context("starting idx run")?;
-    let pid_path = dir.join("worker.pid");
-    crate::data::write_atomic(&pid_path, child.id().to_string().as_bytes())?;
+    for dir in &dirs {
+        let pid = child.id().to_string();
+        crate::data::write_atomic(&dir.join("worker.pid"), pid.as_bytes())?;
+    }
     let status = child.wait().context("waiting for idx run")?;
-    let _ = std::fs::remove_file(&pid_path);
+    for dir in &dirs {
+        let _ = std::fs::remove_file(dir.join("worker.pid"));
+    }
     ensure!(
         status.success(),
         "idx run ended with {status}; see {}",
-        log_path.display()
-    );
-    ensure!(
-        dir.join("summary.json").exists(),
-        "idx run wrote no summary.json; see {}",
         log_path.display()
     );
     Ok(())

@@ -1,0 +1,468 @@
+//! Finetuning and evaluating BC heads, many at once. Every pending (run, representation, seed) of
+//! the given runs is a head. Heads that agree on everything but their data and seed (one encoder,
+//! one head shape, one schedule, one env) form a class; a class trains in chunks of W heads, each
+//! chunk one vmapped learner (`finetune.head_batches`), and rolls out in one loop over W × K
+//! environments. Each head draws exactly the batches, initial parameters and evaluation starts it
+//! would draw alone, so a chunk's heads are the independent heads (tests/heads.rs).
+//!
+//! W is `finetune.head_width` where the config fixes it; otherwise it is measured per device and
+//! shape: a few train steps at each exported width, the fastest per head wins (on CPU, vmap can
+//! lose to a loop; DESIGN.md §2). Measurements are kept in `head_widths.json` beside the shared
+//! stages (or in the run's directory), so a sweep measures once.
+//!
+//! ```text
+//! finetune/<representation>/seed-<i>/   train.csv val.csv eval.csv eval.json (every head)
+//!                                        checkpoint.* done.json (a head trained alone)
+//!                                        head.json (a head of a chunk: where its weights are)
+//! <root>/finetune/<representation>-heads-<key>/   a chunk's checkpoint.* done.json
+//! ```
+
+use super::{
+    evaluate, feature_rows, finetune_dir, pixel_rows, representation_name, short_key, state_rows,
+    step_seed, train, Policy, PolicyInput, Rollout, Rows, Run, SeedResult, Stage,
+};
+use crate::artifacts::ShapeSet;
+use crate::config::Representation;
+use crate::envs::VecEnv;
+use crate::runtime::Buffer;
+use crate::seeded::SplitMix64;
+use crate::stage_lock::StageLock;
+use crate::train::{load_params, HostBatch, Inference, Learner, Schedule};
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::btree_map::{BTreeMap, Entry};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One head: a run's policy for one representation and finetuning seed.
+#[derive(Clone, Copy)]
+struct Head<'a> {
+    run: &'a Run,
+    representation: Representation,
+    seed_index: usize,
+}
+
+impl Head<'_> {
+    fn dir(&self) -> PathBuf {
+        finetune_dir(&self.run.dir, self.representation, self.seed_index)
+    }
+
+    fn seed(&self) -> u64 {
+        self.run.config.seed ^ crate::data::finetune_seed(self.seed_index)
+    }
+
+    fn finetune(&self) -> &crate::config::FinetuneConfig {
+        self.run
+            .config
+            .finetune
+            .as_ref()
+            .expect("a head's run finetunes")
+    }
+
+    fn schedule(&self) -> Schedule {
+        Schedule {
+            lr: self.finetune().lr,
+            total_steps: self.finetune().steps_for(self.representation),
+        }
+    }
+
+    /// What heads must share to train as one learner and roll out in one loop.
+    fn class(&self) -> Result<String> {
+        let run = self.run;
+        let encoder = match self.representation.encoder() {
+            Some(objective) => {
+                let key = run.config.pretrain_key(objective)?;
+                Some(run.pretrain_dir(&key))
+            }
+            None => None,
+        };
+        let finetune = self.finetune();
+        Ok(format!(
+            "{} {:?} {:?} {} {} {} {}",
+            run.head_set(self.representation)?.shape.key(),
+            encoder,
+            self.schedule(),
+            finetune.checkpoint_every,
+            serde_json::to_string(&run.config.env)?,
+            run.config.eval.episodes,
+            run.config.seed,
+        ))
+    }
+}
+
+/// A head with its data loaded: training and validation rows, and its evaluation starts.
+struct Loaded<'a> {
+    head: Head<'a>,
+    train_rows: Rows,
+    val_rows: Rows,
+    starts: Vec<(u64, Vec<f64>)>,
+}
+
+/// The frozen encoder a class's heads read, if any.
+struct Encoder {
+    encode: Inference,
+    params: Vec<Buffer>,
+}
+
+/// Trains and evaluates every pending head of `runs`, batching what can be batched.
+pub(super) fn finetune_heads(runs: &[Run]) -> Result<()> {
+    let mut classes: BTreeMap<String, Vec<Head>> = BTreeMap::new();
+    for run in runs {
+        let Some(finetune) = &run.config.finetune else {
+            continue;
+        };
+        for seed_index in run.config.finetune_seed_indices() {
+            for &representation in &finetune.representations {
+                let head = Head {
+                    run,
+                    representation,
+                    seed_index,
+                };
+                if !head.dir().join("eval.json").exists() {
+                    classes.entry(head.class()?).or_default().push(head);
+                }
+            }
+        }
+    }
+    // One pool of environments per env and width in use, reused by every chunk of that width.
+    let mut pools: BTreeMap<(String, usize), VecEnv> = BTreeMap::new();
+    for heads in classes.values() {
+        let first = heads[0];
+        let run = first.run;
+        let single = run.head_set(first.representation)?;
+        let encoder = match first.representation.encoder() {
+            Some(objective) => {
+                let set = run
+                    .artifacts
+                    .shape_set(&run.config.pretrain_key(objective)?)?;
+                Some(Encoder {
+                    encode: Inference::new(&run.artifacts, &run.client, set, "encode")?,
+                    params: load_params(&run.client, set, &run.pretrain_dir(&set.shape))?,
+                })
+            }
+            None => None,
+        };
+        let mut rest = heads.as_slice();
+        let mut width = None;
+        while !rest.is_empty() {
+            let loaded = load(rest[0], encoder.as_ref())?;
+            let chosen = match width {
+                Some(w) => w,
+                None => *width.insert(choose_width(run, single, &loaded, heads.len())?),
+            };
+            // The widest exported width that fits what is left, down to a plain head.
+            let w = widths(run, single)
+                .into_iter()
+                .filter(|&w| w <= chosen && w <= rest.len())
+                .max()
+                .unwrap_or(1);
+            let mut chunk = vec![loaded];
+            for &head in &rest[1..w] {
+                chunk.push(load(head, encoder.as_ref())?);
+            }
+            rest = &rest[w..];
+            let k = run.config.eval.num_envs as usize;
+            let env = serde_json::to_string(&run.config.env)?;
+            let envs = match pools.entry((env, w)) {
+                Entry::Occupied(pool) => pool.into_mut(),
+                Entry::Vacant(slot) => {
+                    slot.insert(VecEnv::new(run.setup.factory.clone(), w * k, run.threads)?)
+                }
+            };
+            train_and_evaluate(&chunk, single, encoder.as_ref(), envs)?;
+        }
+    }
+    Ok(())
+}
+
+/// The head widths `single`'s config exports, 1 (the plain head) among them.
+fn widths(run: &Run, single: &ShapeSet) -> Vec<usize> {
+    let finetune = run.config.finetune.as_ref().expect("finetuning");
+    let exported = finetune.head_batches.iter().filter(|&&w| {
+        let key = crate::artifacts::ShapeKey {
+            heads: w,
+            ..single.shape.clone()
+        };
+        run.artifacts.shape_set(&key).is_ok()
+    });
+    std::iter::once(1)
+        .chain(exported.map(|&w| w as usize))
+        .collect()
+}
+
+/// The set of `single` vmapped over `width` heads.
+fn set_of_width<'a>(run: &'a Run, single: &'a ShapeSet, width: usize) -> Result<&'a ShapeSet> {
+    if width == 1 {
+        return Ok(single);
+    }
+    let key = crate::artifacts::ShapeKey {
+        heads: width as u32,
+        ..single.shape.clone()
+    };
+    run.artifacts.shape_set(&key)
+}
+
+fn load<'a>(head: Head<'a>, encoder: Option<&Encoder>) -> Result<Loaded<'a>> {
+    let run = head.run;
+    let name = format!("finetune-{}", head.seed_index);
+    let episodes = head.finetune().episodes;
+    let train_episodes = run.load(&name, Some(episodes))?;
+    let val_episodes = run.load(&format!("{name}-eval"), None)?;
+    let rows = |episodes: &[crate::data::Episode]| -> Result<Rows> {
+        Ok(match (encoder, head.representation) {
+            (Some(e), _) => feature_rows(episodes, &e.encode, &e.params)?,
+            (None, Representation::PixelsAug) => pixel_rows(episodes),
+            (None, _) => state_rows(episodes),
+        })
+    };
+    Ok(Loaded {
+        train_rows: rows(&train_episodes)?,
+        val_rows: rows(&val_episodes)?,
+        starts: run.eval_starts(head.seed_index, episodes)?,
+        head,
+    })
+}
+
+/// The measured cost of one train step per head, by width, for one device and shape.
+#[derive(Default, Serialize, Deserialize)]
+struct WidthTimes {
+    seconds_per_head_step: BTreeMap<usize, f64>,
+}
+
+/// `finetune.head_width`, or the measured fastest width per head among those that `jobs` heads
+/// can fill.
+fn choose_width(run: &Run, single: &ShapeSet, sample: &Loaded, jobs: usize) -> Result<usize> {
+    let finetune = run.config.finetune.as_ref().expect("finetuning");
+    if let Some(width) = finetune.head_width {
+        return Ok(width as usize);
+    }
+    let candidates: Vec<usize> = widths(run, single)
+        .into_iter()
+        .filter(|&w| w <= jobs)
+        .collect();
+    if candidates.len() == 1 {
+        return Ok(1);
+    }
+    let root = run.shared.as_ref().map_or(&run.dir, |s| &s.root);
+    let path = root.join("head_widths.json");
+    // One measurement at a time, so that two sweep workers do not time each other.
+    let _lock = StageLock::acquire(&path)?;
+    let mut all: BTreeMap<String, WidthTimes> = match std::fs::read(&path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: not a head width table", path.display()))?,
+        Err(_) => BTreeMap::new(),
+    };
+    let key = format!("{} {}", run.client.device.name(), single.shape.key());
+    let times = all.entry(key.clone()).or_default();
+    for &width in &candidates {
+        if let Entry::Vacant(slot) = times.seconds_per_head_step.entry(width) {
+            slot.insert(time_step(
+                run,
+                set_of_width(run, single, width)?,
+                sample,
+                width,
+            )?);
+        }
+    }
+    let per_head = |w: &usize| times.seconds_per_head_step[w];
+    let best = *candidates
+        .iter()
+        .min_by(|a, b| per_head(a).total_cmp(&per_head(b)))
+        .expect("1 is a candidate");
+    let table: Vec<String> = candidates
+        .iter()
+        .map(|w| format!("{w}: {:.3} ms", per_head(w) * 1e3))
+        .collect();
+    eprintln!(
+        "head width for {key}: {best} (train step per head {})",
+        table.join(", ")
+    );
+    crate::data::write_atomic(&path, &serde_json::to_vec_pretty(&all)?)?;
+    Ok(best)
+}
+
+/// The median wall time of one train step of `set` divided by its `width` heads.
+fn time_step(run: &Run, set: &ShapeSet, sample: &Loaded, width: usize) -> Result<f64> {
+    let seeds: Vec<u64> = (0..width as u64).collect();
+    let schedule = sample.head.schedule();
+    let mut learner = Learner::with_seeds(&run.artifacts, &run.client, set, &seeds, schedule)?;
+    let mut rng = SplitMix64::new(0);
+    let parts = vec![sample.train_rows.sample(&set.batch, &mut rng)?; width];
+    let batch = HostBatch::stack(&parts, &set.stacked_batch()?)?.upload(&run.client)?;
+    const STEPS: usize = 10;
+    let mut times = Vec::new();
+    for _ in 0..4 {
+        let start = Instant::now();
+        for _ in 0..STEPS {
+            learner.step(&batch)?;
+        }
+        times.push(start.elapsed().as_secs_f64() / (STEPS * width) as f64);
+    }
+    // The first round warms up; the median of the rest.
+    times.remove(0);
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
+}
+
+/// One chunk of heads: one learner, one rollout loop over `envs` (width × K environments).
+fn train_and_evaluate(
+    chunk: &[Loaded],
+    single: &ShapeSet,
+    encoder: Option<&Encoder>,
+    envs: &VecEnv,
+) -> Result<()> {
+    let first = &chunk[0].head;
+    let run = first.run;
+    let width = chunk.len();
+    let set = set_of_width(run, single, width)?;
+    let name = representation_name(first.representation);
+    let seeds: Vec<u64> = chunk.iter().map(|l| l.head.seed()).collect();
+    let schedule = first.schedule();
+    let mut learner = Learner::with_seeds(&run.artifacts, &run.client, set, &seeds, schedule)?;
+    let head_dirs: Vec<PathBuf> = chunk.iter().map(|l| l.head.dir()).collect();
+    let members: Vec<String> = chunk.iter().map(|l| member_name(&l.head)).collect();
+    let stage = Stage {
+        dir: match width {
+            1 => head_dirs[0].clone(),
+            _ => run
+                .shared
+                .as_ref()
+                .map_or(&run.dir, |s| &s.root)
+                .join("finetune")
+                .join(format!(
+                    "{name}-heads-{}",
+                    short_key(&members.iter().map(String::as_str).collect::<Vec<_>>())
+                )),
+        },
+        label: match width {
+            1 => format!("finetune {}", members[0]),
+            _ => format!("finetune {width} {name} heads"),
+        },
+        steps: schedule.total_steps,
+        checkpoint_every: first.finetune().checkpoint_every,
+        resume: run.resume,
+        head_dirs: if width == 1 {
+            Vec::new()
+        } else {
+            head_dirs.clone()
+        },
+    };
+    let stacked = set.stacked_batch()?;
+    let batch_of = |stream: u64, step: u64| -> Result<HostBatch> {
+        let parts = chunk
+            .iter()
+            .map(|l| {
+                let rows = if stream == 0 {
+                    &l.train_rows
+                } else {
+                    &l.val_rows
+                };
+                let mut rng = SplitMix64::new(step_seed(l.head.seed(), stream, step));
+                rows.sample(&single.batch, &mut rng)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        HostBatch::stack(&parts, &stacked)
+    };
+    train(&stage, &mut learner, &|s| batch_of(0, s), &|s| {
+        batch_of(1, s)
+    })?;
+    if width > 1 {
+        for (index, dir) in head_dirs.iter().enumerate() {
+            let pointer = HeadPointer {
+                chunk: stage.dir.clone(),
+                index,
+                heads: members.clone(),
+            };
+            crate::data::write_atomic(
+                &dir.join("head.json"),
+                &serde_json::to_vec_pretty(&pointer)?,
+            )?;
+        }
+    }
+
+    // Evaluation: head h drives environments h·K..(h+1)·K of each group (see `evaluate`).
+    let act = Inference::new(&run.artifacts, &run.client, set, "act")?;
+    let input = match (encoder, first.representation) {
+        (Some(e), _) => PolicyInput::Encoded(&e.encode, &e.params),
+        (None, Representation::PixelsAug) => PolicyInput::Pixels,
+        (None, _) => PolicyInput::States,
+    };
+    let policy = Policy {
+        input,
+        act: &act,
+        params: learner.params(),
+    };
+    let k = envs.len / width;
+    let episodes = chunk[0].starts.len();
+    let groups = episodes.div_ceil(k);
+    let mut starts = Vec::with_capacity(groups * width * k);
+    for group in 0..groups {
+        for loaded in chunk {
+            let part = &loaded.starts[group * k..((group + 1) * k).min(episodes)];
+            starts.extend_from_slice(part);
+            // A short last group is padded with its last start; those rollouts are dropped.
+            starts.extend(std::iter::repeat_n(
+                part[part.len() - 1].clone(),
+                k - part.len(),
+            ));
+        }
+    }
+    let rollouts = evaluate(&policy, envs, &starts, run.setup.max_steps)?;
+    for (h, loaded) in chunk.iter().enumerate() {
+        let own: Vec<Rollout> = (0..groups)
+            .flat_map(|g| {
+                let from = (g * width + h) * k;
+                rollouts[from..from + k.min(episodes - g * k)].to_vec()
+            })
+            .collect();
+        write_evaluation(&loaded.head, &own, learner.steps_done)?;
+    }
+    Ok(())
+}
+
+/// A head of a chunk: the chunk's checkpoint holds its weights at `index` of the head axis.
+#[derive(Serialize, Deserialize)]
+struct HeadPointer {
+    chunk: PathBuf,
+    index: usize,
+    heads: Vec<String>,
+}
+
+/// `<run>/<representation>/seed-<i>`, naming a head across runs.
+fn member_name(head: &Head) -> String {
+    let run = head
+        .run
+        .dir
+        .file_name()
+        .map(Path::new)
+        .unwrap_or(Path::new(""));
+    format!(
+        "{}/{}/seed-{}",
+        run.display(),
+        representation_name(head.representation),
+        head.seed_index
+    )
+}
+
+fn write_evaluation(head: &Head, rollouts: &[Rollout], step: u64) -> Result<()> {
+    let dir = head.dir();
+    let columns = ["episode", "seed", "success", "first_success_step"].map(String::from);
+    let mut log = super::csv_log::CsvLog::open(&dir.join("eval.csv"), &columns, None)?;
+    for (episode, rollout) in rollouts.iter().enumerate() {
+        let first = rollout.first_success.map_or(-1.0, |s| s as f64);
+        let success = if rollout.success { 1.0 } else { 0.0 };
+        log.row(step, &[episode as f64, rollout.seed as f64, success, first])?;
+    }
+    let result = SeedResult {
+        seed_index: head.seed_index,
+        episodes: rollouts.len(),
+        successes: rollouts.iter().filter(|r| r.success).count(),
+    };
+    eprintln!(
+        "evaluate {}: success {}/{}",
+        member_name(head),
+        result.successes,
+        result.episodes
+    );
+    crate::data::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
+}
