@@ -50,6 +50,11 @@ class ShapeSet:
         self.params_template = jax.eval_shape(lambda k: self.objective.init(k, shape), jax.random.key(0))
         self.params_treedef = jax.tree_util.tree_structure(self.params_template)
         self.param_specs = leaf_specs("params", self.params_template)
+        if getattr(self.objective, "FROZEN", False):
+            # A frozen encoder (the bring-your-own ResNet): its weights are all its state.
+            self.state_specs, self.batch_specs = list(self.param_specs), []
+            self.train_metrics = self.eval_metrics = []
+            return
         self.state_specs = (
             self.param_specs
             + leaf_specs("mu", self.params_template)
@@ -102,6 +107,9 @@ class ShapeSet:
         shape, objective = self.shape, self.objective
         n_state, n_batch = len(self.state_specs), len(self.batch_specs)
         rng_spec, hparams_spec = ("rng", (2,), "uint32"), ("hparams", (2,), "float32")
+        pixels = ("pixels", (shape.infer_batch, shape.image_size, shape.image_size, 3), "uint8")
+        if getattr(objective, "FROZEN", False):
+            return self._frozen_graphs(rng_spec, pixels)
 
         def init(rng):
             params = objective.init(jax.random.wrap_key_data(rng), shape)
@@ -158,7 +166,6 @@ class ShapeSet:
             out = ("action", (shape.infer_batch, shape.action_dim), "float32")
             graphs.append(Graph("act", act, self.param_specs + [obs], [out], [], []))
         else:
-            pixels = ("pixels", (shape.infer_batch, shape.image_size, shape.image_size, 3), "uint8")
 
             def encode(*args):
                 return objective.encode(self._params(args[:-1]), args[-1])
@@ -168,6 +175,23 @@ class ShapeSet:
         if shape.heads > 1:
             return [over_heads(graph, shape.heads) for graph in graphs]
         return graphs
+
+    def _frozen_graphs(self, rng_spec, pixels) -> list[Graph]:
+        """A frozen encoder's init (random weights of its layout, for tests) and encode."""
+        objective = self.objective
+
+        def init(rng):
+            params = objective.init(jax.random.wrap_key_data(rng), self.shape)
+            return tuple(jax.tree_util.tree_leaves(params))
+
+        def encode(*args):
+            return objective.encode(self._params(args[:-1]), args[-1])
+
+        out = ("embedding", (self.shape.infer_batch, objective.FEATURES), "float32")
+        return [
+            Graph("init", init, [rng_spec], list(self.param_specs), [], []),
+            Graph("encode", encode, self.param_specs + [pixels], [out], [], []),
+        ]
 
 
 def over_heads(graph: Graph, heads: int) -> Graph:

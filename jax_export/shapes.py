@@ -13,6 +13,8 @@ import yaml
 
 PRETRAIN_OBJECTIVES = ("id", "bc", "fd_i", "fd_e", "cont")
 POLICY_OBJECTIVES = ("finetune_bc", "pixels_aug", "states")
+# Frozen ResNet-18s on weights the user brings (objectives/resnet18.py): 512-d features.
+BROUGHT_WEIGHTS = ("imagenet", "r3m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,10 +57,13 @@ def shapes_for_config(config: dict) -> list[Shape]:
             out.append(Shape(objective, image, action, target, 0, n, batch, infer))
     batch = finetune.get("batch_size", 256)
     for representation in finetune.get("representations", []):
-        if representation in PRETRAIN_OBJECTIVES:
-            out.append(Shape("finetune_bc", 0, action, 0, 64, 1, batch, infer))
+        if representation in PRETRAIN_OBJECTIVES + BROUGHT_WEIGHTS:
+            width = 512 if representation in BROUGHT_WEIGHTS else 64
+            out.append(Shape("finetune_bc", 0, action, 0, width, 1, batch, infer))
             for heads in finetune.get("head_batches", []):
-                out.append(Shape("finetune_bc", 0, action, 0, 64, 1, batch, infer, heads))
+                out.append(Shape("finetune_bc", 0, action, 0, width, 1, batch, infer, heads))
+            if representation in BROUGHT_WEIGHTS:
+                out.append(Shape("resnet18", image, 0, 0, 0, 1, 0, infer))
         elif representation == "pixels_aug":
             out.append(Shape("pixels_aug", image, action, 0, 0, 1, batch, infer))
         elif representation == "states":
@@ -110,7 +115,7 @@ def shapes_for_sweeps(paths) -> dict[str, Shape]:
 
 
 # Files that run graphs rather than define them: editing them does not make artifacts stale.
-NOT_GRAPH_SOURCES = ("run_exported.py",)
+NOT_GRAPH_SOURCES = ("run_exported.py", "convert_weights.py")
 
 
 def source_hash(root: pathlib.Path) -> str:

@@ -154,3 +154,12 @@ def test_adamw_matches_optax():
         ours = optim.apply_adamw(ours, jax.tree_util.tree_map(lambda p: jnp.sin(p * (step + 1)), ours["params"]), lr)
         for name in params:
             np.testing.assert_allclose(ours["params"][name], reference[name], rtol=1e-6, atol=1e-7)
+
+
+def test_resnet18_has_torchvisions_trunk():
+    # torchvision's resnet18: 11,689,512 parameters, minus fc (513,000), plus 9,600 batch-norm
+    # statistics; 100 tensors once fc and num_batches_tracked are dropped.
+    shape_set = ShapeSet(Shape("resnet18", 48, 0, 0, 0, 1, 0, 4))
+    assert shape_set.param_counts() == {"resnet18": 11_689_512 - 513_000 + 9_600}
+    assert len(shape_set.param_specs) == 100
+    assert [g.name for g in shape_set.graphs()] == ["init", "encode"]

@@ -291,7 +291,7 @@ impl Artifacts {
 }
 
 /// Files that run graphs rather than define them (jax_export/shapes.py's NOT_GRAPH_SOURCES).
-const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py"];
+const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py", "convert_weights.py"];
 
 /// sha256 over `*.py` under `root` (tests and runners excluded), in sorted relative-path order: the
 /// same bytes jax_export/shapes.py hashes.

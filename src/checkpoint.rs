@@ -10,6 +10,7 @@
 
 use crate::artifacts::{hex, TensorSpec};
 use crate::data::write_atomic;
+use crate::safetensors::TensorInfo;
 use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -44,13 +45,6 @@ fn safetensors_dtype(dtype: &str) -> Result<&'static str> {
         "uint8" => "U8",
         other => bail!("no safetensors dtype for {other:?}"),
     })
-}
-
-#[derive(Serialize, Deserialize)]
-struct TensorInfo {
-    dtype: String,
-    shape: Vec<i64>,
-    data_offsets: [usize; 2],
 }
 
 pub fn paths(dir: &Path) -> (PathBuf, PathBuf) {
@@ -134,33 +128,15 @@ pub fn load(dir: &Path, expected_key: &str) -> Result<Checkpoint> {
         sidecar.display(),
         layout.safetensors_sha256
     );
-    let header_len = u64::from_le_bytes(file[..8].try_into()?) as usize;
-    let header: BTreeMap<String, serde_json::Value> =
-        serde_json::from_slice(&file[8..8 + header_len])?;
-    let data = &file[8 + header_len..];
+    let file = crate::safetensors::Tensors::parse(&tensors, file)?;
     let mut arrays = Vec::new();
     let mut specs = Vec::new();
     for name in &layout.order {
-        let info: TensorInfo = serde_json::from_value(
-            header
-                .get(name)
-                .with_context(|| format!("{}: no tensor {name}", tensors.display()))?
-                .clone(),
-        )?;
-        let [start, end] = info.data_offsets;
-        arrays.push(data[start..end].to_vec());
-        specs.push(TensorSpec {
-            name: name.clone(),
-            shape: info.shape,
-            dtype: match info.dtype.as_str() {
-                "F32" => "float32",
-                "I32" => "int32",
-                "U32" => "uint32",
-                "U8" => "uint8",
-                other => bail!("{}: unsupported dtype {other}", tensors.display()),
-            }
-            .into(),
-        });
+        let (spec, bytes) = file
+            .get(name)?
+            .with_context(|| format!("{}: no tensor {name}", tensors.display()))?;
+        arrays.push(bytes.to_vec());
+        specs.push(spec);
     }
     Ok(Checkpoint {
         layout,

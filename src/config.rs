@@ -56,9 +56,31 @@ pub enum Representation {
     Cont,
     PixelsAug,
     States,
+    /// A frozen ImageNet ResNet-18 (timm's), on weights the user brings (`finetune.weights`).
+    Imagenet,
+    /// A frozen R3M ResNet-18, on weights the user brings (`finetune.weights`).
+    R3m,
 }
 
+/// The width of the frozen encoders' features: the pretrained ones, and the brought ResNet-18.
+pub const FEATURES: u32 = 64;
+pub const RESNET_FEATURES: u32 = 512;
+
 impl Representation {
+    /// Whether the representation is a frozen network on weights the user brings.
+    pub fn brings_weights(self) -> bool {
+        matches!(self, Representation::Imagenet | Representation::R3m)
+    }
+
+    /// The width of the features the policy head reads, for a frozen encoder.
+    pub fn feature_width(self) -> Option<u32> {
+        match self {
+            Representation::PixelsAug | Representation::States => None,
+            r if r.brings_weights() => Some(RESNET_FEATURES),
+            _ => Some(FEATURES),
+        }
+    }
+
     /// The pretraining objective behind a representation; none for the scratch baselines.
     pub fn encoder(self) -> Option<Objective> {
         Some(match self {
@@ -67,7 +89,10 @@ impl Representation {
             Representation::FdI => Objective::FdI,
             Representation::FdE => Objective::FdE,
             Representation::Cont => Objective::Cont,
-            Representation::PixelsAug | Representation::States => return None,
+            Representation::PixelsAug
+            | Representation::States
+            | Representation::Imagenet
+            | Representation::R3m => return None,
         })
     }
 }
@@ -188,6 +213,10 @@ pub struct FinetuneConfig {
     /// of them when absent. A sweep gives each of its runs one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seeds: Option<Vec<usize>>,
+    /// The ResNet-18 weights of `imagenet` and `r3m` (safetensors in torchvision's names; see the
+    /// README's "Bring your own weights"): they cannot be downloaded here.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub weights: BTreeMap<Representation, std::path::PathBuf>,
 }
 
 impl FinetuneConfig {
@@ -476,6 +505,30 @@ impl Config {
                     "lists widths of at least 2 heads (1 is the plain head)".into(),
                 )?;
             }
+            for representation in &finetune.representations {
+                if representation.brings_weights() && !finetune.weights.contains_key(representation)
+                {
+                    fail(
+                        "finetune.representations",
+                        format!(
+                            "has {}, whose ResNet-18 weights cannot be downloaded here; give them \
+                             as finetune.weights.{} (a safetensors file; README: Bring your own \
+                             weights)",
+                            crate::run::representation_name(*representation),
+                            crate::run::representation_name(*representation)
+                        ),
+                    )?;
+                }
+            }
+            if let Some(r) = finetune.weights.keys().find(|r| !r.brings_weights()) {
+                fail(
+                    "finetune.weights",
+                    format!(
+                        "has {}; only imagenet and r3m take brought weights",
+                        crate::run::representation_name(*r)
+                    ),
+                )?;
+            }
             if let Some(width) = finetune.head_width {
                 if width != 1 && !finetune.head_batches.contains(&width) {
                     fail(
@@ -590,18 +643,24 @@ impl Config {
         if let Some(finetune) = &self.finetune {
             let batch = finetune.batch_size;
             for representation in &finetune.representations {
-                keys.push(match representation {
-                    Representation::PixelsAug => key("pixels_aug", env.image_size, 0, 0, 1, batch),
-                    Representation::States => key("states", 0, 0, env.state_dim, 1, batch),
-                    _ => key("finetune_bc", 0, 0, 64, 1, batch),
-                });
-                if representation.encoder().is_some() {
-                    for &heads in &finetune.head_batches {
-                        keys.push(ShapeKey {
-                            heads,
-                            ..key("finetune_bc", 0, 0, 64, 1, batch)
-                        });
-                    }
+                let Some(width) = representation.feature_width() else {
+                    keys.push(match representation {
+                        Representation::PixelsAug => {
+                            key("pixels_aug", env.image_size, 0, 0, 1, batch)
+                        }
+                        _ => key("states", 0, 0, env.state_dim, 1, batch),
+                    });
+                    continue;
+                };
+                keys.push(key("finetune_bc", 0, 0, width, 1, batch));
+                for &heads in &finetune.head_batches {
+                    keys.push(ShapeKey {
+                        heads,
+                        ..key("finetune_bc", 0, 0, width, 1, batch)
+                    });
+                }
+                if representation.brings_weights() {
+                    keys.push(resnet_key(env.image_size, infer));
                 }
             }
         }
@@ -627,6 +686,11 @@ impl Config {
     }
 
     /// The finetuning datasets (seed indices) this run finetunes on.
+    /// The shape set of the frozen ResNet-18 behind `imagenet` and `r3m`.
+    pub fn resnet_key(&self) -> ShapeKey {
+        resnet_key(self.env.image_size, self.eval.num_envs)
+    }
+
     pub fn finetune_seed_indices(&self) -> Vec<usize> {
         let all = self.data.as_ref().map_or(0, |d| d.finetune_seeds);
         match self.finetune.as_ref().and_then(|f| f.seeds.clone()) {
@@ -701,6 +765,21 @@ pub(crate) fn line_of(text: &str, dotted: &str) -> usize {
         }
     }
     line.max(1)
+}
+
+/// The frozen ResNet-18's shape set: pixels in, 512-d features out, no training.
+fn resnet_key(image_size: u32, infer_batch: u32) -> ShapeKey {
+    ShapeKey {
+        objective: "resnet18".into(),
+        image_size,
+        action_dim: 0,
+        target_dim: 0,
+        state_dim: 0,
+        nstep: 1,
+        batch: 0,
+        infer_batch,
+        heads: 1,
+    }
 }
 
 #[cfg(test)]
@@ -785,6 +864,41 @@ eval:
         let line = text.lines().position(|l| l == "  lr: -1.0").unwrap() + 1;
         assert!(
             err.contains(&format!("test.yaml:{line}: `pretrain.lr`")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn brought_weights_must_be_named() {
+        let text = SMOKE.replace(
+            "  representations: [id, states]",
+            "  representations: [id, imagenet]",
+        );
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        let line = text
+            .lines()
+            .position(|l| l.contains("[id, imagenet]"))
+            .unwrap()
+            + 1;
+        assert!(
+            err.contains(&format!(
+                "test.yaml:{line}: `finetune.representations` has imagenet"
+            )) && err.contains("finetune.weights.imagenet"),
+            "{err}"
+        );
+        let named = text.replace(
+            "  representations: [id, imagenet]",
+            "  representations: [id, imagenet]\n  weights: {imagenet: w.safetensors}",
+        );
+        let config = parse(&named).unwrap();
+        assert!(config
+            .shape_keys()
+            .iter()
+            .any(|k| k.key() == "resnet18-px32-a0-t0-s0-n1-b0-k4"));
+        let wrong = named.replace("{imagenet: w.safetensors}", "{imagenet: w, id: x}");
+        let err = format!("{:#}", parse(&wrong).unwrap_err());
+        assert!(
+            err.contains("only imagenet and r3m take brought weights"),
             "{err}"
         );
     }

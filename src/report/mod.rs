@@ -272,9 +272,19 @@ fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
 }
 
 /// The paper's order of representations.
-const ORDER: [&str; 7] = ["id", "bc", "fd_i", "fd_e", "cont", "pixels_aug", "states"];
+const ORDER: [&str; 9] = [
+    "id",
+    "bc",
+    "fd_i",
+    "fd_e",
+    "cont",
+    "imagenet",
+    "r3m",
+    "pixels_aug",
+    "states",
+];
 
-/// The distinct names, representations in the paper's order (others, such as `state`, after).
+/// The distinct names, representations in the paper's order (others, such as `state`, first).
 fn in_paper_order(names: impl IntoIterator<Item = String>) -> Vec<String> {
     let mut names: Vec<String> = names.into_iter().collect();
     names.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));

@@ -1,6 +1,6 @@
 //! Finetuning and evaluating BC heads, many at once. Every pending (run, representation, seed) of
-//! the given runs is a head. Heads that agree on everything but their data and seed (one encoder,
-//! one head shape, one schedule, one env) form a class; a class trains in chunks of W heads, each
+//! the given runs is a head. Heads that agree on everything but their data, context and seed (one
+//! encoder, one head shape, one schedule, one simulator) form a class; a class trains in chunks of W heads, each
 //! chunk one vmapped learner (`finetune.head_batches`), and rolls out in one loop over W × K
 //! environments. Each head draws exactly the batches, initial parameters and evaluation starts it
 //! would draw alone, so a chunk's heads are the independent heads (tests/heads.rs).
@@ -70,11 +70,8 @@ impl Head<'_> {
     fn class(&self) -> Result<String> {
         let run = self.run;
         let encoder = match self.representation.encoder() {
-            Some(objective) => {
-                let key = run.config.pretrain_key(objective)?;
-                Some(run.pretrain_dir(&key))
-            }
-            None => None,
+            Some(objective) => Some(run.pretrain_dir(&run.config.pretrain_key(objective)?)),
+            None => self.finetune().weights.get(&self.representation).cloned(),
         };
         let finetune = self.finetune();
         Ok(format!(
@@ -83,11 +80,20 @@ impl Head<'_> {
             encoder,
             self.schedule(),
             finetune.checkpoint_every,
-            serde_json::to_string(&run.config.env)?,
+            rollout_env(&run.config.env)?,
             run.config.eval.episodes,
             run.config.seed,
         ))
     }
+}
+
+/// The env a head rolls out in. The finetuning context (`env.finetune_task`) is left out: it picks
+/// the head's datasets and evaluation starts, never the simulator, so heads of several contexts
+/// share one pool of environments (each head's starts carry its contexts).
+fn rollout_env(env: &crate::config::EnvConfig) -> Result<String> {
+    let mut env = env.clone();
+    env.finetune_task = 0;
+    Ok(serde_json::to_string(&env)?)
 }
 
 /// A head with its data loaded: training and validation rows, and its evaluation starts.
@@ -130,18 +136,7 @@ pub(super) fn finetune_heads(runs: &[Run]) -> Result<()> {
         let first = heads[0];
         let run = first.run;
         let single = run.head_set(first.representation)?;
-        let encoder = match first.representation.encoder() {
-            Some(objective) => {
-                let set = run
-                    .artifacts
-                    .shape_set(&run.config.pretrain_key(objective)?)?;
-                Some(Encoder {
-                    encode: Inference::new(&run.artifacts, &run.client, set, "encode")?,
-                    params: load_params(&run.client, set, &run.pretrain_dir(&set.shape))?,
-                })
-            }
-            None => None,
-        };
+        let encoder = open_encoder(first)?;
         let mut rest = heads.as_slice();
         let mut width = None;
         while !rest.is_empty() {
@@ -162,8 +157,7 @@ pub(super) fn finetune_heads(runs: &[Run]) -> Result<()> {
             }
             rest = &rest[w..];
             let k = run.config.eval.num_envs as usize;
-            let env = serde_json::to_string(&run.config.env)?;
-            let envs = match pools.entry((env, w)) {
+            let envs = match pools.entry((rollout_env(&run.config.env)?, w)) {
                 Entry::Occupied(pool) => pool.into_mut(),
                 Entry::Vacant(slot) => {
                     slot.insert(VecEnv::new(run.setup.factory.clone(), w * k, run.threads)?)
@@ -173,6 +167,35 @@ pub(super) fn finetune_heads(runs: &[Run]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The frozen encoder `head` reads: a pretrained one, or the ResNet-18 on brought weights.
+fn open_encoder(head: Head) -> Result<Option<Encoder>> {
+    let run = head.run;
+    let (set, params) = match head.representation.encoder() {
+        Some(objective) => {
+            let set = run
+                .artifacts
+                .shape_set(&run.config.pretrain_key(objective)?)?;
+            let params = load_params(&run.client, set, &run.pretrain_dir(&set.shape))?;
+            (set, params)
+        }
+        None if head.representation.brings_weights() => {
+            let set = run.artifacts.shape_set(&run.config.resnet_key())?;
+            let name = representation_name(head.representation);
+            let path = &head.finetune().weights[&head.representation];
+            let params =
+                crate::weights::load_resnet(&run.client, set, path).with_context(|| {
+                    format!("{}: finetune.weights.{name}", run.config.path.display())
+                })?;
+            (set, params)
+        }
+        None => return Ok(None),
+    };
+    Ok(Some(Encoder {
+        encode: Inference::new(&run.artifacts, &run.client, set, "encode")?,
+        params,
+    }))
 }
 
 /// The head widths `single`'s config exports, 1 (the plain head) among them.

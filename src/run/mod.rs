@@ -329,6 +329,8 @@ pub fn representation_name(representation: Representation) -> &'static str {
     match representation {
         Representation::PixelsAug => "pixels_aug",
         Representation::States => "states",
+        Representation::Imagenet => "imagenet",
+        Representation::R3m => "r3m",
         other => other.encoder().expect("pretrained").name(),
     }
 }
@@ -509,17 +511,32 @@ impl Run {
         Ok(())
     }
 
+    /// The plain (one-head) policy shape set of `representation`.
     fn head_set(&self, representation: Representation) -> Result<&ShapeSet> {
         let objective = match representation {
             Representation::PixelsAug => "pixels_aug",
             Representation::States => "states",
             _ => "finetune_bc",
         };
+        let finetune = self
+            .config
+            .finetune
+            .as_ref()
+            .context("no finetune section")?;
         let key = self
             .config
             .shape_keys()
             .into_iter()
-            .find(|k| k.objective == objective)
+            .find(|k| {
+                // Not a probe's head (other widths and batch) nor a vmapped one.
+                k.objective == objective
+                    && k.heads == 1
+                    && k.action_dim == self.config.env.action_dim
+                    && k.batch == finetune.batch_size
+                    && representation
+                        .feature_width()
+                        .is_none_or(|width| k.state_dim == width)
+            })
             .context("the config's finetuning shapes")?;
         self.artifacts.shape_set(&key)
     }

@@ -1,6 +1,6 @@
 //! `idx sweep`: a grid over base configs, run as `idx run` processes that share their datasets and
-//! pretrained encoders. Runs that differ only in finetuning size and seed, and batch heads, run as
-//! one process (`idx run-group`), so that their heads train as vmapped learners (`run::heads`).
+//! pretrained encoders. Runs that differ only in finetuning size, seed and context, and batch heads,
+//! run as one process (`idx run-group`), so that their heads train as vmapped learners (`run::heads`).
 //!
 //! ```text
 //! <out>/sweep.json                 the resolved grid: every run's facts (what `idx report` reads)
@@ -230,8 +230,10 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     Ok(())
 }
 
-/// Runs that may share a process: those whose configs differ only in their name, finetuning size
-/// and finetuning seeds, when they batch heads (`finetune.head_batches`). `None`: a run alone.
+/// Runs that may share a process: those whose configs differ only in their name, finetuning size,
+/// finetuning seeds and context, when they batch heads (`finetune.head_batches`). `None`: a run
+/// alone. (Contexts whose pretraining differs get different encoders, so their heads still train
+/// apart, in the one process.)
 fn group_key(config: &crate::config::Config) -> Result<Option<String>> {
     let Some(finetune) = &config.finetune else {
         return Ok(None);
@@ -248,6 +250,7 @@ fn group_key(config: &crate::config::Config) -> Result<Option<String>> {
     let finetune = key.finetune.as_mut().expect("checked above");
     finetune.episodes = 0;
     finetune.seeds = None;
+    key.env.finetune_task = 0;
     Ok(Some(serde_yaml::to_string(&key)?))
 }
 
@@ -334,5 +337,46 @@ fn print_statuses(out: &Path, statuses: &[(String, RunStatus)]) {
             })
             .unwrap_or_default();
         println!("{id:<40} {label:<9} {summary}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_differing_in_size_seed_and_context_share_a_group() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke_sweep.yaml");
+        let path = dir.path().join("sweep.yaml");
+        let grid = "    representation: [id, pixels_aug]\n    finetune_episodes: [1, 2]\n    \
+                    seed: [0, 1]\n";
+        let text = format!("name: t\ngrids:\n  - base: [{}]\n{grid}", base.display());
+        std::fs::write(&path, text).unwrap();
+        let sweep = Sweep::load(&path).unwrap();
+        let keys: Vec<Option<String>> = sweep
+            .runs
+            .iter()
+            .map(|r| group_key(&r.config).unwrap())
+            .collect();
+        // The 4 ID runs form one group; each Pixels+Aug run (no encoder to share) is alone.
+        let (id, pixels) = keys.split_at(4);
+        assert!(id.iter().all(|k| k.is_some() && k == &id[0]), "{id:?}");
+        assert!(pixels.iter().all(Option::is_none));
+        // Another context joins the group (the point mass has one; the key ignores which).
+        let mut other = sweep.runs[0].config.clone();
+        other.env.finetune_task = 3;
+        assert_eq!(group_key(&other).unwrap(), id[0]);
+        // Another pretraining schedule, or a width of 1, does not.
+        let mut other = sweep.runs[0].config.clone();
+        other.pretrain.as_mut().unwrap().steps += 1;
+        assert_ne!(group_key(&other).unwrap(), id[0]);
+        let mut fixed = sweep.runs[0].config.clone();
+        fixed.finetune.as_mut().unwrap().head_width = Some(1);
+        assert_eq!(
+            group_key(&fixed).unwrap(),
+            None,
+            "a width of 1 batches nothing"
+        );
     }
 }
