@@ -11,8 +11,9 @@ use std::time::Instant;
 
 /// `idx bench eval`: rollout throughput with one batched `encode` + `act` call per step for all K
 /// environments, against one call per environment per step (graphs exported at batch 1), on the same
-/// K lockstep environments, alternating A, B. The policy is freshly initialized (speed does not
-/// depend on training; the point mass never ends an episode early, so both sides step equally).
+/// K lockstep environments, alternating A, B, from the same seeded starts on the finetuning
+/// contexts. The policy is freshly initialized (speed does not depend on training; it rarely ends
+/// an episode early, and both sides roll out the same episodes).
 pub fn eval(
     config: &Path,
     single_config: &Path,
@@ -56,7 +57,7 @@ pub fn eval(
         sides.push((encoder_learner, head_learner, encode, act));
     }
     let starts: Vec<(u64, Vec<f64>)> = (0..groups * k)
-        .map(|i| (i as u64, vec![0.1, -0.1]))
+        .map(|i| (i as u64, (setup.finetune_context_of)(i as u64)))
         .collect();
     let mut rates = [Vec::new(), Vec::new()];
     let mut ratios = Vec::new();
