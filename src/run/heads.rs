@@ -201,16 +201,12 @@ fn open_encoder(head: Head) -> Result<Option<Encoder>> {
 /// The head widths `single`'s config exports, 1 (the plain head) among them.
 fn widths(run: &Run, single: &ShapeSet) -> Vec<usize> {
     let finetune = run.config.finetune.as_ref().expect("finetuning");
-    let exported = finetune.head_batches.iter().filter(|&&w| {
-        let key = crate::artifacts::ShapeKey {
-            heads: w,
-            ..single.shape.clone()
-        };
-        run.artifacts.shape_set(&key).is_ok()
-    });
-    std::iter::once(1)
-        .chain(exported.map(|&w| w as usize))
-        .collect()
+    let exported = finetune
+        .head_batches
+        .iter()
+        .map(|&w| w as usize)
+        .filter(|&w| set_of_width(run, single, w).is_ok());
+    std::iter::once(1).chain(exported).collect()
 }
 
 /// The set of `single` vmapped over `width` heads.
@@ -266,8 +262,7 @@ fn choose_width(run: &Run, single: &ShapeSet, sample: &Loaded, jobs: usize) -> R
     if candidates.len() == 1 {
         return Ok(1);
     }
-    let root = run.shared.as_ref().map_or(&run.dir, |s| &s.root);
-    let path = root.join("head_widths.json");
+    let path = run.stage_root().join("head_widths.json");
     // One measurement at a time, so that two sweep workers do not time each other.
     let _lock = StageLock::acquire(&path)?;
     let mut all: BTreeMap<String, WidthTimes> = match std::fs::read(&path) {
@@ -347,15 +342,10 @@ fn train_and_evaluate(
     let stage = Stage {
         dir: match width {
             1 => head_dirs[0].clone(),
-            _ => run
-                .shared
-                .as_ref()
-                .map_or(&run.dir, |s| &s.root)
-                .join("finetune")
-                .join(format!(
-                    "{name}-heads-{}",
-                    short_key(&members.iter().map(String::as_str).collect::<Vec<_>>())
-                )),
+            _ => run.stage_root().join("finetune").join(format!(
+                "{name}-heads-{}",
+                short_key(&members.iter().map(String::as_str).collect::<Vec<_>>())
+            )),
         },
         label: match width {
             1 => format!("finetune {}", members[0]),

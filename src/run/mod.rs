@@ -357,6 +357,12 @@ impl Run {
             .with_context(|| format!("the run has no dataset {dataset}"))
     }
 
+    /// Where stages that several runs may share live: the sweep's shared root, or the run's own
+    /// directory.
+    fn stage_root(&self) -> &Path {
+        self.shared.as_ref().map_or(&self.dir, |s| &s.root)
+    }
+
     /// The directory of one pretraining stage: the run's own, or the sweep's shared one.
     fn pretrain_dir(&self, key: &ShapeKey) -> PathBuf {
         match &self.shared {
