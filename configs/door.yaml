@@ -20,6 +20,8 @@ pretrain:
   batch_size: 256
   batch_overrides: {fd_e: 128}
   lr: 1.0e-3
+  # The pretraining set on the device: at most 1000 episodes x 251 observations (10.8 GB).
+  device_frames: 251000
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 10

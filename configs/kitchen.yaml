@@ -23,6 +23,8 @@ pretrain:
   batch_size: 256
   batch_overrides: {fd_e: 128}
   lr: 1.0e-3
+  # The pretraining set on the device: at most 450 episodes x 281 observations (5.5 GB).
+  device_frames: 126450
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 10

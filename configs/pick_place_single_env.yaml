@@ -1,6 +1,7 @@
 # The pick-place encoder and policy head exported at inference batch 1: the baseline of one policy
 # call per environment per step for `idx bench eval --config configs/pick_place.yaml
-# --single-config configs/pick_place_single_env.yaml`. Not a run config.
+# --single-config configs/pick_place_single_env.yaml`, and the gather of `idx bench sampler`'s
+# device-resident case (its default store: 100 episodes x 251 observations). Not a run config.
 name: pick_place_single_env
 seed: 0
 env:
@@ -15,6 +16,7 @@ pretrain:
   steps: 1
   batch_size: 256
   lr: 1.0e-3
+  device_frames: 25100
 finetune:
   representations: [id]
   episodes: 1

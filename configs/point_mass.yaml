@@ -18,6 +18,8 @@ pretrain:
   batch_size: 256
   batch_overrides: {fd_e: 128}
   lr: 1.0e-3
+  # The pretraining set on the device (1000 episodes x 101 observations, 2.1 GB of pixels).
+  device_frames: 101000
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 2

@@ -22,6 +22,9 @@ pretrain:
   # The reference scales lr by batch / 256; at batch 16 that would crawl, so the smoke run raises it.
   lr: 3.0e-2
   checkpoint_every: 50
+  # Device-resident sampling (8 episodes x 101 observations): the run tests exercise it, and
+  # tests/run.rs checks it trains exactly as host sampling does.
+  device_frames: 808
 finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   # The head also exported vmapped over 4 heads (tests/heads.rs) and 80 (`idx bench heads`).

@@ -1,4 +1,5 @@
-# The n-step shapes of the smoke run (n = 2) for the parity tests, fed synthetic batches.
+# The n-step shapes of the smoke run (n = 2) for the parity tests, fed synthetic batches, and the
+# n = 2 device-resident gather (tests/device_sampler.rs).
 name: smoke_nstep
 seed: 0
 env:
@@ -13,5 +14,6 @@ pretrain:
   steps: 300
   batch_size: 16
   lr: 3.0e-2
+  device_frames: 400
 eval:
   num_envs: 4

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 import optim
 from objectives import BY_NAME
-from shapes import POLICY_OBJECTIVES, Shape
+from shapes import GATHER, POLICY_OBJECTIVES, Shape
 
 
 @dataclasses.dataclass
@@ -46,6 +46,11 @@ class ShapeSet:
 
     def __init__(self, shape: Shape):
         self.shape = shape
+        if shape.objective == GATHER:
+            self.objective, self.params_template = None, {}
+            self.param_specs = self.state_specs = self.batch_specs = []
+            self.train_metrics = self.eval_metrics = []
+            return
         self.objective = BY_NAME[shape.objective]
         self.params_template = jax.eval_shape(lambda k: self.objective.init(k, shape), jax.random.key(0))
         self.params_treedef = jax.tree_util.tree_structure(self.params_template)
@@ -105,6 +110,8 @@ class ShapeSet:
 
     def graphs(self) -> list[Graph]:
         shape, objective = self.shape, self.objective
+        if shape.objective == GATHER:
+            return [gather_graph(shape)]
         n_state, n_batch = len(self.state_specs), len(self.batch_specs)
         rng_spec, hparams_spec = ("rng", (2,), "uint32"), ("hparams", (2,), "float32")
         pixels = ("pixels", (shape.infer_batch, shape.image_size, shape.image_size, 3), "uint8")
@@ -192,6 +199,42 @@ class ShapeSet:
             Graph("init", init, [rng_spec], list(self.param_specs), [], []),
             Graph("encode", encode, self.param_specs + [pixels], [out], [], []),
         ]
+
+
+def gather_graph(shape: Shape) -> Graph:
+    """The device-resident sampler's batch (src/data/device_sampler.rs): transitions picked out of a
+    dataset that stays on the device, so a train step never waits on a host copy of pixels.
+
+    The dataset is three arrays with a row per stored observation, episodes end to end and zero
+    padding up to `shape.frames` rows: pixels, the action taken from that observation (zero at an
+    episode's last one) and its target. The host draws the transitions exactly as the host sampler
+    does and sends only row indices, already clamped to each episode's end (REFERENCE.md §5): o at
+    obs_index, o' at next_index, the n-step action stack at action_index. Outputs are every input
+    common.pixel_batch names; a stage takes the ones its train_step does, by name."""
+    frames, size, b = shape.frames, shape.image_size, shape.batch
+    pixels = (b, size, size, 3)
+    inputs = [
+        ("frames", (frames, size, size, 3), "uint8"),
+        ("actions", (frames, shape.action_dim), "float32"),
+        ("targets", (frames, shape.target_dim), "float32"),
+        ("obs_index", (b,), "int32"),
+        ("next_index", (b,), "int32"),
+        ("action_index", (b, shape.nstep), "int32"),
+    ]
+    outputs = [
+        ("obs", pixels, "uint8"),
+        ("next_obs", pixels, "uint8"),
+        ("action", (b, shape.action_dim, shape.nstep), "float32"),
+        ("target", (b, shape.target_dim), "float32"),
+    ]
+
+    def gather(frames, actions, targets, obs_index, next_index, action_index):
+        take = lambda array, index: jnp.take(array, index, axis=0, mode="clip")
+        # (B, n, A) -> the stored (B, A, n) layout.
+        action = jnp.transpose(take(actions, action_index), (0, 2, 1))
+        return take(frames, obs_index), take(frames, next_index), action, take(targets, obs_index)
+
+    return Graph("gather", gather, inputs, outputs, [], [])
 
 
 def over_heads(graph: Graph, heads: int) -> Graph:

@@ -15,6 +15,8 @@ PRETRAIN_OBJECTIVES = ("id", "bc", "fd_i", "fd_e", "cont")
 POLICY_OBJECTIVES = ("finetune_bc", "pixels_aug", "states")
 # Frozen ResNet-18s on weights the user brings (objectives/resnet18.py): 512-d features.
 BROUGHT_WEIGHTS = ("imagenet", "r3m")
+# The device-resident sampler's batch gather (graphs.py): not an objective, no parameters.
+GATHER = "gather"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,13 +30,15 @@ class Shape:
     batch: int  # training batch
     infer_batch: int  # batch of the encode and act graphs
     heads: int = 1  # independent models trained side by side (vmapped), for sweeps
+    frames: int = 0  # observations the device-resident dataset holds (the gather only), else 0
 
     @property
     def key(self) -> str:
         heads = f"-h{self.heads}" if self.heads > 1 else ""
+        frames = f"-f{self.frames}" if self.frames > 0 else ""
         return (
             f"{self.objective}-px{self.image_size}-a{self.action_dim}-t{self.target_dim}"
-            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}{heads}"
+            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}{heads}{frames}"
         )
 
     @property
@@ -55,6 +59,11 @@ def shapes_for_config(config: dict) -> list[Shape]:
             # Cont sees no action, so its n-step horizon is irrelevant: one graph serves all.
             n = 1 if objective == "cont" else nstep
             out.append(Shape(objective, image, action, target, 0, n, batch, infer))
+    frames = pretrain.get("device_frames")
+    if frames:
+        # One gather per batch layout (horizon, batch size) of the pretraining stages.
+        layouts = sorted({(s.nstep, s.batch) for s in out})
+        out += [Shape(GATHER, image, action, target, 0, n, b, 0, 1, frames) for n, b in layouts]
     batch = finetune.get("batch_size", 256)
     for representation in finetune.get("representations", []):
         if representation in PRETRAIN_OBJECTIVES + BROUGHT_WEIGHTS:

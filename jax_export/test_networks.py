@@ -163,3 +163,23 @@ def test_resnet18_has_torchvisions_trunk():
     assert shape_set.param_counts() == {"resnet18": 11_689_512 - 513_000 + 9_600}
     assert len(shape_set.param_specs) == 100
     assert [g.name for g in shape_set.graphs()] == ["init", "encode"]
+
+
+def test_gather_picks_rows_and_stacks_actions_dimension_major():
+    shape = Shape("gather", 2, 3, 1, 0, 2, 4, 0, frames=6)
+    (graph,) = ShapeSet(shape).graphs()
+    assert shape.key == "gather-px2-a3-t1-s0-n2-b4-k0-f6"
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, (6, 2, 2, 3), dtype=np.uint8)
+    actions = rng.normal(size=(6, 3)).astype(np.float32)
+    targets = rng.normal(size=(6, 1)).astype(np.float32)
+    obs_index = np.array([0, 5, 2, 2], np.int32)
+    next_index = np.array([2, 5, 3, 4], np.int32)
+    action_index = np.array([[0, 1], [4, 4], [2, 3], [1, 1]], np.int32)
+    obs, next_obs, action, target = jax.jit(graph.fn)(frames, actions, targets, obs_index, next_index, action_index)
+    assert [tuple(x.shape) for x in (obs, next_obs, action, target)] == [s[1] for s in graph.outputs]
+    np.testing.assert_array_equal(obs, frames[obs_index])
+    np.testing.assert_array_equal(next_obs, frames[next_index])
+    # action[b, a, k] = actions[action_index[b, k], a]
+    np.testing.assert_array_equal(action, actions[action_index].transpose(0, 2, 1))
+    np.testing.assert_array_equal(target, targets[obs_index])

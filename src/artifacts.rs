@@ -61,6 +61,9 @@ pub struct ShapeKey {
     /// Independent models vmapped side by side: every array gains a leading axis of this size.
     #[serde(default = "one_head")]
     pub heads: u32,
+    /// Observations the device-resident dataset holds: the gather's capacity (0 for other sets).
+    #[serde(default)]
+    pub frames: u32,
 }
 
 fn one_head() -> u32 {
@@ -74,8 +77,12 @@ impl ShapeKey {
             0 | 1 => String::new(),
             h => format!("-h{h}"),
         };
+        let frames = match self.frames {
+            0 => String::new(),
+            f => format!("-f{f}"),
+        };
         format!(
-            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}{heads}",
+            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}{heads}{frames}",
             self.objective,
             self.image_size,
             self.action_dim,

@@ -178,6 +178,11 @@ pub struct PretrainConfig {
     /// Steps between checkpoints, from which `idx run --resume` continues.
     #[serde(default = "thousand")]
     pub checkpoint_every: u64,
+    /// Upload the pretraining set once into device arrays of this many observations and gather
+    /// each batch inside an exported graph (`data::DeviceSampler`); absent: batches are sampled and
+    /// copied from the host every step. `make export` exports the gather at this size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device_frames: Option<u32>,
 }
 
 fn thousand() -> u64 {
@@ -250,6 +255,11 @@ pub struct DataConfig {
     /// Train only on successful demonstrations; failures are always stored, flagged.
     #[serde(default)]
     pub success_only: bool,
+    /// Pretrain on a seeded subset of this many of the pretraining set's episodes: the first N of
+    /// a permutation fixed by the run seed, so a smaller cap's subset lies inside a larger one's.
+    /// Absent: all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_episodes: Option<usize>,
     /// Pretraining sets with more pixel data than this (GB) are streamed from disk during training
     /// instead of being loaded into memory.
     #[serde(default = "eight")]
@@ -431,6 +441,7 @@ impl Config {
                 ("data.finetune_seeds", data.finetune_seeds),
                 ("data.finetune_contexts", data.finetune_contexts),
                 ("data.eval_contexts", data.eval_contexts),
+                ("data.max_episodes", data.max_episodes.unwrap_or(1)),
             ] {
                 if value == 0 {
                     fail(key, "must be at least 1".into())?;
@@ -496,6 +507,9 @@ impl Config {
             check_schedule(&fail, "pretrain", pretrain.steps, pretrain.lr)?;
             if pretrain.checkpoint_every == 0 {
                 fail("pretrain.checkpoint_every", "must be at least 1".into())?;
+            }
+            if pretrain.device_frames == Some(0) {
+                fail("pretrain.device_frames", "must be at least 1".into())?;
             }
         }
         if let Some(finetune) = &self.finetune {
@@ -614,6 +628,7 @@ impl Config {
             batch,
             infer_batch: infer,
             heads: 1,
+            frames: 0,
         };
         let mut keys = Vec::new();
         if let Some(pretrain) = &self.pretrain {
@@ -639,6 +654,9 @@ impl Config {
                     ));
                 }
             }
+            // One gather per batch layout of the pretraining stages (deduplicated below).
+            let gathers: Vec<ShapeKey> = keys.iter().filter_map(|k| self.gather_key(k)).collect();
+            keys.extend(gathers);
         }
         if let Some(finetune) = &self.finetune {
             let batch = finetune.batch_size;
@@ -685,12 +703,26 @@ impl Config {
         keys
     }
 
-    /// The finetuning datasets (seed indices) this run finetunes on.
+    /// The device-resident sampler's gather for a pretraining stage's batch layout, when
+    /// `pretrain.device_frames` asks for one.
+    pub fn gather_key(&self, pretrain_key: &ShapeKey) -> Option<ShapeKey> {
+        let frames = self.pretrain.as_ref()?.device_frames?;
+        Some(ShapeKey {
+            objective: "gather".into(),
+            state_dim: 0,
+            infer_batch: 0,
+            heads: 1,
+            frames,
+            ..pretrain_key.clone()
+        })
+    }
+
     /// The shape set of the frozen ResNet-18 behind `imagenet` and `r3m`.
     pub fn resnet_key(&self) -> ShapeKey {
         resnet_key(self.env.image_size, self.eval.num_envs)
     }
 
+    /// The finetuning datasets (seed indices) this run finetunes on.
     pub fn finetune_seed_indices(&self) -> Vec<usize> {
         let all = self.data.as_ref().map_or(0, |d| d.finetune_seeds);
         match self.finetune.as_ref().and_then(|f| f.seeds.clone()) {
@@ -779,6 +811,7 @@ fn resnet_key(image_size: u32, infer_batch: u32) -> ShapeKey {
         batch: 0,
         infer_batch,
         heads: 1,
+        frames: 0,
     }
 }
 

@@ -225,6 +225,13 @@ fn main() -> Result<()> {
     if std::env::var_os("LP_NUM_THREADS").is_none() {
         std::env::set_var("LP_NUM_THREADS", "1");
     }
+    // Batches are allocated and freed every step, megabytes each; glibc maps blocks that size
+    // afresh every time, page-faulting through them. A fixed threshold keeps them in the heap.
+    // SAFETY: mallopt only tunes the allocator; called before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 512 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
     let cli = Cli::parse();
     let artifacts_dir = cli
         .artifacts

@@ -170,13 +170,22 @@ fn smoke_config_runs_every_stage_and_representation() {
 }
 
 /// Pretraining ID alone, 120 steps with a checkpoint every 20, streaming its data from disk
-/// (`in_memory_gb: 0`; the smoke run above samples from memory).
-fn resume_config(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("configs/smoke.yaml"))
-        .unwrap()
+/// (`in_memory_gb: 0`; the smoke run above samples from memory), on 6 of its 8 episodes
+/// (`max_episodes`), sampled on the device as
+/// smoke.yaml's `device_frames` asks, or on the host without it.
+fn resume_config(dir: &Path, device: bool) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/smoke.yaml")).unwrap();
+    let device_line = "  device_frames: 808\n";
+    assert!(text.contains(device_line));
+    let text = if device {
+        text
+    } else {
+        text.replace(device_line, "")
+    };
+    let text = text
         .replace(
             "  eval_contexts: 4\n",
-            "  eval_contexts: 4\n  in_memory_gb: 0\n",
+            "  eval_contexts: 4\n  in_memory_gb: 0\n  max_episodes: 6\n",
         )
         .replace("objectives: [id, bc, fd_i, fd_e, cont]", "objectives: [id]")
         .replace(
@@ -191,7 +200,7 @@ fn resume_config(dir: &Path) -> PathBuf {
             "representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]",
             "representations: [id]",
         );
-    let path = dir.join("resume.yaml");
+    let path = dir.join(if device { "resume.yaml" } else { "host.yaml" });
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -226,13 +235,19 @@ fn interrupt(config: &Path, out: &Path, signal: &str) -> Output {
     output
 }
 
+/// The interrupted runs sample on the device and the uninterrupted reference on the host, so this
+/// also shows that device-resident sampling trains exactly as host sampling does.
 #[test]
 fn interrupted_pretraining_resumes_exactly() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = resume_config(tmp.path());
+    let config = resume_config(tmp.path(), true);
     let stage = |out: &Path| out.join("pretrain").join("id-n1");
     let whole = tmp.path().join("whole");
-    succeed(idx_run(&config, &whole, &["--pretrain-only"]));
+    succeed(idx_run(
+        &resume_config(tmp.path(), false),
+        &whole,
+        &["--pretrain-only"],
+    ));
     let reference = std::fs::read(stage(&whole).join("checkpoint.safetensors")).unwrap();
     let reference_steps: Vec<u64> = losses(&stage(&whole).join("train.csv"))
         .iter()
@@ -257,7 +272,12 @@ fn interrupted_pretraining_resumes_exactly() {
             .unwrap();
         assert!(!refused.status.success());
         assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
-        succeed(idx_run(&config, &out, &["--pretrain-only", "--resume"]));
+        let resumed = succeed(idx_run(&config, &out, &["--pretrain-only", "--resume"]));
+        let log = String::from_utf8_lossy(&resumed.stderr);
+        assert!(
+            log.contains("subset of 6 episodes") && log.contains("observations on the device"),
+            "{log}"
+        );
         let resumed = std::fs::read(stage(&out).join("checkpoint.safetensors")).unwrap();
         assert!(
             resumed == reference,
@@ -302,7 +322,7 @@ fn poison_actions(out: &Path) {
 #[test]
 fn a_nan_loss_stops_the_stage_and_keeps_the_last_good_checkpoint() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = resume_config(tmp.path());
+    let config = resume_config(tmp.path(), true);
     let out = tmp.path().join("run");
     interrupt(&config, &out, "INT");
     let stage = out.join("pretrain").join("id-n1");
@@ -338,7 +358,7 @@ fn a_nan_loss_stops_the_stage_and_keeps_the_last_good_checkpoint() {
 #[test]
 fn a_full_disk_fails_cleanly_and_keeps_the_previous_checkpoint() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = resume_config(tmp.path());
+    let config = resume_config(tmp.path(), true);
     let out = tmp.path().join("run");
     interrupt(&config, &out, "INT");
     let stage = out.join("pretrain").join("id-n1");

@@ -4,8 +4,12 @@
 //! (`posix_fadvise(DONTNEED)`) before it is timed, which is what a store larger than memory sees.
 
 use super::median;
-use crate::artifacts::TensorSpec;
-use crate::data::{DatasetInfo, Episode, EpisodeSource, Store, StreamedStore, TransitionSampler};
+use crate::artifacts::{Artifacts, ShapeKey, TensorSpec};
+use crate::data::{
+    DatasetInfo, DeviceDataset, Episode, EpisodeSource, Gather, Store, StreamedStore,
+    TransitionSampler,
+};
+use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
 use anyhow::{ensure, Context, Result};
 use std::os::fd::AsRawFd;
@@ -174,6 +178,91 @@ pub fn sampler(dir: &Path, bench: &SamplerBench) -> Result<()> {
         median(&warm),
         median(&cold)
     );
+    device_resident(bench, &in_memory, &specs)?;
     println!("ratio {:.3}", median(&warm) / median(&memory));
+    Ok(())
+}
+
+/// Batches reaching the device, host-fed (sampled on the host, every array copied) against
+/// device-resident (the store uploaded once, row indices copied, the batch gathered there), and
+/// the index draw alone: the sampling thread's share on the device-resident path. Skipped when no
+/// exported gather fits the store (configs/pick_place_single_env.yaml exports one for the defaults).
+fn device_resident(
+    bench: &SamplerBench,
+    episodes: &Vec<Episode>,
+    specs: &[TensorSpec],
+) -> Result<()> {
+    let sampler = TransitionSampler::new(episodes)?;
+    let observations: usize = episodes.iter().map(|e| e.len() + 1).sum();
+    let artifacts = Artifacts::open(&Artifacts::default_dir())?;
+    let fits = |k: &ShapeKey| {
+        k.objective == "gather"
+            && (k.image_size, k.action_dim, k.target_dim, k.nstep)
+                == (bench.image_size as u32, 4, 18, 1)
+            && k.batch as usize == bench.batch
+            && k.frames as usize >= observations
+    };
+    let Some(set) = artifacts
+        .manifest
+        .shape_sets
+        .values()
+        .filter(|s| fits(&s.shape))
+        .min_by_key(|s| s.shape.frames)
+    else {
+        println!(
+            "device-resident: skipped, no exported gather holds {observations} observations of \
+             {0}x{0} px at batch {1} (see pretrain.device_frames)",
+            bench.image_size, bench.batch
+        );
+        return Ok(());
+    };
+    let client = Client::open(Device::Cpu)?;
+    let dataset = DeviceDataset::upload(&client, set, episodes, &set.shape.key())?;
+    let gather = Gather::new(&artifacts, &client, set, &dataset, specs)?;
+    let timed = |f: &mut dyn FnMut(u64) -> Result<()>| -> Result<f64> {
+        let start = Instant::now();
+        for b in 0..bench.batches as u64 {
+            f(b)?;
+        }
+        Ok(bench.batches as f64 / start.elapsed().as_secs_f64())
+    };
+    let (mut host_fed, mut resident, mut draws) = (Vec::new(), Vec::new(), Vec::new());
+    for pair in 0..bench.pairs as u64 {
+        let rng = |b: u64| SplitMix64::new(pair * 1_000_000 + b);
+        host_fed.push(timed(&mut |b| {
+            let batch = sampler.sample(specs, &mut rng(b))?;
+            std::hint::black_box(batch.upload(&client)?);
+            Ok(())
+        })?);
+        resident.push(timed(&mut |b| {
+            let indices = gather.sample(&dataset.rows, &sampler, &mut rng(b))?;
+            std::hint::black_box(gather.batch(&client, &dataset, &indices)?);
+            Ok(())
+        })?);
+        draws.push(timed(&mut |b| {
+            std::hint::black_box(gather.sample(&dataset.rows, &sampler, &mut rng(b))?);
+            Ok(())
+        })?);
+        println!(
+            "pair {}: host-fed {:.1}, device-resident {:.1} batches/s on {}",
+            pair + 1,
+            host_fed[pair as usize],
+            resident[pair as usize],
+            client.device.name()
+        );
+    }
+    println!(
+        "device-resident ({}, {:.2} GB uploaded once): median {:.1} batches/s vs host-fed {:.1}; \
+         its sampling thread only draws indices, {:.0} batches/s of them",
+        set.shape.key(),
+        (set.shape.frames as usize * bench.image_size.pow(2) * 3) as f64 / 1e9,
+        median(&resident),
+        median(&host_fed),
+        median(&draws)
+    );
+    println!(
+        "device-resident ratio {:.3} (device-resident / host-fed)",
+        median(&resident) / median(&host_fed)
+    );
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! Demonstration data: episodes, their plans and generation, the episode store, and sampling.
 
 mod collect;
+mod device_sampler;
 mod episode;
 mod generate;
 mod kitchen_import;
@@ -11,6 +12,7 @@ mod source;
 mod store;
 
 pub use collect::{collect_expert, Recording};
+pub use device_sampler::{DeviceDataset, Gather, RowIndex};
 pub use episode::Episode;
 pub use generate::generate;
 pub use kitchen_import::{import_kitchen, ImportSummary};

@@ -31,11 +31,15 @@ impl<'a> TransitionSampler<'a> {
 
     /// One batch laid out as `specs` (obs, next_obs, action (B, A, n) or (B, A), target).
     pub fn sample(&self, specs: &[TensorSpec], rng: &mut SplitMix64) -> Result<HostBatch> {
-        let batch = specs[0].shape[0] as usize;
-        let picks: Vec<(usize, usize)> = (0..batch)
-            .map(|_| self.index[rng.below(self.index.len() as u64) as usize])
-            .collect();
+        let picks = self.picks(specs[0].shape[0] as usize, rng);
         self.gather(specs, &picks)
+    }
+
+    /// The (episode, t) of `batch` transitions drawn uniformly: what [`Self::sample`] gathers.
+    pub fn picks(&self, batch: usize, rng: &mut SplitMix64) -> Vec<(usize, usize)> {
+        (0..batch)
+            .map(|_| self.index[rng.below(self.index.len() as u64) as usize])
+            .collect()
     }
 
     /// The batch of the given (episode, t) transitions.
@@ -45,13 +49,13 @@ impl<'a> TransitionSampler<'a> {
             .map(|spec| {
                 let nstep = spec.shape.get(2).copied().unwrap_or(1) as usize;
                 match spec.name.as_str() {
-                    "obs" => HostArray::new(spec, self.frames(picks, 0)?),
+                    "obs" => HostArray::new(spec, self.frames(spec, picks, 0)?),
                     "next_obs" => {
                         let n = specs
                             .iter()
                             .find(|s| s.name == "action")
                             .map_or(1, |a| a.shape.get(2).copied().unwrap_or(1));
-                        HostArray::new(spec, self.frames(picks, n as usize)?)
+                        HostArray::new(spec, self.frames(spec, picks, n as usize)?)
                     }
                     "action" => HostArray::from_f32(spec, &self.actions(picks, nstep)),
                     "target" => {
@@ -68,9 +72,10 @@ impl<'a> TransitionSampler<'a> {
         Ok(HostBatch(arrays))
     }
 
-    /// o_{min(t + ahead, T)} for every pick.
-    fn frames(&self, picks: &[(usize, usize)], ahead: usize) -> Result<Vec<u8>> {
-        let mut out = Vec::new();
+    /// o_{min(t + ahead, T)} for every pick, into an array of `spec`'s size.
+    fn frames(&self, spec: &TensorSpec, picks: &[(usize, usize)], ahead: usize) -> Result<Vec<u8>> {
+        // Allocated once: growing it frame by frame re-faults megabytes of fresh pages per batch.
+        let mut out = Vec::with_capacity(spec.num_elements());
         for &(e, t) in picks {
             let last = self.episodes.len(e);
             self.episodes

@@ -31,11 +31,14 @@ pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
 pub use probe::{read_probes, ProbeResult};
 pub use summary::{mean_and_stderr, summarize, RepresentationSummary, SeedResult};
-pub use train_loop::{train, Done, Stage};
+pub use train_loop::{train, train_fed, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
 use crate::config::{Config, Representation};
-use crate::data::{Episode, EpisodeEntry, EpisodeSource, Store, StreamedStore, TransitionSampler};
+use crate::data::{
+    DeviceDataset, Episode, EpisodeEntry, EpisodeSource, Gather, Store, StreamedStore,
+    TransitionSampler,
+};
 use crate::envs::EnvSetup;
 use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
@@ -200,6 +203,9 @@ impl Run {
                     datasets.get("pretrain-eval").and_then(|p| p.file_name())
                 ),
                 format!("{pretrain:?} {} {}", config.seed, data.success_only),
+                // Absent, the key is the one runs had before the cap existed.
+                data.max_episodes
+                    .map_or(String::new(), |n| format!("max_episodes {n}")),
             ];
             SharedStages {
                 root: root.clone(),
@@ -312,6 +318,26 @@ fn check_stages(config: &Config) -> Result<()> {
     Ok(())
 }
 
+/// The first `cap` episodes of a permutation drawn from `seed`, in store order: caps nest, the
+/// subset of a smaller cap lying inside a larger one's.
+fn capped(entries: Vec<EpisodeEntry>, cap: usize, seed: u64) -> Vec<EpisodeEntry> {
+    let mut rng = SplitMix64::new(seed ^ stream_of("max_episodes"));
+    let mut order: Vec<usize> = (0..entries.len()).collect();
+    // Fisher-Yates, from the back.
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i as u64 + 1) as usize);
+    }
+    let mut keep = vec![false; entries.len()];
+    for &i in order.iter().take(cap) {
+        keep[i] = true;
+    }
+    entries
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(entry, kept)| kept.then_some(entry))
+        .collect()
+}
+
 /// The sampling stream of a pretraining stage: fixed by its objective and horizon, not by its
 /// place in the config, so a stage trained alone (a sweep's run) equals the same stage trained
 /// beside others.
@@ -397,9 +423,17 @@ impl Run {
     }
 
     /// A pretraining dataset in memory, or streamed from disk if its pixels exceed
-    /// `data.in_memory_gb`.
+    /// `data.in_memory_gb`; the training set capped to `data.max_episodes`.
     fn source(&self, dataset: &str) -> Result<Box<dyn EpisodeSource>> {
-        let (store, entries) = self.entries(dataset, None)?;
+        let (store, mut entries) = self.entries(dataset, None)?;
+        let cap = self.config.data.as_ref().and_then(|d| d.max_episodes);
+        if let (Some(cap), "pretrain") = (cap, dataset) {
+            entries = capped(entries, cap, self.config.seed);
+            eprintln!(
+                "pretrain: a seeded subset of {} episodes (data.max_episodes)",
+                entries.len()
+            );
+        }
         let frame = store.info.image_size.pow(2) * 3;
         let bytes: usize = entries.iter().map(|e| (e.length + 1) * frame).sum();
         let limit = self.config.data.as_ref().map_or(8.0, |d| d.in_memory_gb);
@@ -443,6 +477,7 @@ impl Run {
         let val_episodes = self.source("pretrain-eval")?;
         let train_sampler = TransitionSampler::new(train_episodes.as_ref())?;
         let val_sampler = TransitionSampler::new(val_episodes.as_ref())?;
+        let device_dataset = self.device_dataset(&keys, train_episodes.as_ref())?;
         for key in &keys {
             let set = self.artifacts.shape_set(key)?;
             let dir = self.pretrain_dir(key);
@@ -467,21 +502,61 @@ impl Run {
                 head_dirs: Vec::new(),
             };
             let stream = pretrain_stream(key);
-            train(
-                &stage,
-                &mut learner,
-                &|step| {
-                    let mut rng = SplitMix64::new(step_seed(seed, 2 * stream, step));
-                    train_sampler.sample(&set.batch, &mut rng)
-                },
-                &|step| {
-                    let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
-                    val_sampler.sample(&set.batch, &mut rng)
-                },
-            )?;
+            let train_rng = |step| SplitMix64::new(step_seed(seed, 2 * stream, step));
+            let val_batch = |step| {
+                let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
+                val_sampler.sample(&set.batch, &mut rng)
+            };
+            match (&device_dataset, self.config.gather_key(key)) {
+                (Some(dataset), Some(gather_key)) => {
+                    let gather_set = self.artifacts.shape_set(&gather_key)?;
+                    let gather = Gather::new(
+                        &self.artifacts,
+                        &self.client,
+                        gather_set,
+                        dataset,
+                        &set.batch,
+                    )?;
+                    // Only the row index goes to the sampling thread; the arrays stay here.
+                    let rows = &dataset.rows;
+                    train_fed(
+                        &stage,
+                        &mut learner,
+                        &|step| gather.sample(rows, &train_sampler, &mut train_rng(step)),
+                        &val_batch,
+                        &|indices| gather.batch(&self.client, dataset, indices),
+                    )?;
+                }
+                _ => train(
+                    &stage,
+                    &mut learner,
+                    &|step| train_sampler.sample(&set.batch, &mut train_rng(step)),
+                    &val_batch,
+                )?,
+            }
             self.write_probe(set, &dir, &learner, val_episodes.as_ref())?;
         }
         Ok(())
+    }
+
+    /// The pretraining set uploaded to the device, when `pretrain.device_frames` asks for it.
+    fn device_dataset(
+        &self,
+        keys: &[ShapeKey],
+        episodes: &dyn EpisodeSource,
+    ) -> Result<Option<DeviceDataset>> {
+        let Some(gather_key) = keys.first().and_then(|k| self.config.gather_key(k)) else {
+            return Ok(None);
+        };
+        let set = self.artifacts.shape_set(&gather_key)?;
+        let origin = format!("pretrain.device_frames of {}", self.config.path.display());
+        let dataset = DeviceDataset::upload(&self.client, set, episodes, &origin)?;
+        eprintln!(
+            "pretrain: {} observations on the device ({} rows allocated); batches are gathered there",
+            dataset.rows.rows(),
+            gather_key.frames
+        );
+        Ok(Some(dataset))
     }
 
     /// Encodings of a fixed batch of validation frames by the trained encoder, so that anyone can
@@ -579,5 +654,42 @@ impl Run {
             }
         }
         Ok(contexts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entries(count: usize) -> Vec<EpisodeEntry> {
+        (0..count)
+            .map(|id| EpisodeEntry {
+                id,
+                dir: format!("{id:06}"),
+                length: 10,
+                context_id: id as u64,
+                context: Vec::new(),
+                seed: id as u64,
+                success: true,
+                sha256: BTreeMap::new(),
+            })
+            .collect()
+    }
+
+    fn ids(entries: &[EpisodeEntry]) -> Vec<usize> {
+        entries.iter().map(|e| e.id).collect()
+    }
+
+    #[test]
+    fn episode_caps_are_seeded_nested_subsets_in_store_order() {
+        let small = ids(&capped(entries(100), 10, 0));
+        let large = ids(&capped(entries(100), 40, 0));
+        assert_eq!((small.len(), large.len()), (10, 40));
+        assert!(small.windows(2).all(|w| w[0] < w[1]), "store order");
+        assert!(small.iter().all(|id| large.contains(id)), "nested");
+        assert_eq!(small, ids(&capped(entries(100), 10, 0)), "seeded");
+        assert_ne!(small, ids(&capped(entries(100), 10, 1)));
+        assert_ne!(small, (0..10).collect::<Vec<_>>(), "not simply the first");
+        assert_eq!(ids(&capped(entries(5), 10, 0)), vec![0, 1, 2, 3, 4]);
     }
 }

@@ -51,12 +51,31 @@ pub fn done_path(dir: &Path) -> PathBuf {
 /// batches an uninterrupted one would (and so that it can be sampled ahead, on another thread).
 pub type BatchFn<'a> = &'a (dyn Fn(u64) -> Result<HostBatch> + Sync);
 
-/// Trains `learner` to `stage.steps`, or restores it if the stage already finished.
+/// How a sampled training batch reaches the device: copied whole, or, for device-resident
+/// sampling, as row indices that an exported gather turns into the batch there.
+pub type FeedFn<'a> = &'a dyn Fn(&HostBatch) -> Result<Vec<Buffer>>;
+
+/// Trains `learner` to `stage.steps` on batches copied from the host, or restores it if the stage
+/// already finished.
 pub fn train(
     stage: &Stage,
     learner: &mut Learner,
     train_batch: BatchFn,
     val_batch: BatchFn,
+) -> Result<()> {
+    let client = learner.client().clone();
+    train_fed(stage, learner, train_batch, val_batch, &|batch| {
+        batch.upload(&client)
+    })
+}
+
+/// As [`train`], with `train_batch`'s output brought to the device by `feed`.
+pub fn train_fed(
+    stage: &Stage,
+    learner: &mut Learner,
+    train_batch: BatchFn,
+    val_batch: BatchFn,
+    feed: FeedFn,
 ) -> Result<()> {
     std::fs::create_dir_all(&stage.dir)
         .with_context(|| format!("creating {}", stage.dir.display()))?;
@@ -122,7 +141,7 @@ pub fn train(
                 }
             }
         });
-        let result = run_steps(stage, learner, &batches, val_batch, &mut logs, &bar);
+        let result = run_steps(stage, learner, &batches, val_batch, feed, &mut logs, &bar);
         // Dropping the receiver unblocks the sampling thread, so the scope can join it.
         drop(batches);
         result
@@ -147,6 +166,7 @@ fn run_steps(
     learner: &mut Learner,
     batches: &Receiver<Result<HostBatch>>,
     val_batch: BatchFn,
+    feed: FeedFn,
     logs: &mut Logs,
     bar: &indicatif::ProgressBar,
 ) -> Result<f32> {
@@ -156,7 +176,7 @@ fn run_steps(
     while learner.steps_done < stage.steps {
         let step = learner.steps_done + 1;
         let sampled = batches.recv().context("the batch sampler stopped")??;
-        let batch: Vec<Buffer> = sampled.upload(&client)?;
+        let batch: Vec<Buffer> = feed(&sampled)?;
         let metrics = learner.step(&batch).map_err(|e| {
             let last = checkpoint::load(&stage.dir, &learner.set.shape.key())
                 .map(|c| format!("the last good checkpoint (step {}) is kept", c.layout.step))
