@@ -140,3 +140,48 @@ fn vec_env_results_do_not_depend_on_the_thread_count() {
     let distinct: std::collections::BTreeSet<_> = one[29].iter().map(|(p, _)| p.clone()).collect();
     assert_eq!(distinct.len(), 5, "the five environments should differ");
 }
+
+/// Environments made on one thread share its renderer (one EGL context, not one each), and every
+/// frame they render interleaved equals the frame a lone environment renders.
+#[test]
+fn cameras_of_one_thread_share_a_renderer_and_render_what_lone_ones_do() {
+    use idx::envs::thread_renderers;
+    let episodes = [(1u64, [0.1, -0.2]), (2, [-0.15, 0.2]), (3, [0.2, 0.05])];
+    let step = |env: &mut PointMass| {
+        let action = env.expert_action();
+        env.step(&action).unwrap();
+        env.observe().unwrap().pixels
+    };
+    // Each made, rolled out and dropped in turn: a renderer of its own.
+    let lone: Vec<Vec<Vec<u8>>> = episodes
+        .iter()
+        .map(|(seed, goal)| {
+            let mut env = env();
+            env.reset(*seed, goal).unwrap();
+            (0..10).map(|_| step(&mut env)).collect()
+        })
+        .collect();
+    assert_eq!(thread_renderers(), 0, "a dropped camera frees its renderer");
+    let mut envs: Vec<PointMass> = episodes.iter().map(|_| env()).collect();
+    assert_eq!(thread_renderers(), 1, "three point masses, one renderer");
+    for (env, (seed, goal)) in envs.iter_mut().zip(&episodes) {
+        env.reset(*seed, goal).unwrap();
+    }
+    // Step t of every environment before step t + 1 of any.
+    let mut shared: Vec<Vec<Vec<u8>>> = vec![Vec::new(); envs.len()];
+    for _ in 0..10 {
+        for (frames, env) in shared.iter_mut().zip(envs.iter_mut()) {
+            frames.push(step(env));
+        }
+    }
+    for (e, (shared, lone)) in shared.iter().zip(&lone).enumerate() {
+        for (t, (a, b)) in shared.iter().zip(lone).enumerate() {
+            assert!(
+                a == b,
+                "env {e} step {t}: the shared renderer drew another frame"
+            );
+        }
+    }
+    let distinct: std::collections::BTreeSet<&Vec<u8>> = lone.iter().map(|f| &f[9]).collect();
+    assert_eq!(distinct.len(), 3, "the three episodes look different");
+}

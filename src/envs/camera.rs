@@ -1,9 +1,17 @@
-//! Headless rendering through MuJoCo's offscreen buffer (EGL with Mesa llvmpipe), one context per
-//! camera object, so each worker thread owns its own.
+//! Headless rendering through MuJoCo's offscreen buffer (EGL with Mesa llvmpipe). Each worker
+//! thread has its own renderers (an EGL context belongs to the thread that made it), and the
+//! cameras of one thread that see the same model from the same view share one: an EGL context with
+//! its offscreen buffer and uploaded meshes costs tens of MB, so a context per environment would
+//! cap how many environments a rollout can hold. Frames do not depend on the sharing: each render
+//! rebuilds the scene from that environment's own model and data.
 
 use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
+use mujoco_rs::wrappers::mj_model::MjModelLayout;
+use std::cell::RefCell;
+use std::rc::{Rc, Weak};
+use std::sync::Arc;
 
 /// The Debian packages headless rendering needs (the Makefile's APT_PACKAGES include them).
 pub const EGL_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri libglvnd0 libgl1";
@@ -56,9 +64,59 @@ pub struct FreeView {
 
 /// A model camera rendering `width` x `height` RGB frames.
 pub struct Camera {
-    renderer: MjRenderer,
+    renderer: Rc<RefCell<MjRenderer>>,
     pub width: usize,
     pub height: usize,
+}
+
+/// What makes two cameras of a thread interchangeable: the same model layout (so the context's
+/// meshes and textures fit), offscreen buffer, view and image size.
+#[derive(PartialEq)]
+struct RendererKey {
+    layout: Arc<MjModelLayout>,
+    /// offwidth, offheight, offsamples: fixed when the context is made.
+    buffer: [i32; 3],
+    /// Fixed camera id, or a free camera's lookat, distance, azimuth and elevation (as bits).
+    view: (i32, [u64; 6]),
+    size: (usize, usize),
+}
+
+impl RendererKey {
+    fn of(model: &MjModel, camera: &MjvCamera, width: usize, height: usize) -> RendererKey {
+        let global = &model.ffi().vis.global;
+        let quality = &model.ffi().vis.quality;
+        let [x, y, z] = camera.lookat.map(f64::to_bits);
+        let free = [
+            x,
+            y,
+            z,
+            camera.distance.to_bits(),
+            camera.azimuth.to_bits(),
+            camera.elevation.to_bits(),
+        ];
+        RendererKey {
+            layout: model.layout().clone(),
+            buffer: [global.offwidth, global.offheight, quality.offsamples],
+            view: (camera.fixedcamid, free),
+            size: (width, height),
+        }
+    }
+}
+
+thread_local! {
+    /// This thread's renderers, held by the cameras that use them.
+    static RENDERERS: RefCell<Vec<(RendererKey, Weak<RefCell<MjRenderer>>)>> =
+        const { RefCell::new(Vec::new()) };
+}
+
+/// Renderers alive on the calling thread (what its cameras share).
+pub fn thread_renderers() -> usize {
+    RENDERERS.with(|pool| {
+        pool.borrow()
+            .iter()
+            .filter(|(_, r)| r.strong_count() > 0)
+            .count()
+    })
 }
 
 impl Camera {
@@ -78,7 +136,38 @@ impl Camera {
     }
 
     fn new(model: &MjModel, camera: MjvCamera, width: usize, height: usize) -> Result<Camera> {
-        let renderer = MjRenderer::builder()
+        let key = RendererKey::of(model, &camera, width, height);
+        let shared = RENDERERS.with(|pool| {
+            let mut pool = pool.borrow_mut();
+            pool.retain(|(_, renderer)| renderer.strong_count() > 0);
+            pool.iter()
+                .find(|(k, _)| *k == key)
+                .and_then(|(_, r)| r.upgrade())
+        });
+        let renderer = match shared {
+            Some(renderer) => renderer,
+            None => {
+                let renderer = Rc::new(RefCell::new(Camera::renderer(
+                    model, camera, width, height,
+                )?));
+                RENDERERS.with(|pool| pool.borrow_mut().push((key, Rc::downgrade(&renderer))));
+                renderer
+            }
+        };
+        Ok(Camera {
+            renderer,
+            width,
+            height,
+        })
+    }
+
+    fn renderer(
+        model: &MjModel,
+        camera: MjvCamera,
+        width: usize,
+        height: usize,
+    ) -> Result<MjRenderer> {
+        MjRenderer::builder()
             .width(width as u32)
             .height(height as u32)
             .camera(camera)
@@ -89,12 +178,7 @@ impl Camera {
                      rendering needs Mesa's EGL and llvmpipe, Debian packages {EGL_PACKAGES} \
                      (`make setup` installs them)"
                 )
-            })?;
-        Ok(Camera {
-            renderer,
-            width,
-            height,
-        })
+            })
     }
 
     /// Renders the data's current state as uint8 HWC, top row first.
@@ -102,16 +186,12 @@ impl Camera {
         &mut self,
         data: &mut MjData<M>,
     ) -> Result<Vec<u8>> {
-        self.renderer
+        let mut renderer = self.renderer.borrow_mut();
+        renderer
             .sync_data(data)
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        self.renderer
-            .render()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let rgb = self
-            .renderer
-            .rgb_flat()
-            .context("the renderer has RGB off")?;
+        renderer.render().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let rgb = renderer.rgb_flat().context("the renderer has RGB off")?;
         Ok(rgb.to_vec())
     }
 }

@@ -9,7 +9,7 @@ mod registry;
 mod vec_env;
 
 pub use assets::asset_dir;
-pub use camera::{Camera, RenderSettings};
+pub use camera::{thread_renderers, Camera, RenderSettings};
 pub use point_mass::PointMass;
 pub use registry::{setup, EnvSetup};
 pub use vec_env::{EnvFactory, VecEnv};
