@@ -209,35 +209,56 @@ fn example_frame() {
     std::fs::write(dir.join("kitchen.ppm"), ppm).unwrap();
 }
 
-/// Episodes of the scripted demonstrator on `context`: (all four done, subtasks done in all).
-fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> (usize, usize) {
+/// Episodes of the scripted demonstrator on one context.
+#[derive(Default)]
+struct Demos {
+    /// Episodes that completed all four subtasks.
+    solved: usize,
+    /// Subtasks completed, over all episodes.
+    subtasks: usize,
+    /// Per subtask the demonstrator worked on: (subtask, completed, control steps it took, or
+    /// that were left when the episode ended on it).
+    spans: Vec<(usize, bool, usize)>,
+}
+
+fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> Demos {
     let mut env = env(false);
-    let context = kitchen::subtasks::as_context(&context);
-    let (mut solved, mut subtasks) = (0, 0);
+    let vector = kitchen::subtasks::as_context(&context);
+    let mut demos = Demos::default();
     for seed in seeds {
-        env.reset(seed, &context).unwrap();
-        for _ in 0..env.max_steps() {
-            if env.success() {
+        env.reset(seed, &vector).unwrap();
+        let (mut current, mut started) = (0, 0);
+        for step in 0..=env.max_steps() {
+            while current < 4 && env.progress().is_done(context[current]) {
+                demos.spans.push((context[current], true, step - started));
+                (current, started) = (current + 1, step);
+            }
+            if env.success() || step == env.max_steps() {
                 break;
             }
             let action = env.expert_action();
             env.step(&action).unwrap();
         }
-        solved += env.success() as usize;
-        subtasks += (0..7).filter(|&t| env.progress().is_done(t)).count();
+        if current < 4 {
+            let left = env.max_steps() - started;
+            demos.spans.push((context[current], false, left));
+        }
+        demos.solved += env.success() as usize;
+        demos.subtasks += (0..7).filter(|&t| env.progress().is_done(t)).count();
     }
-    (solved, subtasks)
+    demos
 }
 
 /// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
-/// seeded episodes each, 20 by default), on two threads:
+/// seeded episodes each, 20 by default), on two threads, then per subtask how often it was
+/// completed once begun and how many steps it took (counting the return home before it):
 /// `cargo test --release --test kitchen demonstrator_table -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn demonstrator_table() {
     let episodes: u64 = std::env::var("IDX_KITCHEN_EPISODES").map_or(20, |v| v.parse().unwrap());
     let contexts = kitchen::subtasks::scripted_contexts();
-    let halves: Vec<Vec<(usize, usize)>> = std::thread::scope(|scope| {
+    let halves: Vec<Vec<Demos>> = std::thread::scope(|scope| {
         let workers: Vec<_> = contexts
             .chunks(12)
             .map(|chunk| {
@@ -246,26 +267,39 @@ fn demonstrator_table() {
             .collect();
         workers.into_iter().map(|w| w.join().unwrap()).collect()
     });
-    let results: Vec<(usize, usize)> = halves.into_iter().flatten().collect();
+    let results: Vec<Demos> = halves.into_iter().flatten().collect();
     let (mut solved, mut subtasks) = (0, 0);
-    for (context, (s, d)) in contexts.iter().zip(&results) {
+    for (context, demos) in contexts.iter().zip(&results) {
         let names: Vec<&str> = context
             .iter()
             .map(|&t| kitchen::SUBTASKS[t].short)
             .collect();
         println!(
-            "| {:<9} | {s:>3}/{episodes} | {:.2} |",
+            "| {:<9} | {:>3}/{episodes} | {:.2} |",
             names.join("-"),
-            *d as f64 / episodes as f64
+            demos.solved,
+            demos.subtasks as f64 / episodes as f64
         );
-        solved += s;
-        subtasks += d;
+        solved += demos.solved;
+        subtasks += demos.subtasks;
     }
     println!(
         "all four done: {solved}/{}; subtasks done per episode {:.2}",
         24 * episodes,
         subtasks as f64 / (24 * episodes) as f64
     );
+    let spans: Vec<&(usize, bool, usize)> = results.iter().flat_map(|d| &d.spans).collect();
+    for (task, subtask) in kitchen::SUBTASKS.iter().enumerate() {
+        let begun: Vec<_> = spans.iter().filter(|s| s.0 == task).collect();
+        let done: Vec<usize> = begun.iter().filter(|s| s.1).map(|s| s.2).collect();
+        let mean = done.iter().sum::<usize>() as f64 / done.len().max(1) as f64;
+        println!(
+            "{:<3} completed {:>3} of {:>3} begun, in {mean:.0} steps on average",
+            subtask.short,
+            done.len(),
+            begun.len()
+        );
+    }
 }
 
 /// Three contexts the demonstrator handles (the full table is `demonstrator_table`, README):
@@ -274,7 +308,7 @@ fn demonstrator_table() {
 fn the_demonstrator_completes_contexts() {
     let mut solved = 0;
     for context in ["m-b-s-sl", "t-b-s-sl", "m-t-b-sl"] {
-        solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).0;
+        solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
     }
     assert!(solved >= 4, "{solved} of 6 episodes solved");
 }
