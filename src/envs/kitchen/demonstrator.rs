@@ -19,9 +19,13 @@ type Vec3 = [f64; 3];
 type Mat3 = [f64; 9];
 
 /// The point between the finger pads: this far along the gripper axis from the `end_effector`
-/// site. (Shifting it 1.1 cm across the closing axis, where the pads' centre measures, or reaching
-/// door handles to 1.2 cm before closing, helped the hinge alone but not the whole table.)
+/// site. (Reaching door handles to 1.2 cm before closing did not help the table.)
 const TIP: f64 = 0.025;
+/// For the hinge cabinet's handle only, the aimed point moves this far along the gripper's own x
+/// axis, which seats the handle between the pads (the demonstrator table: the hinge completed 93
+/// of 207 times begun instead of 52, all four 151/480 instead of 137). Shifting it for every
+/// subtask helped the hinge but hurt the rest.
+const HINGE_TIP_SHIFT: Vec3 = [0.018, 0.0, 0.0];
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
 const SLOW: f64 = 0.06;
@@ -298,8 +302,14 @@ impl Demonstrator {
     /// The fingertip point and the gripper's orientation, at the observed state.
     fn tip(&self, data: &MjData<Box<MjModel>>) -> (Vec3, Mat3) {
         let rot = data.site_xmat()[self.ee_site];
-        let axis = [rot[2], rot[5], rot[8]];
-        (add(data.site_xpos()[self.ee_site], scale(axis, TIP)), rot)
+        let mut local = [0.0, 0.0, TIP];
+        if self.task == Some(HINGE_CABINET) {
+            local = add(local, HINGE_TIP_SHIFT);
+        }
+        (
+            add(data.site_xpos()[self.ee_site], mat_vec(&rot, local)),
+            rot,
+        )
     }
 
     fn site(&self, data: &MjData<Box<MjModel>>, task: usize) -> Vec3 {
