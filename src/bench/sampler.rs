@@ -195,10 +195,16 @@ fn device_resident(
     let sampler = TransitionSampler::new(episodes)?;
     let observations: usize = episodes.iter().map(|e| e.len() + 1).sum();
     let artifacts = Artifacts::open(&Artifacts::default_dir())?;
+    let (action_dim, target_dim) = (episodes[0].action_dim, episodes[0].target_dim);
     let fits = |k: &ShapeKey| {
         k.objective == "gather"
             && (k.image_size, k.action_dim, k.target_dim, k.nstep)
-                == (bench.image_size as u32, 4, 18, 1)
+                == (
+                    bench.image_size as u32,
+                    action_dim as u32,
+                    target_dim as u32,
+                    1,
+                )
             && k.batch as usize == bench.batch
             && k.frames as usize >= observations
     };
