@@ -7,7 +7,7 @@
 //! out of the Jacobian, and a null-space term pulls the arm back toward its initial posture.
 
 use super::subtasks::Progress;
-use super::{ACTION_SCALE, CONTROL_DT, INIT_QPOS, ROBOT_DOF, STATE_DIM};
+use super::{forward_kinematics, ACTION_SCALE, CONTROL_DT, INIT_QPOS, ROBOT_DOF, STATE_DIM};
 use crate::seeded::SplitMix64;
 use anyhow::{Context, Result};
 use mujoco_rs::mujoco_c::{mjData, mjModel, mj_comVel, mj_jac, mj_rne};
@@ -21,11 +21,12 @@ type Mat3 = [f64; 9];
 /// The point between the finger pads: this far along the gripper axis from the `end_effector`
 /// site. (Reaching door handles to 1.2 cm before closing did not help the table.)
 const TIP: f64 = 0.025;
-/// For the hinge cabinet's handle only, the aimed point moves this far along the gripper's own x
-/// axis, which seats the handle between the pads (the demonstrator table: the hinge completed 93
+/// For the hinge cabinet's handle only, the aimed point moves this far up (along the gripper's
+/// own x axis in the plans' orientations), which seats the handle between the pads (the demonstrator table: the hinge completed 93
 /// of 207 times begun instead of 52, all four 151/480 instead of 137). Shifting it for every
 /// subtask helped the hinge but hurt the rest.
-const HINGE_TIP_SHIFT: Vec3 = [0.018, 0.0, 0.0];
+const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
+const HINGE_TURN: f64 = 0.5;
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
 const SLOW: f64 = 0.06;
@@ -35,11 +36,24 @@ const DAMPING: f64 = 0.03;
 /// Joints this close to a limit stop moving further into it.
 const LIMIT_MARGIN: f64 = 0.03;
 const POSTURE_GAIN: f64 = 0.1;
+/// How far inside its limits the preferred posture keeps each joint.
+const POSTURE_MARGIN: f64 = 0.3;
 /// Control steps a waypoint may take before the plan moves on anyway.
 const TIMEOUT: usize = 25;
 const ARC_TIMEOUT: usize = 80;
-/// The return to the initial posture between subtasks: within this (rad) on every arm joint.
-const HOME_TOLERANCE: f64 = 0.05;
+/// A joint-space reach ends within this (rad) of its posture on every arm joint.
+const REACH_TOLERANCE: f64 = 0.06;
+/// The largest position-target lead a velocity action can give: 1 × 2 rad/s × 0.08 s.
+const FULL_LEAD: f64 = ACTION_SCALE * CONTROL_DT;
+/// How far the fingertip backs off along the gripper's axis after a subtask.
+const RETREAT: f64 = 0.1;
+const IK_ITERATIONS: usize = 100;
+/// The largest joint change one IK iteration makes.
+const IK_STEP: f64 = 0.2;
+/// An IK solution further than this (m plus rad) from its pose is not used.
+const IK_RESIDUAL: f64 = 0.01;
+/// How far a knob's turn moves the last joint.
+const KNOB_TURN: f64 = 1.1;
 const OPEN: f64 = 0.04;
 const CLOSED: f64 = 0.0;
 /// The gripper pointing forward (+y) with the fingers closing along x (the initial pose).
@@ -110,6 +124,9 @@ enum Step {
         sign: f64,
         lead: f64,
         stop: f64,
+        /// The gripper turns by this fraction of the door's angle (the handle is a round bar,
+        /// which can turn between the fingers).
+        turn: f64,
     },
     /// Turn a grasped knob with the last wrist joint until its angle passes `stop`.
     Twist {
@@ -117,8 +134,12 @@ enum Step {
         joint: usize,
         stop: f64,
     },
-    /// Back to the initial arm posture, the gripper opening.
-    Home,
+    /// A joint-space move to `q` (an IK solution found when planning), every joint arriving
+    /// together at the servos' top speed: the fast way through free space.
+    Reach {
+        q: [f64; ARM],
+        grip: f64,
+    },
 }
 
 pub struct Demonstrator {
@@ -127,6 +148,8 @@ pub struct Demonstrator {
     /// Per subtask (`SUBTASKS` order), the site its plan aims at.
     sites: [usize; 7],
     joint_range: [[f64; 2]; ARM],
+    /// The posture the null space pulls toward: the initial one, kept off the joint limits.
+    posture: [f64; ARM],
     kp: [f64; ARM],
     task: Option<usize>,
     plan: Vec<Step>,
@@ -163,11 +186,17 @@ impl Demonstrator {
             }
             *raw.site_bodyid.add(ee_site) as usize
         };
+        // The initial posture has the shoulder (joint 2) at its limit, where the arm cannot lift.
+        let posture = std::array::from_fn(|j| {
+            let [low, high] = joint_range[j];
+            INIT_QPOS[j].clamp(low + POSTURE_MARGIN, high - POSTURE_MARGIN)
+        });
         Ok(Demonstrator {
             ee_site,
             ee_body,
             sites,
             joint_range,
+            posture,
             kp,
             task: None,
             plan: Vec::new(),
@@ -201,14 +230,13 @@ impl Demonstrator {
         let done_early =
             self.task.is_some_and(|t| progress.is_done(t)) && self.task != Some(KETTLE);
         if self.task.is_none() || finished || done_early {
-            let mut plan = if self.task.is_some() {
-                vec![Step::Home]
-            } else {
-                vec![]
+            let mut plan = match self.task {
+                Some(task) => self.retreat(task, data),
+                None => vec![],
             };
+            self.task = Some(next);
             plan.extend(self.plan_for(next, data, observed));
             self.plan = plan;
-            self.task = Some(next);
             self.index = 0;
             self.held = 0;
             self.age = 0;
@@ -236,18 +264,22 @@ impl Demonstrator {
         self.age += 1;
         let step = self.plan[self.index.min(self.plan.len() - 1)].clone();
         match step {
-            Step::Home => {
-                let error: Vec<f64> = (0..ARM).map(|j| INIT_QPOS[j] - observed[j]).collect();
-                if error.iter().all(|e| e.abs() < HOME_TOLERANCE) || self.age > TIMEOUT {
+            Step::Reach { q, grip } => {
+                let delta: [f64; ARM] = std::array::from_fn(|j| q[j] - observed[j]);
+                let far = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+                if far < REACH_TOLERANCE || self.age > TIMEOUT {
                     self.advance();
                 }
+                // The servos close about half of a target's lead per step, so the target leads
+                // by twice the distance left, scaled down as a whole to keep every joint within
+                // full speed (so the fingertip keeps to the planned direction).
+                let lead = 2.0f64.min(FULL_LEAD / far.max(1e-9));
+                let gravity = gravity_torques(data);
                 let mut action = [0.0; ROBOT_DOF];
                 for j in 0..ARM {
-                    action[j] = joint_velocity(error[j]);
+                    action[j] = joint_velocity(lead * delta[j] + gravity[j] / self.kp[j]);
                 }
-                for f in ARM..ROBOT_DOF {
-                    action[f] = joint_velocity(OPEN - observed[f]);
-                }
+                self.grip(&mut action, observed, grip);
                 action
             }
             Step::Arc {
@@ -258,19 +290,20 @@ impl Demonstrator {
                 sign,
                 lead,
                 stop,
+                turn,
             } => {
                 let angle = observed[joint];
                 if sign * (angle - stop) >= 0.0 || self.age > ARC_TIMEOUT {
                     self.advance();
                 }
-                let turn = rotation_z(angle + sign * lead);
+                let ahead = angle + sign * lead;
                 let radius = sub(grasp, center);
-                let pos = add(center, mat_vec(&turn, radius));
+                let pos = add(center, mat_vec(&rotation_z(ahead), radius));
                 self.control(
                     data,
                     observed,
                     pos,
-                    Some(mat_mul(&turn, &rot)),
+                    Some(mat_mul(&rotation_z(turn * ahead), &rot)),
                     CLOSED,
                     SLOW,
                 )
@@ -302,14 +335,14 @@ impl Demonstrator {
     /// The fingertip point and the gripper's orientation, at the observed state.
     fn tip(&self, data: &MjData<Box<MjModel>>) -> (Vec3, Mat3) {
         let rot = data.site_xmat()[self.ee_site];
-        let mut local = [0.0, 0.0, TIP];
+        let mut tip = add(
+            data.site_xpos()[self.ee_site],
+            mat_vec(&rot, [0.0, 0.0, TIP]),
+        );
         if self.task == Some(HINGE_CABINET) {
-            local = add(local, HINGE_TIP_SHIFT);
+            tip = add(tip, HINGE_TIP_SHIFT);
         }
-        (
-            add(data.site_xpos()[self.ee_site], mat_vec(&rot, local)),
-            rot,
-        )
+        (tip, rot)
     }
 
     fn site(&self, data: &MjData<Box<MjModel>>, task: usize) -> Vec3 {
@@ -371,13 +404,19 @@ impl Demonstrator {
         }
         let masked = mask(&jac, &free);
         let posture: [f64; ARM] =
-            std::array::from_fn(|j| if free[j] { INIT_QPOS[j] - q[j] } else { 0.0 });
+            std::array::from_fn(|j| if free[j] { self.posture[j] - q[j] } else { 0.0 });
         let null = null_space(&masked, &posture);
         let gravity = gravity_torques(data);
         let mut action = [0.0; ROBOT_DOF];
         for j in 0..ARM {
             action[j] = joint_velocity(dq[j] + POSTURE_GAIN * null[j] + gravity[j] / self.kp[j]);
         }
+        self.grip(&mut action, observed, grip);
+        action
+    }
+
+    /// The finger actions toward an opening (closing fully at 0).
+    fn grip(&self, action: &mut [f64; ROBOT_DOF], observed: &[f64; STATE_DIM], grip: f64) {
         for f in ARM..ROBOT_DOF {
             action[f] = if grip > 0.0 {
                 joint_velocity(grip - observed[f])
@@ -385,7 +424,68 @@ impl Demonstrator {
                 -1.0
             };
         }
-        action
+    }
+
+    /// Backing off what `task` touched: a grasp opens first, then the fingertip moves back
+    /// along the gripper's axis. The kettle's plan ends backed off already.
+    fn retreat(&self, task: usize, data: &MjData<Box<MjModel>>) -> Vec<Step> {
+        if task == KETTLE {
+            return vec![];
+        }
+        let (tip, rot) = self.tip(data);
+        let axis = [rot[2], rot[5], rot[8]];
+        let mut plan = vec![];
+        if matches!(task, BOTTOM_BURNER | TOP_BURNER | HINGE_CABINET | MICROWAVE) {
+            plan.push(Step::To(Waypoint::new(tip, rot, OPEN).grip_for(3)));
+        }
+        plan.push(Step::To(Waypoint::via(
+            sub(tip, scale(axis, RETREAT)),
+            rot,
+            OPEN,
+            0.5,
+        )));
+        plan
+    }
+
+    /// The arm posture that puts the fingertip at `pos` turned to `rot`: damped least squares
+    /// from the initial posture, which the null space keeps it near. The data's kinematics are
+    /// back at its qpos afterwards.
+    fn solve(&self, data: &mut MjData<Box<MjModel>>, pos: Vec3, rot: Mat3) -> ([f64; ARM], f64) {
+        let start: Vec<f64> = data.qpos()[..ARM].to_vec();
+        let mut q = self.posture;
+        for iteration in 0..IK_ITERATIONS {
+            data.qpos_mut()[..ARM].copy_from_slice(&q);
+            forward_kinematics(data);
+            let (tip, current) = self.tip(data);
+            let (jacp, jacr) = self.jacobian(data, tip);
+            let mut jac = [[0.0; ARM]; 6];
+            jac[..3].copy_from_slice(&jacp);
+            jac[3..].copy_from_slice(&jacr);
+            let mut error = [0.0; 6];
+            error[..3].copy_from_slice(&sub(pos, tip));
+            error[3..].copy_from_slice(&rotation_error(&current, &rot));
+            let dq = damped_solve(&jac, &error);
+            // The posture pull leaks into the task through the damping: the last half is without.
+            let pull = if 2 * iteration < IK_ITERATIONS {
+                POSTURE_GAIN
+            } else {
+                0.0
+            };
+            let posture: [f64; ARM] = std::array::from_fn(|j| self.posture[j] - q[j]);
+            let null = null_space(&jac, &posture);
+            for j in 0..ARM {
+                let change = (dq[j] + pull * null[j]).clamp(-IK_STEP, IK_STEP);
+                let [low, high] = self.joint_range[j];
+                q[j] = (q[j] + change).clamp(low + LIMIT_MARGIN, high - LIMIT_MARGIN);
+            }
+        }
+        data.qpos_mut()[..ARM].copy_from_slice(&q);
+        forward_kinematics(data);
+        let (tip, current) = self.tip(data);
+        let residual = norm(sub(pos, tip)) + norm(rotation_error(&current, &rot));
+        data.qpos_mut()[..ARM].copy_from_slice(&start);
+        forward_kinematics(data);
+        (q, residual)
     }
 
     fn jacobian(
@@ -411,11 +511,66 @@ impl Demonstrator {
         (rows(&jacp), rows(&jacr))
     }
 
+    /// A reach to a via point in front of the handle, then the handle itself; and the gripper
+    /// orientation the rest of the plan keeps (see `orient`).
+    fn approach(
+        &self,
+        data: &mut MjData<Box<MjModel>>,
+        via: Vec3,
+        at: Vec3,
+        rot: Mat3,
+        grip: f64,
+    ) -> (Vec<Step>, Mat3) {
+        let (q, rot) = self.orient(data, via, rot);
+        let plan = vec![
+            Step::Reach { q, grip: OPEN },
+            Step::To(Waypoint::new(at, rot, grip)),
+        ];
+        (plan, rot)
+    }
+
+    /// The posture that reaches `pos` turned to `rot`, or to `rot` half a turn about the
+    /// gripper's axis (every grip here is symmetric under it), whichever is the shorter joint
+    /// move from the observed posture; and that orientation. A knob's turn needs its headroom on
+    /// the last joint.
+    fn orient(&self, data: &mut MjData<Box<MjModel>>, pos: Vec3, rot: Mat3) -> ([f64; ARM], Mat3) {
+        let observed: Vec<f64> = data.qpos()[..ARM].to_vec();
+        let flipped = [
+            -rot[0], -rot[1], rot[2], -rot[3], -rot[4], rot[5], -rot[6], -rot[7], rot[8],
+        ];
+        let headroom = if matches!(self.task, Some(BOTTOM_BURNER | TOP_BURNER)) {
+            KNOB_TURN
+        } else {
+            0.0
+        };
+        let cost = |(q, residual): &([f64; ARM], f64)| {
+            let travel = (0..ARM).fold(0.0f64, |m, j| m.max((q[j] - observed[j]).abs()));
+            let cramped = q[ARM - 1] + headroom > self.joint_range[ARM - 1][1] - LIMIT_MARGIN;
+            travel
+                + if *residual > IK_RESIDUAL || cramped {
+                    100.0
+                } else {
+                    0.0
+                }
+        };
+        let candidates = [
+            (self.solve(data, pos, rot), rot),
+            (self.solve(data, pos, flipped), flipped),
+        ];
+        let best = if cost(&candidates[1].0) < cost(&candidates[0].0) {
+            1
+        } else {
+            0
+        };
+        let ((q, _), rot) = candidates[best];
+        (q, rot)
+    }
+
     /// A subtask's plan, from where its handle is in the observed state.
     fn plan_for(
         &self,
         task: usize,
-        data: &MjData<Box<MjModel>>,
+        data: &mut MjData<Box<MjModel>>,
         observed: &[f64; STATE_DIM],
     ) -> Vec<Step> {
         let at = self.site(data, task);
@@ -423,8 +578,9 @@ impl Demonstrator {
         match task {
             BOTTOM_BURNER | TOP_BURNER => {
                 let joint = if task == BOTTOM_BURNER { 11 } else { 15 };
-                let mut plan = approach(add(at, [0.0, -0.1, 0.0]), at, FORWARD, OPEN, 0.3);
-                plan.push(to(Waypoint::new(at, FORWARD, CLOSED).grip_for(8)));
+                let (mut plan, rot) =
+                    self.approach(data, add(at, [0.0, -0.1, 0.0]), at, FORWARD, OPEN);
+                plan.push(to(Waypoint::new(at, rot, CLOSED).grip_for(8)));
                 plan.push(Step::Twist {
                     pos: at,
                     joint,
@@ -434,10 +590,11 @@ impl Demonstrator {
             }
             LIGHT_SWITCH => {
                 let start = add(at, [0.06, 0.0, 0.0]);
-                let mut plan = approach(add(start, [0.0, -0.1, 0.0]), start, FORWARD, CLOSED, 0.3);
+                let (mut plan, rot) =
+                    self.approach(data, add(start, [0.0, -0.1, 0.0]), start, FORWARD, CLOSED);
                 plan.push(to(Waypoint::new(
                     add(start, [-0.12, 0.0, 0.0]),
-                    FORWARD,
+                    rot,
                     CLOSED,
                 )
                 .tolerance(0.02)));
@@ -445,31 +602,28 @@ impl Demonstrator {
             }
             SLIDE_CABINET => {
                 let start = add(at, [-0.06, 0.0, 0.0]);
-                let mut plan = approach(add(start, [0.0, -0.12, 0.0]), start, FORWARD, CLOSED, 0.3);
-                plan.push(to(Waypoint::new(
-                    add(start, [0.3, 0.0, 0.0]),
-                    FORWARD,
-                    CLOSED,
-                )
-                .tolerance(0.03)));
+                let (mut plan, rot) =
+                    self.approach(data, add(start, [0.0, -0.12, 0.0]), start, FORWARD, CLOSED);
+                plan.push(to(
+                    Waypoint::new(add(start, [0.3, 0.0, 0.0]), rot, CLOSED).tolerance(0.03)
+                ));
                 plan
             }
             HINGE_CABINET | MICROWAVE => {
-                let (center, yaw, joint, sign, lead, stop) = if task == HINGE_CABINET {
-                    ([-0.224, 0.71, 2.6], 0.0, 21, 1.0, 0.25, 1.6)
+                let (center, yaw, joint, sign, lead, stop, turn) = if task == HINGE_CABINET {
+                    ([-0.224, 0.71, 2.6], 0.0, 21, 1.0, 0.25, 1.6, HINGE_TURN)
                 } else {
-                    ([-1.128, 0.455, 1.792], 0.3, 22, -1.0, 0.2, -1.0)
+                    ([-1.128, 0.455, 1.792], 0.3, 22, -1.0, 0.2, -1.0, 1.0)
                 };
                 let facing = rotation_z(yaw);
-                let rot = mat_mul(&facing, &FORWARD);
                 // Deep enough that the handle sits between the finger pads, not at their tips.
                 let grasp = add(at, mat_vec(&facing, [0.0, 0.03, 0.0]));
-                let mut plan = approach(
+                let (mut plan, rot) = self.approach(
+                    data,
                     add(at, mat_vec(&facing, [0.0, -0.12, 0.0])),
                     grasp,
-                    rot,
+                    mat_mul(&facing, &FORWARD),
                     OPEN,
-                    0.3,
                 );
                 plan.push(to(Waypoint::new(grasp, rot, CLOSED).grip_for(8)));
                 plan.push(Step::Arc {
@@ -480,6 +634,7 @@ impl Demonstrator {
                     sign,
                     lead,
                     stop,
+                    turn,
                 });
                 plan
             }
@@ -489,13 +644,13 @@ impl Demonstrator {
                 let handle_offset = sub(at, [observed[23], observed[24], observed[25]]);
                 let goal = add([-0.23, 0.75, 1.62], handle_offset);
                 let lift = [0.0, 0.0, 0.06];
-                let rot = FORWARD_VERTICAL;
-                let mut plan = vec![
-                    to(Waypoint::new(add(at, [0.0, -0.12, 0.0]), rot, OPEN).tolerance(0.02)),
+                let (mut plan, rot) =
+                    self.approach(data, add(at, [0.0, -0.12, 0.0]), at, FORWARD_VERTICAL, OPEN);
+                plan.extend([
                     to(Waypoint::new(at, rot, OPEN).tolerance(0.012)),
                     to(Waypoint::new(at, rot, CLOSED).grip_for(10)),
                     to(Waypoint::new(add(at, lift), rot, CLOSED).tolerance(0.03)),
-                ];
+                ]);
                 let carry = sub(goal, at);
                 for i in 1..=6 {
                     let pos = add(add(at, lift), scale(carry, i as f64 / 6.0));
@@ -530,14 +685,6 @@ const SLIDE_CABINET: usize = 3;
 const HINGE_CABINET: usize = 4;
 const MICROWAVE: usize = 5;
 const KETTLE: usize = 6;
-
-/// A via point in front of the handle, then the handle itself.
-fn approach(via: Vec3, at: Vec3, rot: Mat3, grip: f64, rotation_tolerance: f64) -> Vec<Step> {
-    vec![
-        Step::To(Waypoint::via(via, rot, OPEN, rotation_tolerance)),
-        Step::To(Waypoint::new(at, rot, grip)),
-    ]
-}
 
 /// D4RL's velocity action for a joint displacement: clip(Δq / 0.08 / 2, −1, 1).
 fn joint_velocity(delta: f64) -> f64 {

@@ -202,14 +202,7 @@ impl Kitchen {
     /// there; qpos is left as `state`.
     fn show(&mut self, state: &[f64]) {
         self.data.qpos_mut()[..STATE_DIM].copy_from_slice(&state[..STATE_DIM]);
-        let m = self.data.model().ffi() as *const _;
-        // SAFETY: model and data belong together.
-        unsafe {
-            let d = self.data.ffi_mut();
-            mj_kinematics(m, d);
-            mj_comPos(m, d);
-            mj_camlight(m, d);
-        }
+        forward_kinematics(&mut self.data);
     }
 
     /// Draws the noisy observation, scores the subtasks and plans the demonstrator's action.
@@ -238,6 +231,18 @@ impl Kitchen {
             &mut self.rng,
         );
         self.data.qpos_mut()[..STATE_DIM].copy_from_slice(&true_state);
+    }
+}
+
+/// The kinematics, the Jacobians' frames and the camera at the data's qpos.
+fn forward_kinematics(data: &mut MjData<Box<MjModel>>) {
+    let m = data.model().ffi() as *const _;
+    // SAFETY: model and data belong together.
+    unsafe {
+        let d = data.ffi_mut();
+        mj_kinematics(m, d);
+        mj_comPos(m, d);
+        mj_camlight(m, d);
     }
 }
 
