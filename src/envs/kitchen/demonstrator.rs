@@ -43,6 +43,9 @@ const TIMEOUT: usize = 25;
 const ARC_TIMEOUT: usize = 80;
 /// A joint-space reach ends within this (rad) of its posture on every arm joint.
 const REACH_TOLERANCE: f64 = 0.06;
+/// And a reach onto a handle, within this.
+const FINE_TOLERANCE: f64 = 0.03;
+const FINE_POINTS: usize = 3;
 /// The largest position-target lead a velocity action can give: 1 × 2 rad/s × 0.08 s.
 const FULL_LEAD: f64 = ACTION_SCALE * CONTROL_DT;
 /// How far the fingertip backs off along the gripper's axis after a subtask.
@@ -139,6 +142,7 @@ enum Step {
     Reach {
         q: [f64; ARM],
         grip: f64,
+        tolerance: f64,
     },
 }
 
@@ -264,10 +268,10 @@ impl Demonstrator {
         self.age += 1;
         let step = self.plan[self.index.min(self.plan.len() - 1)].clone();
         match step {
-            Step::Reach { q, grip } => {
+            Step::Reach { q, grip, tolerance } => {
                 let delta: [f64; ARM] = std::array::from_fn(|j| q[j] - observed[j]);
                 let far = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-                if far < REACH_TOLERANCE || self.age > TIMEOUT {
+                if far < tolerance || self.age > TIMEOUT {
                     self.advance();
                 }
                 // The servos close about half of a target's lead per step, so the target leads
@@ -447,12 +451,19 @@ impl Demonstrator {
         plan
     }
 
-    /// The arm posture that puts the fingertip at `pos` turned to `rot`: damped least squares
-    /// from the initial posture, which the null space keeps it near. The data's kinematics are
+    /// The arm posture that puts the fingertip at `pos` turned to `rot`, and how far from it
+    /// that leaves the fingertip: damped least squares from `seed`, the null space pulling
+    /// toward the preferred posture. The data's kinematics are
     /// back at its qpos afterwards.
-    fn solve(&self, data: &mut MjData<Box<MjModel>>, pos: Vec3, rot: Mat3) -> ([f64; ARM], f64) {
+    fn solve(
+        &self,
+        data: &mut MjData<Box<MjModel>>,
+        pos: Vec3,
+        rot: Mat3,
+        seed: [f64; ARM],
+    ) -> ([f64; ARM], f64) {
         let start: Vec<f64> = data.qpos()[..ARM].to_vec();
-        let mut q = self.posture;
+        let mut q = seed;
         for iteration in 0..IK_ITERATIONS {
             data.qpos_mut()[..ARM].copy_from_slice(&q);
             forward_kinematics(data);
@@ -522,10 +533,33 @@ impl Demonstrator {
         grip: f64,
     ) -> (Vec<Step>, Mat3) {
         let (q, rot) = self.orient(data, via, rot);
-        let plan = vec![
-            Step::Reach { q, grip: OPEN },
-            Step::To(Waypoint::new(at, rot, grip)),
-        ];
+        let mut plan = vec![Step::Reach {
+            q,
+            grip: OPEN,
+            tolerance: REACH_TOLERANCE,
+        }];
+        // The last stretch in joint space too (near full reach the Jacobian steps drift), through
+        // points on the line so the fingertip keeps to it.
+        let mut seed = q;
+        for i in 1..=FINE_POINTS {
+            let point = add(via, scale(sub(at, via), i as f64 / FINE_POINTS as f64));
+            let (fine, residual) = self.solve(data, point, rot, seed);
+            if residual > IK_RESIDUAL {
+                break;
+            }
+            let last = i == FINE_POINTS;
+            plan.push(Step::Reach {
+                q: fine,
+                grip: if last { grip } else { OPEN },
+                tolerance: if last {
+                    FINE_TOLERANCE
+                } else {
+                    REACH_TOLERANCE
+                },
+            });
+            seed = fine;
+        }
+        plan.push(Step::To(Waypoint::new(at, rot, grip)));
         (plan, rot)
     }
 
@@ -554,8 +588,8 @@ impl Demonstrator {
                 }
         };
         let candidates = [
-            (self.solve(data, pos, rot), rot),
-            (self.solve(data, pos, flipped), flipped),
+            (self.solve(data, pos, rot, self.posture), rot),
+            (self.solve(data, pos, flipped, self.posture), flipped),
         ];
         let best = if cost(&candidates[1].0) < cost(&candidates[0].0) {
             1
