@@ -635,9 +635,16 @@ impl Demonstrator {
                 plan
             }
             SLIDE_CABINET => {
-                let start = add(at, [-0.06, 0.0, 0.0]);
-                let (mut plan, rot) =
-                    self.approach(data, add(start, [0.0, -0.12, 0.0]), start, FORWARD, CLOSED);
+                // Fingers closing vertically, the hand's narrow side leading, straight in from
+                // 30 cm out: an open hinge door stands just left of the handle.
+                let start = add(at, [-0.045, 0.0, 0.0]);
+                let (mut plan, rot) = self.approach(
+                    data,
+                    add(start, [0.0, -0.3, 0.0]),
+                    start,
+                    FORWARD_VERTICAL,
+                    CLOSED,
+                );
                 plan.push(to(
                     Waypoint::new(add(start, [0.3, 0.0, 0.0]), rot, CLOSED).tolerance(0.03)
                 ));
