@@ -535,7 +535,7 @@ impl Demonstrator {
         let (q, rot) = self.orient(data, via, rot);
         let mut plan = vec![Step::Reach {
             q,
-            grip: OPEN,
+            grip,
             tolerance: REACH_TOLERANCE,
         }];
         // The last stretch in joint space too (near full reach the Jacobian steps drift), through
@@ -550,7 +550,7 @@ impl Demonstrator {
             let last = i == FINE_POINTS;
             plan.push(Step::Reach {
                 q: fine,
-                grip: if last { grip } else { OPEN },
+                grip,
                 tolerance: if last {
                     FINE_TOLERANCE
                 } else {
