@@ -1,10 +1,13 @@
-//! A scripted kitchen demonstrator: waypoint plans per subtask, followed by damped-least-squares
-//! Jacobian IK on the fingertip point and turned into D4RL's velocity action
-//! `clip((q_des − q_obs) / 0.08 / 2, −1, 1)`, as the relay data's actions were derived.
+//! A scripted kitchen demonstrator: waypoint plans per subtask, turned into D4RL's velocity
+//! action `clip((q_des − q_obs) / 0.08 / 2, −1, 1)`, as the relay data's actions were derived.
 //!
-//! It sees only the observation: the kinematics it reads are at the observed (noisy) state. The
-//! servos sag under gravity by τ_g / kp, so the IK adds that offset; joints at their limits drop
-//! out of the Jacobian, and a null-space term pulls the arm back toward its initial posture.
+//! Free-space moves and the last stretch onto a handle are joint-space reaches to postures that
+//! damped-least-squares IK finds when the plan is made (every joint arriving together at the
+//! servos' top speed); contact phases (turning a knob, pushing, swinging a door, carrying the
+//! kettle) are damped-least-squares Jacobian steps on the fingertip point. It sees only the
+//! observation: the kinematics it reads are at the observed (noisy) state. The servos sag under
+//! gravity by τ_g / kp, so both add that offset; joints at their limits drop out of the
+//! Jacobian, and a null-space term pulls the arm toward a preferred posture.
 
 use super::subtasks::Progress;
 use super::{forward_kinematics, ACTION_SCALE, CONTROL_DT, INIT_QPOS, ROBOT_DOF, STATE_DIM};
@@ -27,6 +30,8 @@ const TIP: f64 = 0.025;
 /// subtask helped the hinge but hurt the rest.
 const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
 const HINGE_TURN: f64 = 0.5;
+/// How high the kettle is carried.
+const KETTLE_LIFT: Vec3 = [0.0, 0.0, 0.06];
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
 const SLOW: f64 = 0.06;
@@ -217,8 +222,7 @@ impl Demonstrator {
     }
 
     /// The action for the observed state, whose kinematics `data` holds. It works through the
-    /// context's first subtask not yet done, switching as soon as that one is (except the kettle,
-    /// which it sets down first).
+    /// context's first subtask not yet done, switching as soon as that one is.
     pub fn action(
         &mut self,
         data: &mut MjData<Box<MjModel>>,
@@ -231,8 +235,7 @@ impl Demonstrator {
             return vec![0.0; ROBOT_DOF];
         };
         let finished = self.task.is_some() && self.index >= self.plan.len();
-        let done_early =
-            self.task.is_some_and(|t| progress.is_done(t)) && self.task != Some(KETTLE);
+        let done_early = self.task.is_some_and(|t| progress.is_done(t));
         if self.task.is_none() || finished || done_early {
             let mut plan = match self.task {
                 Some(task) => self.retreat(task, data),
@@ -431,15 +434,20 @@ impl Demonstrator {
     }
 
     /// Backing off what `task` touched: a grasp opens first, then the fingertip moves back
-    /// along the gripper's axis. The kettle's plan ends backed off already.
+    /// along the gripper's axis. The kettle counts as moved mid-carry, and is set down there.
     fn retreat(&self, task: usize, data: &MjData<Box<MjModel>>) -> Vec<Step> {
-        if task == KETTLE {
-            return vec![];
-        }
         let (tip, rot) = self.tip(data);
         let axis = [rot[2], rot[5], rot[8]];
         let mut plan = vec![];
-        if matches!(task, BOTTOM_BURNER | TOP_BURNER | HINGE_CABINET | MICROWAVE) {
+        if task == KETTLE {
+            // Done mid-carry: set it down where it is before letting go.
+            let down = sub(tip, KETTLE_LIFT);
+            plan.push(Step::To(Waypoint::new(down, rot, CLOSED).tolerance(0.02)));
+        }
+        if matches!(
+            task,
+            BOTTOM_BURNER | TOP_BURNER | HINGE_CABINET | MICROWAVE | KETTLE
+        ) {
             plan.push(Step::To(Waypoint::new(tip, rot, OPEN).grip_for(3)));
         }
         plan.push(Step::To(Waypoint::via(
@@ -684,7 +692,7 @@ impl Demonstrator {
                 // to the top-left burner, set down, let go and back away.
                 let handle_offset = sub(at, [observed[23], observed[24], observed[25]]);
                 let goal = add([-0.23, 0.75, 1.62], handle_offset);
-                let lift = [0.0, 0.0, 0.06];
+                let lift = KETTLE_LIFT;
                 let (mut plan, rot) =
                     self.approach(data, add(at, [0.0, -0.12, 0.0]), at, FORWARD_VERTICAL, OPEN);
                 plan.extend([
