@@ -302,12 +302,13 @@ fn demonstrator_table() {
     }
 }
 
-/// Three contexts the demonstrator handles (the full table is `demonstrator_table`, README):
-/// at least 4 of their 6 seeded episodes complete all four subtasks, with the noise on.
+/// Three contexts that between them hold all seven subtasks (the full table is
+/// `demonstrator_table`, README): at least 4 of their 6 seeded episodes complete all four, with
+/// the noise on (5 of 6 on the development machine).
 #[test]
 fn the_demonstrator_completes_contexts() {
     let mut solved = 0;
-    for context in ["m-b-s-sl", "t-b-s-sl", "m-t-b-sl"] {
+    for context in ["k-b-h-sl", "m-k-s-h", "b-t-sl-h"] {
         solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
     }
     assert!(solved >= 4, "{solved} of 6 episodes solved");
