@@ -251,7 +251,7 @@ fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> Demos {
 
 /// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
 /// seeded episodes each, 20 by default), on two threads, then per subtask how often it was
-/// completed once begun and how many steps it took (counting the return home before it):
+/// completed once begun and how many steps it took (counting the move there):
 /// `cargo test --release --test kitchen demonstrator_table -- --ignored --nocapture`.
 #[test]
 #[ignore]
