@@ -32,6 +32,7 @@ const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
 const HINGE_TURN: f64 = 0.5;
 /// How high the kettle is carried.
 const KETTLE_LIFT: Vec3 = [0.0, 0.0, 0.06];
+const KETTLE_CLEAR: Vec3 = [0.0, 0.0, 0.15];
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
 const SLOW: f64 = 0.06;
@@ -238,7 +239,7 @@ impl Demonstrator {
         let done_early = self.task.is_some_and(|t| progress.is_done(t));
         if self.task.is_none() || finished || done_early {
             let mut plan = match self.task {
-                Some(task) => self.retreat(task, data),
+                Some(task) => self.retreat(task, next, data),
                 None => vec![],
             };
             self.task = Some(next);
@@ -434,8 +435,9 @@ impl Demonstrator {
     }
 
     /// Backing off what `task` touched: a grasp opens first, then the fingertip moves back
-    /// along the gripper's axis. The kettle counts as moved mid-carry, and is set down there.
-    fn retreat(&self, task: usize, data: &MjData<Box<MjModel>>) -> Vec<Step> {
+    /// along the gripper's axis. The kettle counts as moved mid-carry, and is set down there; on
+    /// the way to the knobs or the switch the hand then rises clear of its handle.
+    fn retreat(&self, task: usize, next: usize, data: &MjData<Box<MjModel>>) -> Vec<Step> {
         let (tip, rot) = self.tip(data);
         let axis = [rot[2], rot[5], rot[8]];
         let mut plan = vec![];
@@ -450,12 +452,17 @@ impl Demonstrator {
         ) {
             plan.push(Step::To(Waypoint::new(tip, rot, OPEN).grip_for(3)));
         }
-        plan.push(Step::To(Waypoint::via(
-            sub(tip, scale(axis, RETREAT)),
-            rot,
-            OPEN,
-            0.5,
-        )));
+        let back = sub(tip, scale(axis, RETREAT));
+        plan.push(Step::To(Waypoint::via(back, rot, OPEN, 0.5)));
+        if task == KETTLE && matches!(next, BOTTOM_BURNER | TOP_BURNER | LIGHT_SWITCH) {
+            // Up and clear of the kettle's handle before the arm swings on to the panel above.
+            plan.push(Step::To(Waypoint::via(
+                add(back, KETTLE_CLEAR),
+                rot,
+                OPEN,
+                0.5,
+            )));
+        }
         plan
     }
 
