@@ -179,8 +179,9 @@ pub struct PretrainConfig {
     #[serde(default = "thousand")]
     pub checkpoint_every: u64,
     /// Upload the pretraining set once into device arrays of this many observations and gather
-    /// each batch inside an exported graph (`data::DeviceDataset`, `data::Gather`); absent: batches are sampled and
-    /// copied from the host every step. `make export` exports the gather at this size.
+    /// each batch inside an exported graph (`data::DeviceDataset`, `data::Gather`); absent:
+    /// batches are sampled and copied from the host every step. `make export` exports the gather
+    /// at this size.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub device_frames: Option<u32>,
 }

@@ -25,13 +25,16 @@ type Mat3 = [f64; 9];
 /// site. (Reaching door handles to 1.2 cm before closing did not help the table.)
 const TIP: f64 = 0.025;
 /// For the hinge cabinet's handle only, the aimed point moves this far up (along the gripper's
-/// own x axis in the plans' orientations), which seats the handle between the pads (the demonstrator table: the hinge completed 93
-/// of 207 times begun instead of 52, all four 151/480 instead of 137). Shifting it for every
-/// subtask helped the hinge but hurt the rest.
+/// own x axis in the plans' orientations), which seats the handle between the pads (session 8,
+/// with the Cartesian controller: the hinge completed 93 of 207 times begun instead of 52).
+/// Shifting it for every subtask helped the hinge but hurt the rest.
 const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
+/// The fraction of the hinge door's angle the gripper turns with it (see `Step::Arc`): turning
+/// fully drove joint 1 through 3.5 rad into joint 5's limit.
 const HINGE_TURN: f64 = 0.5;
 /// How high the kettle is carried.
 const KETTLE_LIFT: Vec3 = [0.0, 0.0, 0.06];
+/// How far the hand rises after letting the kettle go, before a subtask on the panel above.
 const KETTLE_CLEAR: Vec3 = [0.0, 0.0, 0.15];
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
 const FAST: f64 = 0.15;
@@ -373,20 +376,20 @@ impl Demonstrator {
         if n > max_step {
             e = scale(e, max_step / n);
         }
-        let (jacp, jacr) = self.jacobian(data, tip);
-        let mut jac = [[0.0; ARM]; 6];
+        let mut jac = self.jacobian(data, tip);
         let mut error = [0.0; 6];
-        jac[..3].copy_from_slice(&jacp);
         error[..3].copy_from_slice(&e);
         if let Some(rot) = rot {
             let re = rotation_error(&current, &rot);
             for r in 0..3 {
-                jac[3 + r] = jacr[r];
                 error[3 + r] = ROTATION_GAIN * re[r];
             }
         } else {
             // Position only; the last joint is the caller's.
-            for row in jac.iter_mut().take(3) {
+            for row in &mut jac[3..] {
+                *row = [0.0; ARM];
+            }
+            for row in &mut jac[..3] {
                 row[ARM - 1] = 0.0;
             }
         }
@@ -468,8 +471,7 @@ impl Demonstrator {
 
     /// The arm posture that puts the fingertip at `pos` turned to `rot`, and how far from it
     /// that leaves the fingertip: damped least squares from `seed`, the null space pulling
-    /// toward the preferred posture. The data's kinematics are
-    /// back at its qpos afterwards.
+    /// toward the preferred posture. The data's kinematics are back at its qpos afterwards.
     fn solve(
         &self,
         data: &mut MjData<Box<MjModel>>,
@@ -483,10 +485,7 @@ impl Demonstrator {
             data.qpos_mut()[..ARM].copy_from_slice(&q);
             forward_kinematics(data);
             let (tip, current) = self.tip(data);
-            let (jacp, jacr) = self.jacobian(data, tip);
-            let mut jac = [[0.0; ARM]; 6];
-            jac[..3].copy_from_slice(&jacp);
-            jac[3..].copy_from_slice(&jacr);
+            let jac = self.jacobian(data, tip);
             let mut error = [0.0; 6];
             error[..3].copy_from_slice(&sub(pos, tip));
             error[3..].copy_from_slice(&rotation_error(&current, &rot));
@@ -514,11 +513,7 @@ impl Demonstrator {
         (q, residual)
     }
 
-    fn jacobian(
-        &self,
-        data: &MjData<Box<MjModel>>,
-        point: Vec3,
-    ) -> ([[f64; ARM]; 3], [[f64; ARM]; 3]) {
+    fn jacobian(&self, data: &MjData<Box<MjModel>>, point: Vec3) -> [[f64; ARM]; 6] {
         let nv = data.model().ffi().nv as usize;
         let mut jacp = vec![0.0; 3 * nv];
         let mut jacr = vec![0.0; 3 * nv];
@@ -533,8 +528,11 @@ impl Demonstrator {
                 self.ee_body as i32,
             );
         }
-        let rows = |m: &[f64]| std::array::from_fn(|r| std::array::from_fn(|c| m[r * nv + c]));
-        (rows(&jacp), rows(&jacr))
+        // Translation rows, then rotation rows.
+        std::array::from_fn(|r| {
+            let m = if r < 3 { &jacp } else { &jacr };
+            std::array::from_fn(|c| m[(r % 3) * nv + c])
+        })
     }
 
     /// A reach to a via point in front of the handle, then the handle itself; and the gripper
