@@ -219,9 +219,10 @@ enum Bench {
 }
 
 fn main() -> Result<()> {
-    // One llvmpipe rasterizer thread per EGL context: idx renders on a worker per core, and Mesa's
-    // default of a thread per core in every context oversubscribes them (`idx bench render`:
-    // 2 workers give 1.07x one worker with the default, 1.55x with this). Set before any thread.
+    // One llvmpipe rasterizer thread per EGL display (idx's workers share two, `envs::egl`): idx
+    // renders on a worker per core, and Mesa's default of a thread per core on every display
+    // oversubscribes them (`idx bench render`, one display: 2 workers gave 1.07x one worker with
+    // the default, 1.55x with this). Set before any thread.
     if std::env::var_os("LP_NUM_THREADS").is_none() {
         std::env::set_var("LP_NUM_THREADS", "1");
     }

@@ -220,3 +220,40 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
     }
     assert!(solved, "hammer's expert failed");
 }
+
+/// Worker threads take Mesa's EGL displays in turn (the device platform's software device, then
+/// the surfaceless platform, when both render with llvmpipe): a frame must not depend on which
+/// display drew it.
+#[test]
+fn every_egl_display_draws_the_same_frames() {
+    let (displays, renderer) = idx::envs::egl::display_count().unwrap();
+    let layout = [0.05, 0.7, 0.02, -0.05, 0.85, 0.2];
+    let mut frames: Vec<Option<Vec<u8>>> = vec![None; displays];
+    for _ in 0..20 {
+        if frames.iter().all(Option::is_some) {
+            break;
+        }
+        let (display, frame) = std::thread::spawn(move || {
+            let mut env =
+                MetaWorld::new("pick-place", pixels(false), StateKeys::PositionObject).unwrap();
+            let display = idx::envs::egl::thread_display().unwrap();
+            (display, frame(&mut env, &layout))
+        })
+        .join()
+        .unwrap();
+        frames[display] = Some(frame);
+    }
+    let frames: Vec<Vec<u8>> = frames.into_iter().map(|f| f.unwrap()).collect();
+    eprintln!("{displays} EGL display(s), {renderer}");
+    assert!(
+        frames[0].iter().any(|&v| v != frames[0][0]),
+        "a blank frame"
+    );
+    for (display, frame) in frames.iter().enumerate().skip(1) {
+        assert_eq!(
+            differing(&frames[0], frame),
+            0,
+            "display {display} drew another frame than display 0"
+        );
+    }
+}

@@ -128,6 +128,10 @@ pub fn render(task: &str, repeats: usize, steps: usize, threads: usize) -> Resul
             "bench render: {task}, corner2 320x240 cropped to 120x120, shadows/reflections/MSAA off"
         );
     }
+    let (displays, renderer) = crate::envs::egl::display_count()?;
+    println!(
+        "EGL: {displays} display(s) with GL renderer {renderer}, taken by worker threads in turn"
+    );
     // Interleave the sides so that machine noise hits each.
     let (mut one, mut all, mut python) = (Vec::new(), Vec::new(), Vec::new());
     let mut version = String::new();

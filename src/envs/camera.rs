@@ -3,18 +3,16 @@
 //! cameras of one thread that see the same model from the same view share one: an EGL context with
 //! its offscreen buffer and uploaded meshes costs tens of MB, so a context per environment would
 //! cap how many environments a rollout can hold. Frames do not depend on the sharing: each render
-//! rebuilds the scene from that environment's own model and data.
+//! rebuilds the scene from that environment's own model and data. Which EGL display a thread draws
+//! on is `egl`'s choice.
 
+use super::egl::GlContext;
 use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
-use mujoco_rs::renderer::MjRenderer;
 use mujoco_rs::wrappers::mj_model::MjModelLayout;
 use std::cell::RefCell;
 use std::rc::{Rc, Weak};
 use std::sync::Arc;
-
-/// The Debian packages headless rendering needs (the Makefile's APT_PACKAGES include them).
-pub const EGL_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri libglvnd0 libgl1";
 
 /// What to render. The defaults (all off) are fast: shadows and reflections cost most of a frame
 /// on llvmpipe.
@@ -62,9 +60,72 @@ pub struct FreeView {
     pub elevation: f64,
 }
 
+/// MuJoCo's offscreen rendering of one view, in an EGL context of its own.
+struct Renderer {
+    scene: MjvScene,
+    /// Dropped before `gl`, with `gl` current (see `Drop`).
+    context: MjrContext,
+    gl: GlContext,
+    camera: MjvCamera,
+    option: MjvOption,
+    width: usize,
+    height: usize,
+}
+
+impl Renderer {
+    fn new(model: &MjModel, camera: MjvCamera, width: usize, height: usize) -> Result<Renderer> {
+        let gl = GlContext::new(width, height).context("creating the offscreen renderer")?;
+        gl.make_current()?;
+        // SAFETY: `gl` is current on this thread, and is current again whenever the context is
+        // used or dropped.
+        let mut context = unsafe { MjrContext::new(model) };
+        context.offscreen();
+        Ok(Renderer {
+            // Room for the visual-only geoms MuJoCo adds (mujoco-rs's MjRenderer allows 100).
+            scene: MjvScene::new(model, model.ffi().ngeom as usize + 100),
+            context,
+            gl,
+            camera,
+            option: MjvOption::default(),
+            width,
+            height,
+        })
+    }
+
+    /// The data's current state as uint8 HWC, top row first.
+    fn render<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
+        &mut self,
+        data: &mut MjData<M>,
+    ) -> Result<Vec<u8>> {
+        self.gl.make_current()?;
+        self.scene
+            .update(data, &self.option, &MjvPerturb::default(), &mut self.camera);
+        let viewport = MjrRectangle::new(0, 0, self.width as i32, self.height as i32);
+        self.scene.render(&viewport, &self.context);
+        let mut rgb = vec![0; self.width * self.height * 3];
+        self.context
+            .read_pixels(Some(&mut rgb), None, &viewport)
+            .map_err(|e| anyhow::anyhow!("reading the rendered frame: {e:?}"))?;
+        // OpenGL reads rows bottom-up.
+        let row = self.width * 3;
+        let mut flipped = Vec::with_capacity(rgb.len());
+        for line in rgb.chunks_exact(row).rev() {
+            flipped.extend_from_slice(line);
+        }
+        Ok(flipped)
+    }
+}
+
+impl Drop for Renderer {
+    fn drop(&mut self) {
+        // mjr_freeContext frees GL objects of whichever context is current.
+        let _ = self.gl.make_current();
+    }
+}
+
 /// A model camera rendering `width` x `height` RGB frames.
 pub struct Camera {
-    renderer: Rc<RefCell<MjRenderer>>,
+    renderer: Rc<RefCell<Renderer>>,
     pub width: usize,
     pub height: usize,
 }
@@ -105,7 +166,7 @@ impl RendererKey {
 
 thread_local! {
     /// This thread's renderers, held by the cameras that use them.
-    static RENDERERS: RefCell<Vec<(RendererKey, Weak<RefCell<MjRenderer>>)>> =
+    static RENDERERS: RefCell<Vec<(RendererKey, Weak<RefCell<Renderer>>)>> =
         const { RefCell::new(Vec::new()) };
 }
 
@@ -147,9 +208,7 @@ impl Camera {
         let renderer = match shared {
             Some(renderer) => renderer,
             None => {
-                let renderer = Rc::new(RefCell::new(Camera::renderer(
-                    model, camera, width, height,
-                )?));
+                let renderer = Rc::new(RefCell::new(Renderer::new(model, camera, width, height)?));
                 RENDERERS.with(|pool| pool.borrow_mut().push((key, Rc::downgrade(&renderer))));
                 renderer
             }
@@ -161,37 +220,11 @@ impl Camera {
         })
     }
 
-    fn renderer(
-        model: &MjModel,
-        camera: MjvCamera,
-        width: usize,
-        height: usize,
-    ) -> Result<MjRenderer> {
-        MjRenderer::builder()
-            .width(width as u32)
-            .height(height as u32)
-            .camera(camera)
-            .build(model)
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "creating the offscreen renderer failed: no usable EGL ({e:?}). Headless \
-                     rendering needs Mesa's EGL and llvmpipe, Debian packages {EGL_PACKAGES} \
-                     (`make setup` installs them)"
-                )
-            })
-    }
-
     /// Renders the data's current state as uint8 HWC, top row first.
     pub fn render<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
         &mut self,
         data: &mut MjData<M>,
     ) -> Result<Vec<u8>> {
-        let mut renderer = self.renderer.borrow_mut();
-        renderer
-            .sync_data(data)
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        renderer.render().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let rgb = renderer.rgb_flat().context("the renderer has RGB off")?;
-        Ok(rgb.to_vec())
+        self.renderer.borrow_mut().render(data)
     }
 }

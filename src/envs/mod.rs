@@ -2,6 +2,7 @@
 
 mod assets;
 mod camera;
+pub mod egl;
 pub mod kitchen;
 pub mod metaworld;
 mod point_mass;
