@@ -34,6 +34,8 @@ const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
 const HINGE_TURN: f64 = 0.5;
 /// How high the kettle is carried.
 const KETTLE_LIFT: Vec3 = [0.0, 0.0, 0.06];
+/// The kettle's height in the state (its free joint's z).
+const KETTLE_Z: usize = 25;
 /// How far the hand rises after letting the kettle go, before a subtask on the panel above.
 const KETTLE_CLEAR: Vec3 = [0.0, 0.0, 0.15];
 /// The largest fingertip move one IK step asks for: in free space, and near contact.
@@ -67,6 +69,9 @@ const IK_RESIDUAL: f64 = 0.01;
 /// How far a knob's turn moves the last joint.
 const KNOB_TURN: f64 = 1.1;
 const OPEN: f64 = 0.04;
+/// Steps the fingers close on a knob or a door handle before it is turned (8 before session 10:
+/// 4 hold as well and leave the m-k-…-h contexts the time they lacked).
+const GRIP_STEPS: usize = 4;
 const CLOSED: f64 = 0.0;
 /// The gripper pointing forward (+y) with the fingers closing along x (the initial pose).
 const FORWARD: Mat3 = [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0];
@@ -242,7 +247,7 @@ impl Demonstrator {
         let done_early = self.task.is_some_and(|t| progress.is_done(t));
         if self.task.is_none() || finished || done_early {
             let mut plan = match self.task {
-                Some(task) => self.retreat(task, next, data),
+                Some(task) => self.retreat(task, next, data, observed),
                 None => vec![],
             };
             self.task = Some(next);
@@ -440,14 +445,22 @@ impl Demonstrator {
     /// Backing off what `task` touched: a grasp opens first, then the fingertip moves back
     /// along the gripper's axis. The kettle counts as moved mid-carry, and is set down there; on
     /// the way to the knobs or the switch the hand then rises clear of its handle.
-    fn retreat(&self, task: usize, next: usize, data: &MjData<Box<MjModel>>) -> Vec<Step> {
-        let (tip, rot) = self.tip(data);
+    fn retreat(
+        &self,
+        task: usize,
+        next: usize,
+        data: &MjData<Box<MjModel>>,
+        observed: &[f64; STATE_DIM],
+    ) -> Vec<Step> {
+        let (mut tip, rot) = self.tip(data);
         let axis = [rot[2], rot[5], rot[8]];
         let mut plan = vec![];
         if task == KETTLE {
-            // Done mid-carry: set it down where it is before letting go.
-            let down = sub(tip, KETTLE_LIFT);
-            plan.push(Step::To(Waypoint::new(down, rot, CLOSED).tolerance(0.02)));
+            // Done mid-carry: set it down where it is (by its height above where it rests),
+            // then let go and back off from there.
+            let height = (observed[KETTLE_Z] - INIT_QPOS[KETTLE_Z]).clamp(0.0, KETTLE_LIFT[2]);
+            tip = sub(tip, [0.0, 0.0, height]);
+            plan.push(Step::To(Waypoint::new(tip, rot, CLOSED).tolerance(0.02)));
         }
         if matches!(
             task,
@@ -627,7 +640,7 @@ impl Demonstrator {
                 let joint = if task == BOTTOM_BURNER { 11 } else { 15 };
                 let (mut plan, rot) =
                     self.approach(data, add(at, [0.0, -0.1, 0.0]), at, FORWARD, OPEN);
-                plan.push(to(Waypoint::new(at, rot, CLOSED).grip_for(8)));
+                plan.push(to(Waypoint::new(at, rot, CLOSED).grip_for(GRIP_STEPS)));
                 plan.push(Step::Twist {
                     pos: at,
                     joint,
@@ -679,7 +692,7 @@ impl Demonstrator {
                     mat_mul(&facing, &FORWARD),
                     OPEN,
                 );
-                plan.push(to(Waypoint::new(grasp, rot, CLOSED).grip_for(8)));
+                plan.push(to(Waypoint::new(grasp, rot, CLOSED).grip_for(GRIP_STEPS)));
                 plan.push(Step::Arc {
                     center,
                     grasp,
