@@ -303,15 +303,15 @@ fn demonstrator_table() {
 }
 
 /// Three contexts that between them hold all seven subtasks (the full table is
-/// `demonstrator_table`, README): at least 4 of their 6 seeded episodes complete all four, with
-/// the noise on (5 of 6 on the development machine).
+/// `demonstrator_table`, README): at least 5 of their 6 seeded episodes complete all four, with
+/// the noise on (6 of 6 on the development machine).
 #[test]
 fn the_demonstrator_completes_contexts() {
     let mut solved = 0;
     for context in ["k-b-h-sl", "m-k-s-h", "b-t-sl-h"] {
         solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
     }
-    assert!(solved >= 4, "{solved} of 6 episodes solved");
+    assert!(solved >= 5, "{solved} of 6 episodes solved");
 }
 
 /// `env.action_noise` perturbs the demonstrator's actions, within [−1, 1], repeatably per seed.

@@ -34,6 +34,8 @@ const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
 const HINGE_TURN: f64 = 0.5;
 /// How high the kettle is carried.
 const KETTLE_LIFT: Vec3 = [0.0, 0.0, 0.06];
+/// How far the kettle grasp points the gripper below level (radians; 20 degrees).
+const KETTLE_TILT: f64 = 0.35;
 /// The kettle's height in the state (its free joint's z).
 const KETTLE_Z: usize = 25;
 /// How far the hand rises after letting the kettle go, before a subtask on the panel above.
@@ -711,8 +713,12 @@ impl Demonstrator {
                 let handle_offset = sub(at, [observed[23], observed[24], observed[25]]);
                 let goal = add([-0.23, 0.75, 1.62], handle_offset);
                 let lift = KETTLE_LIFT;
+                // Pointing down a little: level, the handle is out of reach (the shoulder, joint
+                // 2, at its limit) and the last stretch in went Cartesian, pushing the kettle.
+                let grasp = mat_mul(&rotation_x(-KETTLE_TILT), &FORWARD_VERTICAL);
+                let axis = [grasp[2], grasp[5], grasp[8]];
                 let (mut plan, rot) =
-                    self.approach(data, add(at, [0.0, -0.12, 0.0]), at, FORWARD_VERTICAL, OPEN);
+                    self.approach(data, sub(at, scale(axis, 0.12)), at, grasp, OPEN);
                 plan.extend([
                     to(Waypoint::new(at, rot, OPEN).tolerance(0.012)),
                     to(Waypoint::new(at, rot, CLOSED).grip_for(10)),
@@ -839,6 +845,11 @@ fn rotation_error(rot: &Mat3, target: &Mat3) -> Vec3 {
         }
     }
     e
+}
+
+fn rotation_x(angle: f64) -> Mat3 {
+    let (s, c) = angle.sin_cos();
+    [1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c]
 }
 
 fn rotation_z(angle: f64) -> Mat3 {
