@@ -9,6 +9,7 @@
 use super::egl::GlContext;
 use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
+use mujoco_rs::vis_common::flip_image_vertically;
 use mujoco_rs::wrappers::mj_model::MjModelLayout;
 use std::cell::RefCell;
 use std::rc::{Rc, Weak};
@@ -107,12 +108,8 @@ impl Renderer {
             .read_pixels(Some(&mut rgb), None, &viewport)
             .map_err(|e| anyhow::anyhow!("reading the rendered frame: {e:?}"))?;
         // OpenGL reads rows bottom-up.
-        let row = self.width * 3;
-        let mut flipped = Vec::with_capacity(rgb.len());
-        for line in rgb.chunks_exact(row).rev() {
-            flipped.extend_from_slice(line);
-        }
-        Ok(flipped)
+        flip_image_vertically(&mut rgb, self.height, self.width * 3);
+        Ok(rgb)
     }
 }
 

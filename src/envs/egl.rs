@@ -250,8 +250,9 @@ impl GlContext {
         if context.is_null() {
             return Err(api.error("eglCreateContext"));
         }
-        let size = [0x3057, width as i32, 0x3056, height as i32, NONE]; // width, height
-                                                                        // SAFETY: the display and config are valid, the attribute list NONE-terminated.
+        // EGL_WIDTH, EGL_HEIGHT.
+        let size = [0x3057, width as i32, 0x3056, height as i32, NONE];
+        // SAFETY: the display and config are valid, the attribute list NONE-terminated.
         let surface = unsafe { (api.create_pbuffer_surface)(display, config, size.as_ptr()) };
         if surface.is_null() {
             let error = api.error("eglCreatePbufferSurface");

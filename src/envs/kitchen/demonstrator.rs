@@ -455,7 +455,7 @@ impl Demonstrator {
         observed: &[f64; STATE_DIM],
     ) -> Vec<Step> {
         let (mut tip, rot) = self.tip(data);
-        let axis = [rot[2], rot[5], rot[8]];
+        let axis = gripper_axis(&rot);
         let mut plan = vec![];
         if task == KETTLE {
             // Done mid-carry: set it down where it is (by its height above where it rests),
@@ -716,9 +716,8 @@ impl Demonstrator {
                 // Pointing down a little: level, the handle is out of reach (the shoulder, joint
                 // 2, at its limit) and the last stretch in went Cartesian, pushing the kettle.
                 let grasp = mat_mul(&rotation_x(-KETTLE_TILT), &FORWARD_VERTICAL);
-                let axis = [grasp[2], grasp[5], grasp[8]];
-                let (mut plan, rot) =
-                    self.approach(data, sub(at, scale(axis, 0.12)), at, grasp, OPEN);
+                let back = scale(gripper_axis(&grasp), 0.12);
+                let (mut plan, rot) = self.approach(data, sub(at, back), at, grasp, OPEN);
                 plan.extend([
                     to(Waypoint::new(at, rot, OPEN).tolerance(0.012)),
                     to(Waypoint::new(at, rot, CLOSED).grip_for(10)),
@@ -845,6 +844,11 @@ fn rotation_error(rot: &Mat3, target: &Mat3) -> Vec3 {
         }
     }
     e
+}
+
+/// The direction the gripper points (its z axis) in orientation `rot`.
+fn gripper_axis(rot: &Mat3) -> Vec3 {
+    [rot[2], rot[5], rot[8]]
 }
 
 fn rotation_x(angle: f64) -> Mat3 {
