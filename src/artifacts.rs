@@ -3,6 +3,8 @@
 //! The manifest is the one source of truth for every graph's flat inputs, outputs, donation and
 //! metric names. Rust never hard-codes them; it checks them against what a config asks for.
 
+use crate::atomic_file::hex;
+use crate::compile_cache::{CompileCache, Origin};
 use crate::runtime::{Client, ElementType, Executable};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
@@ -148,6 +150,10 @@ pub struct Artifacts {
     pub manifest: Manifest,
     /// Executables compiled so far, by (client, shape set, graph): a run compiles each graph once.
     compiled: Mutex<HashMap<(usize, String, String), Arc<Executable>>>,
+    /// Executables compiled in earlier processes ($IDX_CACHE).
+    pub cache: CompileCache,
+    /// How many graphs this process compiled, loaded from the cache, or recompiled over a bad entry.
+    origins: Mutex<BTreeMap<&'static str, usize>>,
 }
 
 impl Artifacts {
@@ -170,6 +176,8 @@ impl Artifacts {
             dir: dir.to_path_buf(),
             manifest,
             compiled: Mutex::new(HashMap::new()),
+            cache: CompileCache::from_env(),
+            origins: Mutex::new(BTreeMap::new()),
         };
         artifacts.check_sources()?;
         Ok(artifacts)
@@ -246,7 +254,13 @@ impl Artifacts {
         Ok(executable)
     }
 
-    /// Reads a graph's module for `device` and compiles it.
+    /// Graphs this process has compiled (`compiled`), loaded from the compile cache (`cached`), or
+    /// recompiled because their cache entry failed a check (`replaced`).
+    pub fn compile_origins(&self) -> BTreeMap<&'static str, usize> {
+        self.origins.lock().expect("not poisoned").clone()
+    }
+
+    /// Reads a graph's module for `device` and compiles it, or loads it from the compile cache.
     fn compile_uncached(&self, client: &Client, set: &ShapeSet, graph: &str) -> Result<Executable> {
         let spec = set.graph(graph)?;
         let file = spec.files.get(client.device.name()).with_context(|| {
@@ -278,13 +292,26 @@ impl Artifacts {
             }
             None => None,
         };
-        let executable = client
+        let (executable, origin) = self
+            .cache
             .compile(
+                client,
                 &module,
                 &format!("{}/{graph}", set.shape.key()),
                 options.as_deref(),
             )
             .with_context(|| format!("compiling {}", path.display()))?;
+        let origin = match origin {
+            Origin::Cached => "cached",
+            Origin::Compiled => "compiled",
+            Origin::Replaced => "replaced",
+        };
+        *self
+            .origins
+            .lock()
+            .expect("not poisoned")
+            .entry(origin)
+            .or_default() += 1;
         if executable.num_outputs != spec.outputs.len() {
             bail!(
                 "{} has {} outputs, the manifest says {}: {EXPORT_HINT}",
@@ -339,8 +366,4 @@ fn collect_py(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
         }
     }
     Ok(())
-}
-
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }

@@ -8,8 +8,9 @@
 //! Both files are replaced atomically, the safetensors file first; the sidecar names the step and
 //! the safetensors file's sha256, so a pair from two different saves is detected.
 
-use crate::artifacts::{hex, TensorSpec};
-use crate::data::write_atomic;
+use crate::artifacts::TensorSpec;
+use crate::atomic_file::hex;
+use crate::atomic_file::write_atomic;
 use crate::safetensors::TensorInfo;
 use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};

@@ -4,9 +4,11 @@
 //! PJRT ([`runtime`]), guided by the manifest that `make export` writes ([`artifacts`]).
 
 pub mod artifacts;
+pub mod atomic_file;
 pub mod bench;
 pub mod checkpoint;
 pub mod commands;
+pub mod compile_cache;
 pub mod config;
 pub mod data;
 pub mod envs;

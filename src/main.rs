@@ -104,6 +104,11 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The compile cache ($IDX_CACHE, default ~/.cache/idx): where it is and its size.
+    Cache {
+        #[command(subcommand)]
+        action: Option<CacheAction>,
+    },
     /// Import demonstrations recorded elsewhere into an idx episode store.
     Import {
         #[command(subcommand)]
@@ -114,6 +119,12 @@ enum Command {
         #[command(subcommand)]
         bench: Bench,
     },
+}
+
+#[derive(Subcommand)]
+enum CacheAction {
+    /// Remove every cached executable.
+    Clear,
 }
 
 #[derive(Subcommand)]
@@ -310,6 +321,9 @@ fn main() -> Result<()> {
             out,
             threads,
         } => idx::commands::generate(&config, out.as_deref(), threads),
+        Command::Cache { action } => {
+            idx::commands::cache(matches!(action, Some(CacheAction::Clear)))
+        }
         Command::Import {
             import:
                 Import::Kitchen {

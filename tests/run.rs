@@ -313,7 +313,7 @@ fn poison_actions(out: &Path) {
         let nans = vec![f32::NAN; array.data.len() / 4];
         let bytes = idx::npy::encode(&spec, idx::runtime::bytes_of(&nans)).unwrap();
         std::fs::write(&path, &bytes).unwrap();
-        entry["sha256"]["actions.npy"] = idx::data::sha256_hex(&bytes).into();
+        entry["sha256"]["actions.npy"] = idx::atomic_file::sha256_hex(&bytes).into();
         std::fs::write(dir.join("meta.json"), entry.to_string()).unwrap();
     }
     std::fs::write(&index_path, index.to_string()).unwrap();

@@ -4,7 +4,8 @@
 //! Everything is read and checked before anything is written, and the store is built in a
 //! temporary directory that is renamed into place at the end, so bad input leaves no dataset.
 
-use super::{sha256_hex, DatasetInfo, Episode, Index, Store, FORMAT};
+use super::{DatasetInfo, Episode, Index, Store, FORMAT};
+use crate::atomic_file::sha256_hex;
 use crate::envs::kitchen::{subtasks, Kitchen, KitchenOptions, Progress, STATE_DIM};
 use crate::envs::RenderSettings;
 use crate::npy::{self, Array};

@@ -20,6 +20,4 @@ pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
 pub use select::{materialize, relay_selections, Selection};
 pub use source::{EpisodeSource, StreamedStore};
-pub use store::{
-    sha256_hex, write_atomic, write_or_compare, DatasetInfo, EpisodeEntry, Index, Store, FORMAT,
-};
+pub use store::{DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -5,7 +5,7 @@
 //! initial-state seeds, max(P / 2, 1) episodes each. Pretraining uses the run seed; finetuning
 //! dataset i uses seed 10⁶ + i (one context, or Meta-World's 20 task seeds of one episode).
 
-use crate::artifacts::hex;
+use crate::atomic_file::hex;
 use crate::config::DataConfig;
 use crate::seeded::SplitMix64;
 use serde::Serialize;

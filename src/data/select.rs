@@ -5,7 +5,8 @@
 //! is the rest, in index order, at most 50 episodes. The draws use idx's seeded generator, not
 //! NumPy's, so the episode ids differ from the reference's.
 
-use super::{finetune_seed, sha256_hex, DatasetInfo, Index, Store};
+use super::{finetune_seed, DatasetInfo, Index, Store};
+use crate::atomic_file::sha256_hex;
 use crate::config::DataConfig;
 use crate::seeded::SplitMix64;
 use anyhow::{ensure, Result};

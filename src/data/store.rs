@@ -11,10 +11,10 @@
 //! whole or absent; the index is rebuilt from the episodes' `meta.json` files and replaced atomically.
 
 use super::Episode;
-use crate::artifacts::{hex, TensorSpec};
+use crate::artifacts::TensorSpec;
+use crate::atomic_file::{sha256_hex, sync_dir, write_atomic, write_synced};
 use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -364,63 +364,7 @@ impl Store {
     }
 }
 
-/// The checksum the index records for a file's bytes.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
-}
-
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_slice(&text).with_context(|| format!("parsing {}", path.display()))
-}
-
-fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let mut file =
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    file.write_all(bytes)
-        .and_then(|_| file.sync_all())
-        .with_context(|| format!("writing {}", path.display()))
-}
-
-fn sync_dir(dir: &Path) -> Result<()> {
-    std::fs::File::open(dir)
-        .and_then(|d| d.sync_all())
-        .with_context(|| format!("syncing {}", dir.display()))
-}
-
-/// Replaces `path` with `bytes` so that readers see the old file or the new one, never a mix.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().unwrap_or_default().to_string_lossy();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    write_synced(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
-    if let Some(parent) = path.parent() {
-        sync_dir(parent)?;
-    }
-    Ok(())
-}
-
-/// Writes `bytes` to `path` (atomically) unless the file exists; returns whether the file now
-/// holds exactly `bytes`, so a directory claimed by one config or grid refuses another.
-pub fn write_or_compare(path: &Path, bytes: &[u8]) -> Result<bool> {
-    match std::fs::read(path) {
-        Ok(existing) => Ok(existing == bytes),
-        Err(_) => write_atomic(path, bytes).map(|()| true),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn write_or_compare_claims_a_file_once() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("config.yaml");
-        assert!(write_or_compare(&path, b"a: 1\n").unwrap());
-        assert!(write_or_compare(&path, b"a: 1\n").unwrap());
-        assert!(!write_or_compare(&path, b"a: 2\n").unwrap());
-        assert_eq!(std::fs::read(&path).unwrap(), b"a: 1\n");
-    }
 }

@@ -81,7 +81,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         written.push(out.join(stem).with_extension("svg"));
     }
     let md = out.join("report.md");
-    crate::data::write_atomic(&md, markdown.as_bytes())?;
+    crate::atomic_file::write_atomic(&md, markdown.as_bytes())?;
     written.push(md);
     Ok(written)
 }

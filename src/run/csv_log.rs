@@ -35,7 +35,7 @@ impl CsvLog {
                 }
             }
         }
-        crate::data::write_atomic(path, text.as_bytes())?;
+        crate::atomic_file::write_atomic(path, text.as_bytes())?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)

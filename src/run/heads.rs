@@ -295,7 +295,7 @@ fn choose_width(run: &Run, single: &ShapeSet, sample: &Loaded, jobs: usize) -> R
         "head width for {key}: {best} (train step per head {})",
         table.join(", ")
     );
-    crate::data::write_atomic(&path, &serde_json::to_vec_pretty(&all)?)?;
+    crate::atomic_file::write_atomic(&path, &serde_json::to_vec_pretty(&all)?)?;
     Ok(best)
 }
 
@@ -386,7 +386,7 @@ fn train_and_evaluate(
                 index,
                 heads: members.clone(),
             };
-            crate::data::write_atomic(
+            crate::atomic_file::write_atomic(
                 &dir.join("head.json"),
                 &serde_json::to_vec_pretty(&pointer)?,
             )?;
@@ -477,5 +477,5 @@ fn write_evaluation(head: &Head, rollouts: &[Rollout], step: u64) -> Result<()> 
         result.successes,
         result.episodes
     );
-    crate::data::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
+    crate::atomic_file::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
 }

@@ -146,7 +146,7 @@ impl Run {
         let resolved = serde_yaml::to_string(&config)?;
         let resolved_path = dir.join("config.yaml");
         ensure!(
-            crate::data::write_or_compare(&resolved_path, resolved.as_bytes())?,
+            crate::atomic_file::write_or_compare(&resolved_path, resolved.as_bytes())?,
             "{} holds a run of another config ({}); choose another --out or delete it",
             dir.display(),
             resolved_path.display()
@@ -293,7 +293,7 @@ fn train_on_rows(
 
 /// A short hex digest of `parts`, naming a shared stage.
 fn short_key(parts: &[&str]) -> String {
-    crate::data::sha256_hex(parts.join("\n").as_bytes())[..12].to_string()
+    crate::atomic_file::sha256_hex(parts.join("\n").as_bytes())[..12].to_string()
 }
 
 /// Every finetuned representation needs its encoder pretrained.
@@ -347,7 +347,7 @@ fn pretrain_stream(key: &ShapeKey) -> u64 {
 
 /// A sampling stream named by `name`, the same wherever the stage sits in a config.
 fn stream_of(name: &str) -> u64 {
-    let digest = crate::data::sha256_hex(name.as_bytes());
+    let digest = crate::atomic_file::sha256_hex(name.as_bytes());
     u64::from_str_radix(&digest[..16], 16).expect("hex digits")
 }
 
@@ -587,7 +587,7 @@ impl Run {
             ("probe_pixels.npy", &pixels_spec, frames),
             ("probe_encodings.npy", &encodings, features),
         ] {
-            crate::data::write_atomic(&dir.join(file), &crate::npy::encode(spec, &bytes)?)?;
+            crate::atomic_file::write_atomic(&dir.join(file), &crate::npy::encode(spec, &bytes)?)?;
         }
         Ok(())
     }

@@ -85,7 +85,7 @@ impl Run {
                 val_loss: last("val.csv")?,
             });
         }
-        crate::data::write_atomic(
+        crate::atomic_file::write_atomic(
             &self.dir.join("probes.json"),
             &serde_json::to_vec_pretty(&results)?,
         )

@@ -54,7 +54,7 @@ pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSu
             seeds,
         });
     }
-    crate::data::write_atomic(
+    crate::atomic_file::write_atomic(
         &run_dir.join("summary.json"),
         &serde_json::to_vec_pretty(&out)?,
     )?;

@@ -152,7 +152,7 @@ pub fn train_fed(
         wall_seconds: start.elapsed().as_secs_f64(),
         final_loss: loss,
     };
-    crate::data::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
+    crate::atomic_file::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
     eprintln!(
         "{}: {} steps in {:.1} s, final loss {:.4}",
         stage.label, done.steps, done.wall_seconds, loss

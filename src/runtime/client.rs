@@ -87,6 +87,36 @@ impl Client {
         &self.inner.plugin
     }
 
+    /// The platform's name and version as the plugin reports them (e.g. `cpu`, `<unknown>`), part
+    /// of what identifies a compiled executable.
+    pub fn platform(&self) -> Result<(String, String)> {
+        let plugin = &self.inner.plugin;
+        let api = plugin.api();
+        let mut name = args!(PJRT_Client_PlatformName_Args);
+        name.client = self.inner.raw;
+        plugin.check("PJRT_Client_PlatformName", unsafe {
+            (api.PJRT_Client_PlatformName.unwrap())(&mut name)
+        })?;
+        let mut version = args!(PJRT_Client_PlatformVersion_Args);
+        version.client = self.inner.raw;
+        plugin.check("PJRT_Client_PlatformVersion", unsafe {
+            (api.PJRT_Client_PlatformVersion.unwrap())(&mut version)
+        })?;
+        // SAFETY: the client owns both strings for its lifetime; they are copied here.
+        let text = |ptr: *const std::ffi::c_char, len: usize| unsafe {
+            String::from_utf8_lossy(std::slice::from_raw_parts(ptr as *const u8, len)).into_owned()
+        };
+        Ok((
+            text(name.platform_name, name.platform_name_size),
+            text(version.platform_version, version.platform_version_size),
+        ))
+    }
+
+    /// Loads an executable serialized by [`Executable::serialize`] on this plugin and device.
+    pub fn deserialize(&self, bytes: &[u8], name: &str) -> Result<Executable> {
+        Executable::deserialize(self, bytes, name)
+    }
+
     /// Compiles a serialized StableHLO module (MLIR bytecode or text) with a serialized
     /// `xla.CompileOptionsProto`, or one replica and one partition when `options` is None.
     pub fn compile(&self, module: &[u8], name: &str, options: Option<&[u8]>) -> Result<Executable> {

@@ -64,21 +64,77 @@ impl Executable {
         Ok(executable)
     }
 
-    fn query_num_outputs(&self) -> Result<usize> {
+    /// Loads an executable that [`Executable::serialize`] wrote, for the same plugin and device.
+    pub(crate) fn deserialize(client: &Client, bytes: &[u8], name: &str) -> Result<Executable> {
+        let inner = &client.inner;
+        let api = inner.plugin.api();
+        let mut args = args!(PJRT_Executable_DeserializeAndLoad_Args);
+        args.client = inner.raw;
+        args.serialized_executable = bytes.as_ptr() as *const _;
+        args.serialized_executable_size = bytes.len();
+        let call = unsafe { (api.PJRT_Executable_DeserializeAndLoad.unwrap())(&mut args) };
+        inner
+            .plugin
+            .check("PJRT_Executable_DeserializeAndLoad", call)?;
+        let mut executable = Executable {
+            client: inner.clone(),
+            raw: args.loaded_executable,
+            name: name.to_string(),
+            num_outputs: 0,
+        };
+        executable.num_outputs = executable.query_num_outputs()?;
+        Ok(executable)
+    }
+
+    /// The compiled program as bytes that [`Executable::deserialize`] loads again, skipping the
+    /// compiler (the persistent compile cache).
+    pub fn serialize(&self) -> Result<Vec<u8>> {
+        self.with_executable(|plugin, executable| {
+            let api = plugin.api();
+            let mut args = args!(PJRT_Executable_Serialize_Args);
+            args.executable = executable;
+            let call = unsafe { (api.PJRT_Executable_Serialize.unwrap())(&mut args) };
+            plugin.check("PJRT_Executable_Serialize", call)?;
+            let bytes = unsafe {
+                std::slice::from_raw_parts(
+                    args.serialized_bytes as *const u8,
+                    args.serialized_bytes_size,
+                )
+            }
+            .to_vec();
+            if let Some(deleter) = args.serialized_executable_deleter {
+                unsafe { deleter(args.serialized_executable) };
+            }
+            Ok(bytes)
+        })
+    }
+
+    /// Calls `f` with the unloaded executable behind this loaded one, freeing it afterwards.
+    fn with_executable<T>(
+        &self,
+        f: impl FnOnce(&super::plugin::Plugin, *mut ffi::PJRT_Executable) -> Result<T>,
+    ) -> Result<T> {
         let plugin = &self.client.plugin;
         let api = plugin.api();
         let mut get = args!(PJRT_LoadedExecutable_GetExecutable_Args);
         get.loaded_executable = self.raw;
         let call = unsafe { (api.PJRT_LoadedExecutable_GetExecutable.unwrap())(&mut get) };
         plugin.check("PJRT_LoadedExecutable_GetExecutable", call)?;
-        let mut outputs = args!(PJRT_Executable_NumOutputs_Args);
-        outputs.executable = get.executable;
-        let call = unsafe { (api.PJRT_Executable_NumOutputs.unwrap())(&mut outputs) };
-        let result = plugin.check("PJRT_Executable_NumOutputs", call);
+        let result = f(plugin, get.executable);
         let mut destroy = args!(PJRT_Executable_Destroy_Args);
         destroy.executable = get.executable;
         unsafe { (api.PJRT_Executable_Destroy.unwrap())(&mut destroy) };
-        result.map(|_| outputs.num_outputs)
+        result
+    }
+
+    fn query_num_outputs(&self) -> Result<usize> {
+        self.with_executable(|plugin, executable| {
+            let mut outputs = args!(PJRT_Executable_NumOutputs_Args);
+            outputs.executable = executable;
+            let call = unsafe { (plugin.api().PJRT_Executable_NumOutputs.unwrap())(&mut outputs) };
+            plugin.check("PJRT_Executable_NumOutputs", call)?;
+            Ok(outputs.num_outputs)
+        })
     }
 
     /// Runs the program on `donated` inputs followed by `borrowed` ones. The donated buffers are

@@ -214,7 +214,7 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     let plan = serde_json::to_vec_pretty(&facts)?;
     let plan_path = out.join("sweep.json");
     ensure!(
-        crate::data::write_or_compare(&plan_path, &plan)?,
+        crate::atomic_file::write_or_compare(&plan_path, &plan)?,
         "{} holds another sweep's grid ({}); choose another --out or delete it",
         out.display(),
         plan_path.display()
@@ -224,7 +224,10 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join("config.yaml");
         if !path.exists() {
-            crate::data::write_atomic(&path, serde_yaml::to_string(&run.config)?.as_bytes())?;
+            crate::atomic_file::write_atomic(
+                &path,
+                serde_yaml::to_string(&run.config)?.as_bytes(),
+            )?;
         }
     }
     Ok(())
@@ -304,7 +307,7 @@ fn execute(out: &Path, ids: &[&str], options: &SweepOptions) -> Result<()> {
     let mut child = command.spawn().context("starting idx run")?;
     for dir in &dirs {
         let pid = child.id().to_string();
-        crate::data::write_atomic(&dir.join("worker.pid"), pid.as_bytes())?;
+        crate::atomic_file::write_atomic(&dir.join("worker.pid"), pid.as_bytes())?;
     }
     let status = child.wait().context("waiting for idx run")?;
     for dir in &dirs {

@@ -49,7 +49,7 @@ pub fn write_script(
         out = shell_quote(&absolute(out)?),
     );
     let path = out.join("sweep.sbatch");
-    crate::data::write_atomic(&path, script.as_bytes())?;
+    crate::atomic_file::write_atomic(&path, script.as_bytes())?;
     Ok(path)
 }
 
