@@ -90,8 +90,19 @@ build: $(IDX)
 $(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 	cargo build --release --locked
 
-demo: setup export build
-	$(IDX) run configs/demo.yaml --out runs/demo
+# The demo exports only the shape sets configs/demo.yaml needs, into a directory of its own, so a
+# first run does not wait for all of `make export`.
+DEMO_ARTIFACTS := artifacts-demo
+$(DEMO_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) configs/demo.yaml $(STAMPS)/venv
+	$(PY) jax_export/export.py --configs configs/demo.yaml --out $(DEMO_ARTIFACTS) --jobs $(JOBS)
+
+demo: setup $(DEMO_ARTIFACTS)/manifest.json build
+	$(IDX) run configs/demo.yaml --out runs/demo --artifacts $(DEMO_ARTIFACTS)
+	@echo
+	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 1,000 ID steps"
+	@echo "at 48 px), not the paper's (1,000 episodes, 200k steps at 84 px). ID's encoder is not trained yet at"
+	@echo "1,000 steps, so expect States > Pixels+Aug > ID here: this is not the paper's ordering and says"
+	@echo "nothing against the method. configs/point_mass.yaml is the paper-scale run (a GPU's work)."
 
 test: setup $(STAMPS)/oracle export build
 	$(PY) -m pytest -q jax_export

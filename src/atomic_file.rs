@@ -36,18 +36,30 @@ pub fn sync_dir(dir: &Path) -> Result<()> {
 }
 
 /// Replaces `path` with `bytes` so that readers see the old file or the new one, never a mix.
-/// The temporary file is named after this process and a counter, so two processes (or threads)
-/// replacing the same file never write into each other's temporary.
+/// The temporary file is `.<name>.tmp` beside it: for files one writer owns at a time (a stage's
+/// checkpoint under its lock, a run's config); see [`write_atomic_shared`] for the others.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    replace(path, bytes, &path.with_file_name(format!(".{name}.tmp")))
+}
+
+/// As [`write_atomic`], for files that several processes or threads may replace at once (the
+/// compile cache's entries): the temporary is named after the process and a counter, so no two
+/// writers share one.
+pub fn write_atomic_shared(path: &Path, bytes: &[u8]) -> Result<()> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path.file_name().unwrap_or_default().to_string_lossy();
     let unique = COUNTER.fetch_add(1, Ordering::Relaxed);
     let tmp = path.with_file_name(format!(".{name}.{}.{unique}.tmp", std::process::id()));
-    if let Err(e) = write_synced(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
+    replace(path, bytes, &tmp)
+}
+
+fn replace(path: &Path, bytes: &[u8], tmp: &Path) -> Result<()> {
+    if let Err(e) = write_synced(tmp, bytes) {
+        let _ = std::fs::remove_file(tmp);
         return Err(e);
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    std::fs::rename(tmp, path).with_context(|| format!("replacing {}", path.display()))?;
     if let Some(parent) = path.parent() {
         sync_dir(parent)?;
     }
@@ -86,7 +98,7 @@ mod tests {
                 let path = &path;
                 scope.spawn(move || {
                     for _ in 0..20 {
-                        write_atomic(path, &vec![writer; 64 << 10]).unwrap();
+                        write_atomic_shared(path, &vec![writer; 64 << 10]).unwrap();
                     }
                 });
             }

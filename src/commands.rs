@@ -2,7 +2,7 @@
 
 use crate::artifacts::Artifacts;
 use crate::compile_cache::CompileCache;
-use crate::config::{Config, Objective};
+use crate::config::{Config, Objective, Override};
 use crate::runtime::{Client, Device};
 use crate::train::{synthetic_batch, Learner, Schedule};
 use anyhow::{Context, Result};
@@ -10,8 +10,12 @@ use std::path::Path;
 
 /// Loads a config and its artifacts, checking that every graph it needs was exported, before any
 /// other work starts.
-pub fn open(config: &Path, artifacts_dir: &Path) -> Result<(Config, Artifacts)> {
-    let config = Config::load(config)?;
+pub fn open(
+    config: &Path,
+    overrides: &[Override],
+    artifacts_dir: &Path,
+) -> Result<(Config, Artifacts)> {
+    let config = Config::load_with(config, overrides)?;
     let artifacts = Artifacts::open(artifacts_dir)?;
     check_exported(&config, &artifacts).with_context(|| {
         format!(
@@ -30,8 +34,13 @@ pub fn check_exported(config: &Config, artifacts: &Artifacts) -> Result<()> {
     Ok(())
 }
 
-pub fn check(config: &Path, artifacts_dir: &Path, device: Device) -> Result<()> {
-    let (config, artifacts) = open(config, artifacts_dir)?;
+pub fn check(
+    config: &Path,
+    overrides: &[Override],
+    artifacts_dir: &Path,
+    device: Device,
+) -> Result<()> {
+    let (config, artifacts) = open(config, overrides, artifacts_dir)?;
     let client = Client::open(device)?;
     for key in config.shape_keys() {
         let set = artifacts.shape_set(&key)?;
@@ -84,7 +93,7 @@ pub fn train_synthetic(
     objective: Objective,
     steps: Option<u64>,
 ) -> Result<()> {
-    let (config, artifacts) = open(config, artifacts_dir)?;
+    let (config, artifacts) = open(config, &[], artifacts_dir)?;
     let pretrain = config
         .pretrain
         .as_ref()
@@ -137,8 +146,13 @@ pub fn default_run_dir(config: &Config) -> std::path::PathBuf {
 
 /// `idx generate`: every dataset the config's `data` section names, under `out` (default
 /// `runs/<name>/data`), resuming any that an earlier call left unfinished.
-pub fn generate(config: &Path, out: Option<&Path>, threads: Option<usize>) -> Result<()> {
-    let config = Config::load(config)?;
+pub fn generate(
+    config: &Path,
+    overrides: &[Override],
+    out: Option<&Path>,
+    threads: Option<usize>,
+) -> Result<()> {
+    let config = Config::load_with(config, overrides)?;
     let out = out.map_or_else(|| default_run_dir(&config).join("data"), Path::to_path_buf);
     let data = config.data.as_ref().with_context(|| {
         format!(

@@ -14,7 +14,7 @@
 //! refused by the plugin) is never trusted: the graph is compiled and the entry replaced.
 //! `IDX_CACHE=off` turns the cache off.
 
-use crate::atomic_file::{hex, write_atomic};
+use crate::atomic_file::{hex, write_atomic_shared};
 use crate::runtime::{Client, Executable};
 use anyhow::{Context, Result};
 use sha2::{Digest, Sha256};
@@ -190,7 +190,7 @@ fn store_entry(path: &Path, key: &[u8; 32], payload: &[u8]) -> Result<()> {
     bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     bytes.extend_from_slice(&Sha256::digest(payload));
     bytes.extend_from_slice(payload);
-    write_atomic(path, &bytes)
+    write_atomic_shared(path, &bytes)
 }
 
 #[cfg(test)]

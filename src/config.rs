@@ -7,6 +7,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod overrides;
+pub use overrides::Override;
+
 #[derive(
     Clone,
     Copy,
@@ -335,25 +338,44 @@ fn one_step() -> Vec<u32> {
 
 impl Config {
     pub fn load(path: &Path) -> Result<Config> {
+        Config::load_with(path, &[])
+    }
+
+    /// Loads `path` with `--set` overrides applied; errors about an overridden key name its
+    /// `--set`, and the others the file's line.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Config> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading config {}", path.display()))?;
-        Config::parse(&text, path)
+        Config::parse_with(&text, path, overrides)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Config> {
+        Config::parse_with(text, path, &[])
+    }
+
+    pub fn parse_with(text: &str, path: &Path, overrides: &[Override]) -> Result<Config> {
+        // The file alone first, so that its own mistakes point at its lines.
         let mut config: Config = serde_yaml::from_str(text).map_err(|e| yaml_error(path, e))?;
+        if !overrides.is_empty() {
+            overrides::check_distinct(overrides)?;
+            let merged = overrides::apply::<Config>(text, path, overrides)?;
+            config = serde_yaml::from_str(&merged).map_err(|e| yaml_error(path, e))?;
+        }
         config.path = path.to_path_buf();
-        config.validate(text)?;
+        config.validate(text, overrides)?;
         Ok(config)
     }
 
-    fn validate(&self, text: &str) -> Result<()> {
+    fn validate(&self, text: &str, overrides: &[Override]) -> Result<()> {
         let fail = |key: &str, why: String| -> Result<()> {
-            bail!(
-                "{}:{}: `{key}` {why}",
-                self.path.display(),
-                line_of(text, key)
-            )
+            match overrides::set_by(overrides, key) {
+                Some(item) => bail!("{}: {item}: `{key}` {why}", self.path.display()),
+                None => bail!(
+                    "{}:{}: `{key}` {why}",
+                    self.path.display(),
+                    line_of(text, key)
+                ),
+            }
         };
         let env = &self.env;
         if env.image_size < 32 {
@@ -855,6 +877,37 @@ eval:
 
     fn parse(text: &str) -> Result<Config> {
         Config::parse(text, Path::new("test.yaml"))
+    }
+
+    fn with_sets(sets: &[&str]) -> Result<Config> {
+        let overrides: Vec<Override> = sets.iter().map(|s| s.parse().unwrap()).collect();
+        Config::parse_with(SMOKE, Path::new("test.yaml"), &overrides)
+    }
+
+    #[test]
+    fn overrides_set_values_like_the_file() {
+        let config = with_sets(&["pretrain.steps=7", "finetune.lr=2.5e-3", "env.image_size=48"])
+            .unwrap();
+        assert_eq!(config.pretrain.as_ref().unwrap().steps, 7);
+        assert_eq!(config.finetune.as_ref().unwrap().lr, 2.5e-3);
+        assert_eq!(config.env.image_size, 48);
+        // The resolved config (what a run directory records) carries the overridden values.
+        let resolved = serde_yaml::to_string(&config).unwrap();
+        assert!(resolved.contains("steps: 7"), "{resolved}");
+    }
+
+    #[test]
+    fn a_bad_override_names_its_key() {
+        let err = format!("{:#}", with_sets(&["pretrain.stepz=7"]).unwrap_err());
+        assert!(err.contains("--set pretrain.stepz=7") && err.contains("stepz"), "{err}");
+        let err = format!("{:#}", with_sets(&["pretrain.steps=many"]).unwrap_err());
+        assert!(err.contains("--set pretrain.steps=many") && err.contains("invalid"), "{err}");
+        let err = format!("{:#}", with_sets(&["env.image_size=16"]).unwrap_err());
+        assert!(err.contains("--set env.image_size=16") && err.contains("32 px"), "{err}");
+        let err = format!("{:#}", with_sets(&["env.image_size.x=1"]).unwrap_err());
+        assert!(err.contains("`env.image_size` is not a section"), "{err}");
+        let err = format!("{:#}", with_sets(&["seed=1", "seed=2"]).unwrap_err());
+        assert!(err.contains("set twice"), "{err}");
     }
 
     #[test]

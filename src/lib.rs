@@ -11,6 +11,7 @@ pub mod commands;
 pub mod compile_cache;
 pub mod config;
 pub mod data;
+pub mod doctor;
 pub mod envs;
 pub mod interrupt;
 pub mod jax_reference;

@@ -26,7 +26,12 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Check a config and that every graph it needs is exported and compiles.
-    Check { config: PathBuf },
+    Check {
+        config: PathBuf,
+        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<idx::config::Override>,
+    },
     /// Pretrain one objective on the synthetic dataset (fresh batch per step) and print the loss.
     TrainSynthetic {
         config: PathBuf,
@@ -39,6 +44,9 @@ enum Command {
     /// Run a config end to end: generate data, pretrain, finetune, evaluate, summarize.
     Run {
         config: PathBuf,
+        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<idx::config::Override>,
         /// Run directory (default: runs/<config name>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -69,6 +77,9 @@ enum Command {
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
         config: PathBuf,
+        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<idx::config::Override>,
         /// Output directory (default: runs/<config name>/data).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -80,6 +91,9 @@ enum Command {
     /// encoders; finished runs are skipped on a rerun, failed ones reported at the end.
     Sweep {
         sweep: PathBuf,
+        /// Override a key of every base config, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<idx::config::Override>,
         /// Sweep directory (default: runs/sweep-<name>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -104,6 +118,9 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Check the installation for --device: plugin, MuJoCo, assets, EGL, fonts, artifacts,
+    /// compile cache and free disk; each failure names its fix.
+    Doctor,
     /// The compile cache ($IDX_CACHE, default ~/.cache/idx): where it is and its size.
     Cache {
         #[command(subcommand)]
@@ -249,7 +266,9 @@ fn main() -> Result<()> {
         .artifacts
         .unwrap_or_else(idx::artifacts::Artifacts::default_dir);
     match cli.command {
-        Command::Check { config } => idx::commands::check(&config, &artifacts_dir, cli.device),
+        Command::Check { config, overrides } => {
+            idx::commands::check(&config, &overrides, &artifacts_dir, cli.device)
+        }
         Command::TrainSynthetic {
             config,
             objective,
@@ -257,6 +276,7 @@ fn main() -> Result<()> {
         } => idx::commands::train_synthetic(&config, &artifacts_dir, cli.device, objective, steps),
         Command::Run {
             config,
+            overrides,
             out,
             resume,
             threads,
@@ -271,6 +291,7 @@ fn main() -> Result<()> {
                 artifacts_dir,
                 pretrain_only,
                 shared,
+                overrides,
             };
             idx::run::run(&config, &options).map(|_| ())
         }
@@ -287,11 +308,13 @@ fn main() -> Result<()> {
                 artifacts_dir,
                 pretrain_only: false,
                 shared,
+                overrides: Vec::new(),
             };
             idx::run::run_group(&dirs, &options)
         }
         Command::Sweep {
             sweep,
+            overrides,
             out,
             workers,
             threads,
@@ -306,6 +329,7 @@ fn main() -> Result<()> {
                 slurm,
                 device: cli.device,
                 artifacts_dir,
+                overrides,
             };
             idx::sweep::sweep(&sweep, &options).map(|_| ())
         }
@@ -318,9 +342,16 @@ fn main() -> Result<()> {
         }
         Command::Generate {
             config,
+            overrides,
             out,
             threads,
-        } => idx::commands::generate(&config, out.as_deref(), threads),
+        } => idx::commands::generate(&config, &overrides, out.as_deref(), threads),
+        Command::Doctor => {
+            if !idx::doctor::doctor(cli.device, &artifacts_dir, std::path::Path::new("runs"))? {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
         Command::Cache { action } => {
             idx::commands::cache(matches!(action, Some(CacheAction::Clear)))
         }

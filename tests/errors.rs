@@ -244,3 +244,28 @@ fn unusable_egl_names_the_debian_packages() {
         "{stderr}"
     );
 }
+
+#[test]
+fn overrides_are_checked_and_a_rerun_with_other_overrides_is_refused() {
+    let (ok, err) = idx(&["check", &smoke(), "--set", "pretrain.stepz=10"], &[]);
+    assert!(!ok && err.contains("--set pretrain.stepz=10") && err.contains("stepz"), "{err}");
+    let (ok, err) = idx(&["check", &smoke(), "--set", "pretrain.steps"], &[]);
+    assert!(!ok && err.contains("KEY=VALUE"), "{err}");
+
+    // A run directory records its resolved config; one made with other values refuses the run
+    // before any work starts.
+    let dir = tempfile::tempdir().unwrap();
+    let config = idx::config::Config::load(&root().join("configs/smoke.yaml")).unwrap();
+    std::fs::write(
+        dir.path().join("config.yaml"),
+        serde_yaml::to_string(&config).unwrap(),
+    )
+    .unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (ok, err) = idx(
+        &["run", &smoke(), "--out", out, "--set", "pretrain.steps=10"],
+        &[],
+    );
+    assert!(!ok && err.contains("holds a run of another config"), "{err}");
+    assert!(!dir.path().join("data").exists(), "work started before the refusal");
+}

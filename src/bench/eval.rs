@@ -24,8 +24,8 @@ pub fn eval(
 ) -> Result<()> {
     use crate::run::{evaluate, Policy, PolicyInput};
     use crate::train::Inference;
-    let (config, artifacts) = open(config, artifacts_dir)?;
-    let (single, _) = open(single_config, artifacts_dir)?;
+    let (config, artifacts) = open(config, &[], artifacts_dir)?;
+    let (single, _) = open(single_config, &[], artifacts_dir)?;
     anyhow::ensure!(
         single.eval.num_envs == 1 && single.env.image_size == config.env.image_size,
         "{} must have the same shapes with eval.num_envs: 1",

@@ -29,7 +29,7 @@ pub struct HeadsBench<'a> {
 /// Each head trains on its own demonstrations: the config's expert on `per_head` seeded episodes,
 /// encoded once by the frozen encoder (randomly initialized: speed does not depend on training).
 pub fn heads(bench: &HeadsBench, artifacts_dir: &Path, device: Device) -> Result<()> {
-    let (config, artifacts) = open(bench.config, artifacts_dir)?;
+    let (config, artifacts) = open(bench.config, &[], artifacts_dir)?;
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
     let client = Client::open(device)?;
     let k = config.eval.num_envs as usize;

@@ -46,7 +46,7 @@ pub fn train_step(
     if device != Device::Cpu {
         bail!("bench train-step compares against jax on the CPU; the venv's jax has no GPU backend here");
     }
-    let (config, artifacts) = open(config, artifacts_dir)?;
+    let (config, artifacts) = open(config, &[], artifacts_dir)?;
     let set = artifacts.shape_set(&config.pretrain_key(objective)?)?;
     let schedule = Schedule {
         lr: config.pretrain.as_ref().map(|p| p.lr).unwrap_or(1e-3),

@@ -11,7 +11,7 @@ mod vec_env;
 
 pub use assets::asset_dir;
 pub use camera::{thread_renderers, Camera, RenderSettings};
-pub use point_mass::PointMass;
+pub use point_mass::{PointMass, MODEL as POINT_MASS_MODEL};
 pub use registry::{setup, EnvSetup};
 pub use vec_env::{EnvFactory, VecEnv};
 

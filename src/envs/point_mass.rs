@@ -15,7 +15,7 @@ pub const EPISODE_STEPS: usize = 100;
 pub const LIMIT: f64 = 0.29;
 /// `near_target > 0.99` of dm_control's tolerance, i.e. distance below 0.015991.
 pub const SUCCESS_RADIUS: f64 = 0.015991;
-const MODEL: &str = "dm_control/suite/point_mass.xml";
+pub const MODEL: &str = "dm_control/suite/point_mass.xml";
 
 pub struct PointMass {
     data: MjData<Arc<MjModel>>,

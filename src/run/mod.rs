@@ -60,6 +60,8 @@ pub struct RunOptions {
     /// Keep datasets and pretrained encoders under this shared root, keyed by what determines
     /// them (a sweep's runs share them).
     pub shared: Option<PathBuf>,
+    /// `--set` overrides of the config file (recorded in the run's resolved config.yaml).
+    pub overrides: Vec<crate::config::Override>,
 }
 
 /// A seed for `stream` at `step`, a pure function of both: resumed stages see the same batches.
@@ -90,6 +92,8 @@ struct Run {
 }
 
 pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<RepresentationSummary>> {
+    // A config mistake is reported before the plugin starts.
+    crate::config::Config::load_with(config_path, &options.overrides)?;
     let client = Client::open(options.device)?;
     let run = Run::open(config_path, options, &client)?;
     run.pretrain_all()?;
@@ -130,7 +134,8 @@ pub fn run_group(dirs: &[PathBuf], options: &RunOptions) -> Result<()> {
 impl Run {
     /// The run's config resolved and written to its directory, and its datasets generated.
     fn open(config_path: &Path, options: &RunOptions, client: &Client) -> Result<Run> {
-        let (config, artifacts) = crate::commands::open(config_path, &options.artifacts_dir)?;
+        let (config, artifacts) =
+            crate::commands::open(config_path, &options.overrides, &options.artifacts_dir)?;
         let data = config.data.clone().with_context(|| {
             format!(
                 "{}: `idx run` needs a `data` section (what to generate)",

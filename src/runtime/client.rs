@@ -25,6 +25,78 @@ impl Drop for ClientInner {
     }
 }
 
+/// What a client is created with. CPU: one device (the plugin otherwise splits the machine into
+/// 4). CUDA: a BFC allocator that grows on demand up to `memory_fraction` of the GPU, instead of
+/// preallocating most of it, so that a process claims only what it uses; which GPU a process sees
+/// is chosen outside it, with `CUDA_VISIBLE_DEVICES` (`idx sweep` gives each worker its own).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ClientOptions {
+    Cpu,
+    Cuda { memory_fraction: f32 },
+}
+
+/// The default share of a GPU's memory that one idx process may claim (`IDX_GPU_MEMORY_FRACTION`).
+pub const GPU_MEMORY_FRACTION: f32 = 0.75;
+
+impl ClientOptions {
+    pub fn for_device(device: Device) -> Result<ClientOptions> {
+        Ok(match device {
+            Device::Cpu => ClientOptions::Cpu,
+            Device::Cuda => ClientOptions::Cuda {
+                memory_fraction: memory_fraction(
+                    std::env::var("IDX_GPU_MEMORY_FRACTION").ok().as_deref(),
+                )?,
+            },
+        })
+    }
+
+    /// The options as PJRT named values; the names and strings are 'static.
+    fn named_values(&self) -> Vec<ffi::PJRT_NamedValue> {
+        let value = |name: &'static str, kind, set: &dyn Fn(&mut ffi::PJRT_NamedValue)| {
+            let (pointer, size) = c_str(name);
+            let mut named = args!(PJRT_NamedValue);
+            named.name = pointer;
+            named.name_size = size;
+            named.type_ = kind;
+            named.value_size = 1;
+            set(&mut named);
+            named
+        };
+        use ffi::PJRT_NamedValue_Type::*;
+        match *self {
+            ClientOptions::Cpu => vec![value("cpu_device_count", PJRT_NamedValue_kInt64, &|v| {
+                v.__bindgen_anon_1.int64_value = 1
+            })],
+            ClientOptions::Cuda { memory_fraction } => vec![
+                value("allocator", PJRT_NamedValue_kString, &|v| {
+                    let (text, size) = c_str("bfc");
+                    v.__bindgen_anon_1.string_value = text;
+                    v.value_size = size;
+                }),
+                value("memory_fraction", PJRT_NamedValue_kFloat, &|v| {
+                    v.__bindgen_anon_1.float_value = memory_fraction
+                }),
+                value("preallocate", PJRT_NamedValue_kBool, &|v| {
+                    v.__bindgen_anon_1.bool_value = false
+                }),
+            ],
+        }
+    }
+}
+
+/// `IDX_GPU_MEMORY_FRACTION`: a share in (0, 1], default [`GPU_MEMORY_FRACTION`].
+fn memory_fraction(value: Option<&str>) -> Result<f32> {
+    let Some(text) = value.filter(|v| !v.is_empty()) else {
+        return Ok(GPU_MEMORY_FRACTION);
+    };
+    match text.parse::<f32>() {
+        Ok(f) if f > 0.0 && f <= 1.0 => Ok(f),
+        _ => Err(RuntimeError::Usage(format!(
+            "IDX_GPU_MEMORY_FRACTION={text}: expected a share of GPU memory in (0, 1], e.g. 0.5"
+        ))),
+    }
+}
+
 /// A client bound to the first addressable device of a plugin.
 #[derive(Clone)]
 pub struct Client {
@@ -41,23 +113,13 @@ impl Client {
 
     pub fn with_plugin(plugin: Plugin, device: Device) -> Result<Client> {
         let api = plugin.api();
-        // One CPU device: the CPU plugin otherwise splits the machine into 4 devices.
-        let option_name = "cpu_device_count";
-        let (name, name_size) = c_str(option_name);
-        let mut option = args!(PJRT_NamedValue);
-        option.name = name;
-        option.name_size = name_size;
-        option.type_ = ffi::PJRT_NamedValue_Type::PJRT_NamedValue_kInt64;
-        option.__bindgen_anon_1.int64_value = 1;
-        option.value_size = 1;
+        let options = ClientOptions::for_device(device)?;
+        let named = options.named_values();
         let mut args = args!(PJRT_Client_Create_Args);
-        if device == Device::Cpu {
-            args.create_options = &option;
-            args.num_options = 1;
-        }
-        plugin.check("PJRT_Client_Create", unsafe {
-            (api.PJRT_Client_Create.unwrap())(&mut args)
-        })?;
+        args.create_options = named.as_ptr();
+        args.num_options = named.len();
+        let created = quiet_stderr(|| unsafe { (api.PJRT_Client_Create.unwrap())(&mut args) });
+        plugin.check("PJRT_Client_Create", created)?;
         let raw = args.client;
 
         let mut devices = args!(PJRT_Client_AddressableDevices_Args);
@@ -162,4 +224,92 @@ impl Client {
 pub fn bytes_of<T: Copy>(data: &[T]) -> &[u8] {
     // SAFETY: f32/u32/i32/u8 have no padding and every byte pattern is a valid u8.
     unsafe { std::slice::from_raw_parts(data.as_ptr() as *const u8, std::mem::size_of_val(data)) }
+}
+
+/// Runs `f` with stderr captured, then writes back what it printed except the XLA plugin's
+/// start-up lines (absl's "All log messages before absl::InitializeLog()" and the `I0000` info
+/// line), which every command would otherwise print. Errors still come back as PJRT_Error.
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> T {
+    use std::io::{Read, Seek, Write};
+    let Ok(mut capture) = tempfile_in_tmp() else {
+        return f();
+    };
+    // SAFETY: dup/dup2 on the process's own stderr; restored before returning.
+    let saved = unsafe { libc::dup(2) };
+    if saved < 0 {
+        return f();
+    }
+    let _ = std::io::stderr().flush();
+    unsafe { libc::dup2(std::os::fd::AsRawFd::as_raw_fd(&capture), 2) };
+    let result = f();
+    unsafe {
+        libc::dup2(saved, 2);
+        libc::close(saved);
+    }
+    let mut text = String::new();
+    if capture.rewind().is_ok() && capture.read_to_string(&mut text).is_ok() {
+        let kept: String = text
+            .lines()
+            .filter(|line| !is_startup_noise(line))
+            .map(|line| format!("{line}\n"))
+            .collect();
+        let _ = std::io::stderr().write_all(kept.as_bytes());
+    }
+    result
+}
+
+fn is_startup_noise(line: &str) -> bool {
+    line.starts_with("WARNING: All log messages before absl::InitializeLog()")
+        || (line.starts_with("I0000 ") && line.contains("] "))
+}
+
+/// An anonymous temporary file (unlinked at once), so nothing is left behind.
+fn tempfile_in_tmp() -> std::io::Result<std::fs::File> {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let unique = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!(".idx-stderr-{}-{unique}", std::process::id()));
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&path)?;
+    std::fs::remove_file(&path)?;
+    Ok(file)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_memory_fraction_is_a_share() {
+        assert_eq!(memory_fraction(None).unwrap(), GPU_MEMORY_FRACTION);
+        assert_eq!(memory_fraction(Some("0.3")).unwrap(), 0.3);
+        for bad in ["0", "1.5", "half", "-0.2"] {
+            let err = memory_fraction(Some(bad)).unwrap_err().to_string();
+            assert!(err.contains("IDX_GPU_MEMORY_FRACTION"), "{err}");
+        }
+    }
+
+    #[test]
+    fn options_name_what_each_plugin_reads() {
+        let names = |options: ClientOptions| -> Vec<String> {
+            options
+                .named_values()
+                .iter()
+                .map(|v| unsafe {
+                    let bytes = std::slice::from_raw_parts(v.name as *const u8, v.name_size);
+                    String::from_utf8(bytes.to_vec()).unwrap()
+                })
+                .collect()
+        };
+        assert_eq!(names(ClientOptions::Cpu), ["cpu_device_count"]);
+        assert_eq!(
+            names(ClientOptions::Cuda {
+                memory_fraction: 0.5
+            }),
+            ["allocator", "memory_fraction", "preallocate"]
+        );
+    }
 }

@@ -23,7 +23,7 @@ mod ffi;
 mod plugin;
 
 pub use buffer::{Buffer, ElementType};
-pub use client::{bytes_of, Client};
+pub use client::{bytes_of, Client, ClientOptions, GPU_MEMORY_FRACTION};
 pub use error::{Result, RuntimeError};
 pub use executable::Executable;
 pub use plugin::{Device, Plugin};

@@ -12,7 +12,7 @@
 //!   - base: [...]                        # another grid, e.g. other sizes for another dataset
 //! ```
 
-use crate::config::{Config, Representation};
+use crate::config::{Config, Override, Representation};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -72,6 +72,11 @@ pub struct Sweep {
 
 impl Sweep {
     pub fn load(path: &Path) -> Result<Sweep> {
+        Sweep::load_with(path, &[])
+    }
+
+    /// The sweep with `--set` overrides applied to each base config before its grid's axes.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Sweep> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let file: SweepFile =
@@ -110,7 +115,7 @@ impl Sweep {
             }
             for base_path in &grid.base {
                 let base_path = dir.join(base_path);
-                let base = Config::load(&base_path)
+                let base = Config::load_with(&base_path, overrides)
                     .with_context(|| format!("{}: base config", path.display()))?;
                 for point in grid_points(grid) {
                     let config = point.apply(&base, grid)?;

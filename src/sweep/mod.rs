@@ -16,12 +16,14 @@
 //! from its checkpoints (`idx run --resume`). A worker that fails or is killed fails its run only;
 //! the others go on, and the sweep reports the failures at the end.
 
+mod gpus;
 mod grid;
 mod slurm;
 
 pub use grid::{RunFacts, Sweep};
 
 use crate::artifacts::Artifacts;
+use crate::config::Override;
 use crate::runtime::Device;
 use anyhow::{bail, ensure, Context, Result};
 use std::path::{Path, PathBuf};
@@ -40,6 +42,8 @@ pub struct SweepOptions {
     pub slurm: Option<usize>,
     pub device: Device,
     pub artifacts_dir: PathBuf,
+    /// `--set` overrides, applied to every base config before the grid's axes.
+    pub overrides: Vec<Override>,
 }
 
 /// How one run of the sweep ended in this invocation.
@@ -69,7 +73,7 @@ pub fn parse_shard(text: &str) -> Result<(usize, usize)> {
 /// Resolves the grid, checks every run before any starts, then runs (or, with `--slurm`,
 /// schedules) the pending ones. Returns each selected run's status.
 pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStatus)>> {
-    let sweep = Sweep::load(path)?;
+    let sweep = Sweep::load_with(path, &options.overrides)?;
     let artifacts = Artifacts::open(&options.artifacts_dir)?;
     for run in &sweep.runs {
         crate::commands::check_exported(&run.config, &artifacts).with_context(|| {
@@ -127,10 +131,17 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
         }
     }
     let pending = Mutex::new(std::collections::VecDeque::from(groups));
+    // With --device cuda each worker's processes see one GPU of their own.
+    let gpus = match options.device {
+        Device::Cuda => Some(gpus::for_workers(options.workers)?),
+        _ => None,
+    };
     crate::interrupt::install();
     std::thread::scope(|scope| {
-        for _ in 0..options.workers.max(1) {
-            scope.spawn(|| loop {
+        for worker in 0..options.workers.max(1) {
+            let gpu = gpus.as_ref().map(|g| g[worker].as_str());
+            let (pending, selected, statuses, bar, out) = (&pending, &selected, &statuses, &bar, &out);
+            scope.spawn(move || loop {
                 if crate::interrupt::requested() {
                     return;
                 }
@@ -144,7 +155,7 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
                 for id in &ids {
                     say(&bar, format!("start  {id}"));
                 }
-                let ended = execute(&out, &ids, options);
+                let ended = execute(out, &ids, options, gpu);
                 for (&i, id) in group.iter().zip(&ids) {
                     let done = run_dir(&out, id).join("summary.json").exists();
                     let status = match &ended {
@@ -194,12 +205,12 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
     Ok(statuses)
 }
 
-/// A per-run status line: above the bar on a terminal, else plainly on stderr (a hidden bar
-/// would swallow it).
+/// A per-run status line: above the bar on a terminal, else plainly on stderr (the bar's log
+/// lines are throttled and would drop it).
 fn say(bar: &indicatif::ProgressBar, line: String) {
-    match bar.is_hidden() {
-        true => eprintln!("{line}"),
-        false => bar.println(line),
+    match crate::progress::on_terminal() {
+        false => eprintln!("{line}"),
+        true => bar.println(line),
     }
 }
 
@@ -258,8 +269,9 @@ fn group_key(config: &crate::config::Config) -> Result<Option<String>> {
 }
 
 /// A group of runs as one child process: `idx run` for one, `idx run-group` for several. The
-/// output goes to the first run's `log.txt`; the others' logs say where it is.
-fn execute(out: &Path, ids: &[&str], options: &SweepOptions) -> Result<()> {
+/// output goes to the first run's `log.txt`; the others' logs say where it is. With `gpu`, the
+/// process sees that GPU alone.
+fn execute(out: &Path, ids: &[&str], options: &SweepOptions, gpu: Option<&str>) -> Result<()> {
     let dirs: Vec<PathBuf> = ids.iter().map(|id| run_dir(out, id)).collect();
     let log_path = dirs[0].join("log.txt");
     let open_log = |path: &Path| {
@@ -303,6 +315,9 @@ fn execute(out: &Path, ids: &[&str], options: &SweepOptions) -> Result<()> {
         .stderr(log);
     if let Some(threads) = options.threads {
         command.arg("--threads").arg(threads.to_string());
+    }
+    if let Some(gpu) = gpu {
+        command.env("CUDA_VISIBLE_DEVICES", gpu);
     }
     let mut child = command.spawn().context("starting idx run")?;
     for dir in &dirs {

@@ -1,0 +1,190 @@
+//! `idx doctor`: checks the installation in a few seconds and names the fix for each failure.
+
+use crate::artifacts::Artifacts;
+use crate::compile_cache::CompileCache;
+use crate::runtime::{Client, Device, Plugin};
+use anyhow::Result;
+use std::path::Path;
+
+/// Free disk below which `doctor` fails: a paper-scale pretraining set alone is 5–11 GB.
+const MIN_FREE_GB: f64 = 20.0;
+
+/// One check's outcome: what was found, or why it failed and how to fix it.
+pub struct Finding {
+    pub what: &'static str,
+    pub result: std::result::Result<String, String>,
+}
+
+/// Runs every check for `device`; prints one line each and returns whether all passed.
+pub fn doctor(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Result<bool> {
+    let findings = checks(device, artifacts_dir, runs_dir);
+    for finding in &findings {
+        match &finding.result {
+            Ok(found) => println!("ok    {:<10} {found}", finding.what),
+            Err(why) => println!("FAIL  {:<10} {why}", finding.what),
+        }
+    }
+    let failed = findings.iter().filter(|f| f.result.is_err()).count();
+    match failed {
+        0 => println!("idx doctor: all {} checks passed", findings.len()),
+        n => println!("idx doctor: {n} of {} checks failed", findings.len()),
+    }
+    Ok(failed == 0)
+}
+
+pub fn checks(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Vec<Finding> {
+    let text = |e: anyhow::Error| format!("{e:#}");
+    vec![
+        Finding {
+            what: "plugin",
+            result: plugin(device).map_err(text),
+        },
+        Finding {
+            what: "mujoco",
+            result: mujoco().map_err(text),
+        },
+        Finding {
+            what: "assets",
+            result: assets().map_err(text),
+        },
+        Finding {
+            what: "egl",
+            result: crate::envs::egl::display_count()
+                .map(|(n, renderer)| format!("{n} display(s), GL renderer {renderer}"))
+                .map_err(text),
+        },
+        Finding {
+            what: "fonts",
+            result: fonts().map_err(text),
+        },
+        Finding {
+            what: "artifacts",
+            result: artifacts(artifacts_dir).map_err(text),
+        },
+        Finding {
+            what: "cache",
+            result: cache().map_err(text),
+        },
+        Finding {
+            what: "disk",
+            result: disk(runs_dir),
+        },
+    ]
+}
+
+fn plugin(device: Device) -> Result<String> {
+    let path = Plugin::find(device)?;
+    let client = Client::open(device)?;
+    let (platform, version) = client.platform()?;
+    let (major, minor) = client.plugin().version;
+    Ok(format!(
+        "{}: {} (PJRT C API {major}.{minor}, platform {platform} {version})",
+        device.name(),
+        path.display()
+    ))
+}
+
+fn mujoco() -> Result<String> {
+    // SAFETY: returns a static string of the linked library.
+    let version = unsafe {
+        std::ffi::CStr::from_ptr(mujoco_rs::mujoco_c::mj_versionString())
+            .to_string_lossy()
+            .into_owned()
+    };
+    anyhow::ensure!(
+        version == "3.17.0",
+        "MuJoCo {version} is linked, idx needs 3.17.0: run `make setup` (it extracts the library \
+         from the mujoco==3.17.0 wheel into .deps/mujoco/lib)"
+    );
+    Ok(format!("MuJoCo {version}"))
+}
+
+fn assets() -> Result<String> {
+    let models = [
+        crate::envs::POINT_MASS_MODEL,
+        crate::envs::kitchen::MODEL,
+        "metaworld/assets/sawyer_xyz",
+    ];
+    let dir = models
+        .iter()
+        .map(|m| crate::envs::asset_dir(m))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(format!(
+        "point mass, Meta-World and kitchen models in {}",
+        dir[0].display()
+    ))
+}
+
+/// The report's figures need a sans-serif font through fontconfig.
+fn fonts() -> Result<String> {
+    use plotters::style::{FontDesc, FontFamily, FontStyle};
+    let font = FontDesc::new(FontFamily::SansSerif, 12.0, FontStyle::Normal);
+    match font.box_size("idx") {
+        Ok((w, h)) if w > 0 && h > 0 => Ok(format!("sans-serif found ({w}x{h} px for 'idx')")),
+        _ => anyhow::bail!(
+            "no sans-serif font for `idx report`'s figures: apt-get install fontconfig \
+             fonts-dejavu-core (or `make setup`)"
+        ),
+    }
+}
+
+fn artifacts(dir: &Path) -> Result<String> {
+    let artifacts = Artifacts::open(dir)?;
+    Ok(format!(
+        "{} shape sets in {}, fresh",
+        artifacts.manifest.shape_sets.len(),
+        dir.display()
+    ))
+}
+
+fn cache() -> Result<String> {
+    let cache = CompileCache::from_env();
+    let Some(dir) = cache.dir() else {
+        return Ok("off (IDX_CACHE=off): every process compiles its graphs".into());
+    };
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}; set IDX_CACHE", dir.display()))?;
+    let probe = dir.join(format!(".doctor-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .map_err(|e| anyhow::anyhow!("cannot write in {}: {e}; set IDX_CACHE", dir.display()))?;
+    let _ = std::fs::remove_file(probe);
+    let usage = cache.usage()?;
+    Ok(format!(
+        "{}: {} executables, {:.1} MB",
+        dir.display(),
+        usage.entries,
+        usage.bytes as f64 / 1e6
+    ))
+}
+
+fn disk(runs_dir: &Path) -> std::result::Result<String, String> {
+    // The nearest existing ancestor: runs/ itself may not exist yet.
+    let mut dir = runs_dir;
+    while !dir.exists() {
+        dir = dir.parent().unwrap_or(Path::new("."));
+        if dir.as_os_str().is_empty() {
+            dir = Path::new(".");
+        }
+    }
+    let free = free_bytes(dir).map_err(|e| format!("statvfs {}: {e}", dir.display()))?;
+    let gb = free as f64 / 1e9;
+    match gb >= MIN_FREE_GB {
+        true => Ok(format!("{gb:.0} GB free under {}", dir.display())),
+        false => Err(format!(
+            "{gb:.1} GB free under {}; paper-scale runs need {MIN_FREE_GB:.0} GB or more (a \
+             pretraining set is 5-11 GB): free space, or choose another --out",
+            dir.display()
+        )),
+    }
+}
+
+fn free_bytes(dir: &Path) -> std::io::Result<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes())?;
+    // SAFETY: statvfs fills the struct for a valid, NUL-terminated path.
+    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut stat) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(stat.f_bavail as u64 * stat.f_frsize as u64)
+}
