@@ -15,7 +15,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench bindings clean
+.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -112,6 +112,11 @@ test: setup $(STAMPS)/oracle export build
 lint: $(STAMPS)/mujoco
 	cargo fmt --all -- --check
 	cargo clippy --release --locked --all-targets -- -D warnings
+
+# The GPU's checks in one command (scripts/gpu-check; about 10 minutes on one GPU). It stops at
+# `idx doctor --device cuda`, with the fix, where there is no GPU or CUDA plugin.
+gpu-check: export build
+	scripts/gpu-check
 
 # Rust/JAX train-step ratio for ID at 84 px, batch 256 (configs/point_mass.yaml).
 bench: setup export build

@@ -148,6 +148,11 @@ pub struct EnvConfig {
     /// Kitchen: standard deviation of Gaussian noise on the scripted demonstrator's actions.
     #[serde(default)]
     pub action_noise: f64,
+    /// Cut every episode (generated and evaluated) to at most this many control steps; absent:
+    /// the env's own length (point mass 100, Meta-World 249, kitchen 280). Only for shortened
+    /// smoke runs of paper configs: it changes the data and the success rates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode_steps: Option<usize>,
 }
 
 impl Default for EnvConfig {
@@ -163,6 +168,7 @@ impl Default for EnvConfig {
             ordered_success: false,
             noise_free_success: false,
             action_noise: 0.0,
+            episode_steps: None,
         }
     }
 }
@@ -417,6 +423,9 @@ impl Config {
                     ),
                 )?;
             }
+        }
+        if env.episode_steps == Some(0) {
+            fail("env.episode_steps", "must be at least 1".into())?;
         }
         if !(0.0..=1.0).contains(&env.action_noise) {
             fail(
@@ -886,8 +895,12 @@ eval:
 
     #[test]
     fn overrides_set_values_like_the_file() {
-        let config = with_sets(&["pretrain.steps=7", "finetune.lr=2.5e-3", "env.image_size=48"])
-            .unwrap();
+        let config = with_sets(&[
+            "pretrain.steps=7",
+            "finetune.lr=2.5e-3",
+            "env.image_size=48",
+        ])
+        .unwrap();
         assert_eq!(config.pretrain.as_ref().unwrap().steps, 7);
         assert_eq!(config.finetune.as_ref().unwrap().lr, 2.5e-3);
         assert_eq!(config.env.image_size, 48);
@@ -899,11 +912,20 @@ eval:
     #[test]
     fn a_bad_override_names_its_key() {
         let err = format!("{:#}", with_sets(&["pretrain.stepz=7"]).unwrap_err());
-        assert!(err.contains("--set pretrain.stepz=7") && err.contains("stepz"), "{err}");
+        assert!(
+            err.contains("--set pretrain.stepz=7") && err.contains("stepz"),
+            "{err}"
+        );
         let err = format!("{:#}", with_sets(&["pretrain.steps=many"]).unwrap_err());
-        assert!(err.contains("--set pretrain.steps=many") && err.contains("invalid"), "{err}");
+        assert!(
+            err.contains("--set pretrain.steps=many") && err.contains("invalid"),
+            "{err}"
+        );
         let err = format!("{:#}", with_sets(&["env.image_size=16"]).unwrap_err());
-        assert!(err.contains("--set env.image_size=16") && err.contains("32 px"), "{err}");
+        assert!(
+            err.contains("--set env.image_size=16") && err.contains("32 px"),
+            "{err}"
+        );
         let err = format!("{:#}", with_sets(&["env.image_size.x=1"]).unwrap_err());
         assert!(err.contains("`env.image_size` is not a section"), "{err}");
         let err = format!("{:#}", with_sets(&["seed=1", "seed=2"]).unwrap_err());

@@ -34,42 +34,62 @@ pub fn doctor(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Result<b
 
 pub fn checks(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Vec<Finding> {
     let text = |e: anyhow::Error| format!("{e:#}");
-    vec![
-        Finding {
-            what: "plugin",
-            result: plugin(device).map_err(text),
-        },
-        Finding {
-            what: "mujoco",
-            result: mujoco().map_err(text),
-        },
-        Finding {
-            what: "assets",
-            result: assets().map_err(text),
-        },
-        Finding {
-            what: "egl",
-            result: crate::envs::egl::display_count()
-                .map(|(n, renderer)| format!("{n} display(s), GL renderer {renderer}"))
-                .map_err(text),
-        },
-        Finding {
-            what: "fonts",
-            result: fonts().map_err(text),
-        },
-        Finding {
-            what: "artifacts",
-            result: artifacts(artifacts_dir).map_err(text),
-        },
-        Finding {
-            what: "cache",
-            result: cache().map_err(text),
-        },
-        Finding {
-            what: "disk",
-            result: disk(runs_dir),
-        },
-    ]
+    let gpus = (device == Device::Cuda).then(|| Finding {
+        what: "gpus",
+        result: crate::sweep::visible_gpus()
+            .and_then(|gpus| {
+                let egl = crate::envs::egl::display_count()?.1;
+                anyhow::ensure!(
+                    !egl.contains("llvmpipe"),
+                    "{} GPU(s) visible, but EGL renders with {egl}, on the CPU: install the \
+                     NVIDIA driver's EGL library (libnvidia-egl, e.g. from the driver package)",
+                    gpus.len()
+                );
+                Ok(format!(
+                    "visible: {} (EGL renders on {egl})",
+                    gpus.join(", ")
+                ))
+            })
+            .map_err(text),
+    });
+    gpus.into_iter()
+        .chain([
+            Finding {
+                what: "plugin",
+                result: plugin(device).map_err(text),
+            },
+            Finding {
+                what: "mujoco",
+                result: mujoco().map_err(text),
+            },
+            Finding {
+                what: "assets",
+                result: assets().map_err(text),
+            },
+            Finding {
+                what: "egl",
+                result: crate::envs::egl::display_count()
+                    .map(|(n, renderer)| format!("{n} display(s), GL renderer {renderer}"))
+                    .map_err(text),
+            },
+            Finding {
+                what: "fonts",
+                result: fonts().map_err(text),
+            },
+            Finding {
+                what: "artifacts",
+                result: artifacts(artifacts_dir).map_err(text),
+            },
+            Finding {
+                what: "cache",
+                result: cache().map_err(text),
+            },
+            Finding {
+                what: "disk",
+                result: disk(runs_dir),
+            },
+        ])
+        .collect()
 }
 
 fn plugin(device: Device) -> Result<String> {

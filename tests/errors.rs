@@ -248,7 +248,10 @@ fn unusable_egl_names_the_debian_packages() {
 #[test]
 fn overrides_are_checked_and_a_rerun_with_other_overrides_is_refused() {
     let (ok, err) = idx(&["check", &smoke(), "--set", "pretrain.stepz=10"], &[]);
-    assert!(!ok && err.contains("--set pretrain.stepz=10") && err.contains("stepz"), "{err}");
+    assert!(
+        !ok && err.contains("--set pretrain.stepz=10") && err.contains("stepz"),
+        "{err}"
+    );
     let (ok, err) = idx(&["check", &smoke(), "--set", "pretrain.steps"], &[]);
     assert!(!ok && err.contains("KEY=VALUE"), "{err}");
 
@@ -266,6 +269,68 @@ fn overrides_are_checked_and_a_rerun_with_other_overrides_is_refused() {
         &["run", &smoke(), "--out", out, "--set", "pretrain.steps=10"],
         &[],
     );
-    assert!(!ok && err.contains("holds a run of another config"), "{err}");
-    assert!(!dir.path().join("data").exists(), "work started before the refusal");
+    assert!(
+        !ok && err.contains("holds a run of another config"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("data").exists(),
+        "work started before the refusal"
+    );
+}
+
+/// `scripts/gpu-check` (`make gpu-check`): a bad argument gets its usage, and on a machine without
+/// a GPU it stops at `idx doctor --device cuda` with a message that says so.
+#[test]
+fn gpu_check_refuses_bad_arguments_and_a_machine_without_a_gpu() {
+    let script = |args: &[&str]| {
+        let output = Command::new(root().join("scripts/gpu-check"))
+            .args(args)
+            .env("IDX", env!("CARGO_BIN_EXE_idx"))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&output.stdout).into_owned()
+            + &String::from_utf8_lossy(&output.stderr);
+        (output.status.code(), text)
+    };
+    let (code, text) = script(&["--bogus"]);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(
+        text.contains("unknown argument '--bogus'") && text.contains("usage:"),
+        "{text}"
+    );
+    if Path::new("/dev/nvidia0").exists() {
+        return; // A GPU machine runs the real check with `make gpu-check`.
+    }
+    let out = tempfile::tempdir().unwrap();
+    let (code, text) = script(&["--out", out.path().to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("FAIL  gpus") && text.contains("no GPU is visible"),
+        "{text}"
+    );
+    assert!(text.contains("idx doctor --device cuda failed"), "{text}");
+}
+
+#[test]
+fn doctor_passes_on_this_installation_and_names_fixes() {
+    let (ok, _) = idx(&["doctor"], &[]);
+    assert!(ok, "idx doctor failed on the installation the tests run on");
+    let output = Command::new(env!("CARGO_BIN_EXE_idx"))
+        .args(["doctor", "--artifacts", "/nonexistent/artifacts"])
+        .env("IDX_ASSETS", "/nonexistent/assets")
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(!output.status.success());
+    assert!(
+        text.contains("FAIL  artifacts") && text.contains("make export"),
+        "{text}"
+    );
+    assert!(
+        text.contains("FAIL  assets") && text.contains("make setup"),
+        "{text}"
+    );
+    assert!(text.contains("ok    plugin"), "{text}");
 }

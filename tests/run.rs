@@ -253,10 +253,8 @@ fn interrupted_pretraining_resumes_exactly() {
         .iter()
         .map(|r| r.0)
         .collect();
-    assert_eq!(
-        reference_steps,
-        (1..=12).map(|i| 10 * i).collect::<Vec<_>>()
-    );
+    let expected: Vec<u64> = std::iter::once(1).chain((1..=12).map(|i| 10 * i)).collect();
+    assert_eq!(reference_steps, expected);
 
     for signal in ["INT", "KILL"] {
         let out = tmp.path().join(signal);

@@ -22,7 +22,9 @@ impl std::str::FromStr for Override {
         let key = key.trim();
         let valid = !key.is_empty() && key.split('.').all(|part| !part.is_empty());
         if !valid {
-            return Err(format!("`{text}`: the key must be dotted names, e.g. pretrain.steps"));
+            return Err(format!(
+                "`{text}`: the key must be dotted names, e.g. pretrain.steps"
+            ));
         }
         Ok(Override {
             key: key.to_string(),
@@ -65,9 +67,9 @@ fn set(tree: &mut Value, key: &str, value: Value) -> Result<()> {
             *node = Value::Mapping(Mapping::new());
         }
         let here = parts[..depth].join(".");
-        let map = node.as_mapping_mut().with_context(|| {
-            format!("`{here}` is not a section, so it has no key `{part}`")
-        })?;
+        let map = node
+            .as_mapping_mut()
+            .with_context(|| format!("`{here}` is not a section, so it has no key `{part}`"))?;
         let name = Value::String(part.to_string());
         if depth + 1 == parts.len() {
             map.insert(name, value);
@@ -102,7 +104,10 @@ mod tests {
     #[test]
     fn parses_key_value() {
         let o: Override = "pretrain.steps=200".parse().unwrap();
-        assert_eq!((o.key.as_str(), o.value.as_str()), ("pretrain.steps", "200"));
+        assert_eq!(
+            (o.key.as_str(), o.value.as_str()),
+            ("pretrain.steps", "200")
+        );
         assert!("pretrain.steps".parse::<Override>().is_err());
         assert!("pretrain..steps=1".parse::<Override>().is_err());
         assert!("=1".parse::<Override>().is_err());
@@ -113,7 +118,10 @@ mod tests {
         let mut tree: Value = serde_yaml::from_str("a:\n  b: 1\n").unwrap();
         set(&mut tree, "a.b", Value::from(2)).unwrap();
         set(&mut tree, "c.d", Value::from(3)).unwrap();
-        assert_eq!(serde_yaml::to_string(&tree).unwrap(), "a:\n  b: 2\nc:\n  d: 3\n");
+        assert_eq!(
+            serde_yaml::to_string(&tree).unwrap(),
+            "a:\n  b: 2\nc:\n  d: 3\n"
+        );
         let err = set(&mut tree, "a.b.c", Value::from(4)).unwrap_err();
         assert!(format!("{err}").contains("`a.b` is not a section"), "{err}");
     }

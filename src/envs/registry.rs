@@ -92,6 +92,15 @@ fn point_mass_goal(task_id: u64) -> Vec<f64> {
 
 /// The environment `env` names, checked against the config's declared shapes.
 pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
+    let mut setup = env_setup(env, settings)?;
+    if let Some(steps) = env.episode_steps {
+        // Shortened episodes (smoke runs of paper configs): generation and evaluation alike.
+        setup.max_steps = setup.max_steps.min(steps);
+    }
+    Ok(setup)
+}
+
+fn env_setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
     let check = |action: u32, state: u32, target: u32| -> Result<()> {
         let declared = (env.action_dim, env.state_dim, env.target_dim);
         if declared != (action, state, target) {

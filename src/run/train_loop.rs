@@ -1,7 +1,8 @@
 //! One training stage (pretraining an encoder, or finetuning a policy): the exported train step in a
-//! loop, with train.csv every 10 steps, val.csv every 100, checkpoints, resume, and a clean stop on
-//! SIGINT or a non-finite loss that leaves the last good checkpoint in place. A vmapped learner of
-//! S heads logs each head's metrics to that head's own directory (`Stage::head_dirs`).
+//! loop, with train.csv at the first step and every 10, val.csv every 100, checkpoints, resume,
+//! and a clean stop on SIGINT or a non-finite loss that leaves the last good checkpoint in place. A
+//! vmapped learner of S heads logs each head's metrics to that head's own directory
+//! (`Stage::head_dirs`).
 
 use super::csv_log::CsvLog;
 use crate::checkpoint;
@@ -187,7 +188,8 @@ fn run_steps(
         // The mean over heads: a plain learner's loss, a vmapped one's average.
         loss = heads.iter().map(|m| m.loss()).sum::<f32>() / heads.len() as f32;
         window_steps += 1;
-        if step.is_multiple_of(TRAIN_LOG_EVERY) || step == stage.steps {
+        // The first step's row records the loss at initialization.
+        if step == 1 || step.is_multiple_of(TRAIN_LOG_EVERY) || step == stage.steps {
             let rate = window_steps as f64 / window_start.elapsed().as_secs_f64();
             for (log, head) in logs.train.iter_mut().zip(&heads) {
                 let mut row: Vec<f64> = head.values.iter().map(|&v| v as f64).collect();

@@ -38,10 +38,17 @@ pub fn assign(workers: usize, gpus: &[String]) -> Result<Vec<String>> {
         .collect())
 }
 
+/// The GPUs this process may use, from its environment; an error if there are none.
+pub fn visible_gpus() -> Result<Vec<String>> {
+    let listed = std::env::var("CUDA_VISIBLE_DEVICES").ok();
+    let gpus = visible(listed.as_deref(), Path::new("/dev"));
+    assign(1, &gpus)?;
+    Ok(gpus)
+}
+
 /// The GPUs for this process's workers, from its environment.
 pub fn for_workers(workers: usize) -> Result<Vec<String>> {
-    let listed = std::env::var("CUDA_VISIBLE_DEVICES").ok();
-    assign(workers, &visible(listed.as_deref(), Path::new("/dev")))
+    assign(workers, &visible_gpus()?)
 }
 
 #[cfg(test)]
@@ -69,6 +76,9 @@ mod tests {
     fn no_gpu_is_a_clear_error() {
         let none = visible(Some(""), Path::new("/nonexistent"));
         let err = assign(2, &none).unwrap_err().to_string();
-        assert!(err.contains("no GPU is visible") && err.contains("--device cpu"), "{err}");
+        assert!(
+            err.contains("no GPU is visible") && err.contains("--device cpu"),
+            "{err}"
+        );
     }
 }

@@ -17,6 +17,7 @@
 //! the others go on, and the sweep reports the failures at the end.
 
 mod gpus;
+pub use gpus::visible_gpus;
 mod grid;
 mod slurm;
 
@@ -140,7 +141,8 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
     std::thread::scope(|scope| {
         for worker in 0..options.workers.max(1) {
             let gpu = gpus.as_ref().map(|g| g[worker].as_str());
-            let (pending, selected, statuses, bar, out) = (&pending, &selected, &statuses, &bar, &out);
+            let (pending, selected, statuses, bar, out) =
+                (&pending, &selected, &statuses, &bar, &out);
             scope.spawn(move || loop {
                 if crate::interrupt::requested() {
                     return;
