@@ -155,19 +155,19 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
                     .map(|&i| selected[i].facts.id.as_str())
                     .collect();
                 for id in &ids {
-                    say(&bar, format!("start  {id}"));
+                    say(bar, format!("start  {id}"));
                 }
                 let ended = execute(out, &ids, options, gpu);
                 for (&i, id) in group.iter().zip(&ids) {
-                    let done = run_dir(&out, id).join("summary.json").exists();
+                    let done = run_dir(out, id).join("summary.json").exists();
                     let status = match &ended {
                         Ok(()) if done => RunStatus::Finished,
                         Ok(()) => RunStatus::Failed("wrote no summary.json".into()),
                         Err(e) => RunStatus::Failed(format!("{e:#}")),
                     };
                     match &status {
-                        RunStatus::Failed(why) => say(&bar, format!("FAILED {id}: {why}")),
-                        _ => say(&bar, format!("done   {id}")),
+                        RunStatus::Failed(why) => say(bar, format!("FAILED {id}: {why}")),
+                        _ => say(bar, format!("done   {id}")),
                     }
                     bar.inc(1);
                     *statuses[i].lock().expect("no panics") = Some(status);
