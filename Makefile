@@ -15,7 +15,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check bindings clean
+.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check demonstrator-table bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -37,7 +37,7 @@ $(STAMPS)/apt:
 	@touch $@
 
 # The MuJoCo library (mujoco-rs 7.0.0 needs exactly 3.17.0) and the model assets, taken from the
-# PyPI wheels: GitHub releases cannot be downloaded here.
+# PyPI wheels, so that set-up needs only the package registries.
 $(STAMPS)/mujoco: $(STAMPS)/venv
 	@mkdir -p $(DEPS)/wheels $(MUJOCO_LIB) $(ASSETS)
 	$(PY) -m pip download -q --disable-pip-version-check --no-deps -d $(DEPS)/wheels mujoco==3.17.0 dm_control==1.0.52 metaworld==3.1.1 gymnasium_robotics==1.4.2
@@ -72,9 +72,14 @@ $(STAMPS)/oracle: tests/oracle/requirements.txt $(STAMPS)/apt
 	$(ORACLE_VENV)-mujoco317/bin/python -m pip install -q --disable-pip-version-check --no-deps mujoco==3.17.0
 	@touch $@
 
-# The fidelity table of the README: 100 seeded expert episodes per task on each side.
+# The fidelity table of docs/metaworld.md: 100 seeded expert episodes per task on each side.
 oracle: setup $(STAMPS)/oracle build
 	IDX_ORACLE_EPISODES=100 cargo test --release --locked --test metaworld_oracle -- --nocapture
+
+# The kitchen demonstrator's table (docs/kitchen.md): 20 seeded episodes on each of the 24 contexts;
+# fails below 470 of 480 with all four subtasks done.
+demonstrator-table: setup build
+	cargo test --release --locked --test kitchen demonstrator_table -- --ignored --nocapture
 
 # The CUDA plugin and the CUDA libraries it loads at run time, for `--device cuda` on an NVIDIA GPU.
 setup-cuda: setup
@@ -110,6 +115,7 @@ test: setup $(STAMPS)/oracle export build
 	$(MAKE) lint
 
 lint: $(STAMPS)/mujoco
+	scripts/check-wording
 	cargo fmt --all -- --check
 	cargo clippy --release --locked --all-targets -- -D warnings
 

@@ -1,4 +1,4 @@
-# Meta-World door: pretrain on door-open, -close, -unlock; finetune on door-lock (REFERENCE.md §1.2), the paper's defaults (§6).
+# Meta-World door: pretrain on door-open, -close, -unlock; finetune on door-lock (docs/reference.md §1.2), the paper's defaults (§6).
 name: door
 seed: 0
 env:

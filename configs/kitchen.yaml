@@ -1,9 +1,9 @@
-# The Franka kitchen (REFERENCE.md §1.3), the paper's defaults (§6), on data idx makes itself:
+# The Franka kitchen (docs/reference.md §1.3), the paper's defaults (§6), on data idx makes itself:
 # its scripted demonstrator (src/envs/kitchen/demonstrator.rs) on the 24 relay task sets, 21 of them
 # for pretraining and split 0's ordering (m-k-s-sl) for finetuning and evaluation. These are NOT
 # the paper's human demonstrations, so its numbers are not the paper's; configs/kitchen_relay.yaml
-# runs on the imported relay data instead. The demonstrator completes all four subtasks in under
-# a third of its episodes (README, "Kitchen"); failed episodes are kept and flagged.
+# runs on the imported relay data instead. The demonstrator completes all four subtasks in 480 of
+# 480 seeded episodes (docs/kitchen.md); any failed episode would be kept and flagged.
 name: kitchen
 seed: 0
 env:
@@ -29,7 +29,7 @@ finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 10
   steps: 10000
-  # The reference finetunes the kitchen's scratch baselines for 30k steps (DESIGN.md §3).
+  # The reference finetunes the kitchen's scratch baselines for 30k steps (docs/reference.md §10).
   steps_overrides: {pixels_aug: 30000, states: 30000}
   batch_size: 256
   lr: 1.0e-3

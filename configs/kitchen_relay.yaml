@@ -1,7 +1,7 @@
 # The Franka kitchen on the paper's data: the relay-policy-learning demonstrations as
 # play-to-policy preprocessed them, imported first with
 #   idx import kitchen --from <dir with observations_seq.npy ...> --out data/kitchen-relay
-# `idx run` then draws its datasets from the import (REFERENCE.md §1.3): 450 pretraining episodes of
+# `idx run` then draws its datasets from the import (docs/reference.md §1.3): 450 pretraining episodes of
 # the 21 contexts that are not evaluation orderings, and 15 finetuning episodes of split 0's
 # ordering (m-k-s-sl) per finetuning seed; the rest of each pool, at most 50, is validation.
 # Evaluation runs idx's kitchen env (D4RL's rules, noise on) on that ordering.
@@ -29,7 +29,7 @@ finetune:
   representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]
   episodes: 10
   steps: 10000
-  # The reference finetunes the kitchen's scratch baselines for 30k steps (DESIGN.md §3).
+  # The reference finetunes the kitchen's scratch baselines for 30k steps (docs/reference.md §10).
   steps_overrides: {pixels_aug: 30000, states: 30000}
   batch_size: 256
   lr: 1.0e-3

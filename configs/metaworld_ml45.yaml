@@ -1,4 +1,4 @@
-# Meta-World ML45: pretrain on 45 tasks, finetune on 5 held-out ones (REFERENCE.md §1.2), the paper's defaults (§6).
+# Meta-World ML45: pretrain on 45 tasks, finetune on 5 held-out ones (docs/reference.md §1.2), the paper's defaults (§6).
 name: metaworld_ml45
 seed: 0
 env:

@@ -1,4 +1,4 @@
-# Meta-World R3M split: pretrain on 45 tasks, finetune on the R3M five (REFERENCE.md §1.2), the paper's defaults (§6).
+# Meta-World R3M split: pretrain on 45 tasks, finetune on the R3M five (docs/reference.md §1.2), the paper's defaults (§6).
 name: metaworld_r3m
 seed: 0
 env:

@@ -1,4 +1,4 @@
-# Meta-World pick-place with the goal hidden (REFERENCE.md §1.2), the paper's defaults (§6).
+# Meta-World pick-place with the goal hidden (docs/reference.md §1.2), the paper's defaults (§6).
 name: pick_place
 seed: 0
 env:

@@ -1,4 +1,4 @@
-# Point mass (REFERENCE.md §1.1), the paper's defaults (§6).
+# Point mass (docs/reference.md §1.1), the paper's defaults (§6).
 name: point_mass
 seed: 0
 env:

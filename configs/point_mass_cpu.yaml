@@ -1,4 +1,4 @@
-# CPU-scale point mass (issue 6): every representation, at most an hour on 2 cores. Smaller than
+# CPU-scale point mass: every representation, at most an hour on 2 cores. Smaller than
 # configs/point_mass.yaml, and says how: 48 px images (not 84), 200 pretraining episodes (not 1000),
 # 1000 pretraining and finetuning steps at batch 64 (not 100k / 10k at 256, with the peak lr raised
 # to 2e-3 so that 1000 steps can learn), 50 evaluation rollouts per policy (not 100).

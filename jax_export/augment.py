@@ -1,4 +1,4 @@
-"""Image preprocessing inside the graph (REFERENCE.md §5)."""
+"""Image preprocessing inside the graph (docs/reference.md §5)."""
 
 import jax
 import jax.numpy as jnp

@@ -208,7 +208,7 @@ def gather_graph(shape: Shape) -> Graph:
     The dataset is three arrays with a row per stored observation, episodes end to end and zero
     padding up to `shape.frames` rows: pixels, the action taken from that observation (zero at an
     episode's last one) and its target. The host draws the transitions exactly as the host sampler
-    does and sends only row indices, already clamped to each episode's end (REFERENCE.md §5): o at
+    does and sends only row indices, already clamped to each episode's end (docs/reference.md §5): o at
     obs_index, o' at next_index, the n-step action stack at action_index. Outputs are every input
     common.pixel_batch names; a stage takes the ones its train_step does, by name."""
     frames, size, b = shape.frames, shape.image_size, shape.batch

@@ -1,4 +1,4 @@
-"""The reference's networks (REFERENCE.md §3), in flax.
+"""The reference's networks (docs/reference.md §3), in flax.
 
 Dense/Conv use flax's default init (LeCun-normal kernels, zero biases) and
 LayerNorm uses epsilon 1e-6, as the reference does. GELU is flax's default,

@@ -1,7 +1,7 @@
 """The shape sets a config needs exported, read from configs/*.yaml and the sweeps over them.
 
 A shape set is one objective at fixed static shapes. Its key is a canonical string that the Rust side
-derives from the same config keys (src/config/graph_keys.rs); the two must agree, which a test checks
+derives from the same config keys (src/config/graph_plan.rs); the two must agree, which a test checks
 for every shipped config.
 """
 

@@ -1,4 +1,4 @@
-"""The architecture is the reference's: parameter counts and shapes from REFERENCE.md §9."""
+"""The architecture is the reference's: parameter counts and shapes from docs/reference.md §9."""
 
 import flax.linen as nn
 import jax
@@ -31,7 +31,7 @@ def init(module, *inputs, **kwargs):
     return module.init(jax.random.key(0), *inputs, **kwargs)
 
 
-# (image, action, target) -> REFERENCE.md §9 counts.
+# (image, action, target) -> docs/reference.md §9 counts.
 CASES = {
     (84, 2, 2): dict(
         id_head=99_330, head64=82_946, head512=197_634, target=4_290,
@@ -122,7 +122,7 @@ def test_padded_conv_transpose_equals_flax():
 
 
 def test_info_nce_bounds():
-    """tau = 1 on unit vectors: ln B at collapse, about 4.548 at best for B = 256 (REFERENCE.md §9)."""
+    """tau = 1 on unit vectors: ln B at collapse, about 4.548 at best for B = 256 (docs/reference.md §9)."""
     batch = 256
     u = jnp.ones((batch, 64)) / 8.0
     collapsed, _ = info_nce(u, u)
@@ -132,7 +132,7 @@ def test_info_nce_bounds():
 
 
 def test_cosine_schedule():
-    """REFERENCE.md §9: 1e-3 at steps 0-1, 8.536e-4 at 2500, 5e-4 at 5000 (10k steps, batch 256)."""
+    """docs/reference.md §9: 1e-3 at steps 0-1, 8.536e-4 at 2500, 5e-4 at 5000 (10k steps, batch 256)."""
     for step, expected in ((0, 1e-3), (2500, 8.536e-4), (5000, 5e-4), (10_000, 0.0)):
         value = optim.cosine_learning_rate(1e-3, 10_000.0, jnp.int32(step))
         assert abs(float(value) - expected) < 1e-7, step

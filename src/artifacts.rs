@@ -5,7 +5,8 @@
 
 use crate::atomic_file::hex;
 use crate::compile_cache::{CompileCache, Origin};
-use crate::runtime::{Client, ElementType, Executable};
+pub use crate::runtime::TensorSpec;
+use crate::runtime::{Client, Executable};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -16,23 +17,6 @@ use std::sync::{Arc, Mutex};
 pub const MANIFEST_FORMAT: u32 = 1;
 pub const EXPORT_HINT: &str = "run `make export` (it exports every shape that configs/*.yaml need; \
      for another config: `.venv/bin/python jax_export/export.py --configs <config> --out artifacts`)";
-
-#[derive(Debug, Deserialize, Clone)]
-pub struct TensorSpec {
-    pub name: String,
-    pub shape: Vec<i64>,
-    pub dtype: String,
-}
-
-impl TensorSpec {
-    pub fn element_type(&self) -> Result<ElementType> {
-        Ok(ElementType::from_dtype(&self.dtype)?)
-    }
-
-    pub fn num_elements(&self) -> usize {
-        self.shape.iter().product::<i64>() as usize
-    }
-}
 
 #[derive(Debug, Deserialize, Clone)]
 pub struct GraphFile {

@@ -1,6 +1,5 @@
 //! The commands behind the CLI, callable (and testable) without it.
 
-use crate::artifacts::Artifacts;
 use crate::compile_cache::CompileCache;
 use crate::config::{Config, Objective, Override};
 use crate::runtime::{Client, Device};
@@ -8,39 +7,13 @@ use crate::train::{synthetic_batch, Learner, Schedule};
 use anyhow::{Context, Result};
 use std::path::Path;
 
-/// Loads a config and its artifacts, checking that every graph it needs was exported, before any
-/// other work starts.
-pub fn open(
-    config: &Path,
-    overrides: &[Override],
-    artifacts_dir: &Path,
-) -> Result<(Config, Artifacts)> {
-    let config = Config::load_with(config, overrides)?;
-    let artifacts = Artifacts::open(artifacts_dir)?;
-    check_exported(&config, &artifacts).with_context(|| {
-        format!(
-            "{} needs a graph that is not exported",
-            config.path.display()
-        )
-    })?;
-    Ok((config, artifacts))
-}
-
-/// Every shape set `config` needs is in the manifest (the error says how to export it).
-pub fn check_exported(config: &Config, artifacts: &Artifacts) -> Result<()> {
-    for key in config.shape_keys() {
-        artifacts.shape_set(&key)?;
-    }
-    Ok(())
-}
-
 pub fn check(
     config: &Path,
     overrides: &[Override],
     artifacts_dir: &Path,
     device: Device,
 ) -> Result<()> {
-    let (config, artifacts) = open(config, overrides, artifacts_dir)?;
+    let (config, artifacts) = Config::open(config, overrides, artifacts_dir)?;
     let client = Client::open(device)?;
     for key in config.shape_keys() {
         let set = artifacts.shape_set(&key)?;
@@ -93,7 +66,7 @@ pub fn train_synthetic(
     objective: Objective,
     steps: Option<u64>,
 ) -> Result<()> {
-    let (config, artifacts) = open(config, &[], artifacts_dir)?;
+    let (config, artifacts) = Config::open(config, &[], artifacts_dir)?;
     let pretrain = config
         .pretrain
         .as_ref()
@@ -134,16 +107,6 @@ pub fn train_synthetic(
     Ok(())
 }
 
-/// The worker threads to use when the user names none: every core.
-pub fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-/// Where a config's run lives unless `--out` says otherwise.
-pub fn default_run_dir(config: &Config) -> std::path::PathBuf {
-    Path::new("runs").join(&config.name)
-}
-
 /// `idx generate`: every dataset the config's `data` section names, under `out` (default
 /// `runs/<name>/data`), resuming any that an earlier call left unfinished.
 pub fn generate(
@@ -153,7 +116,7 @@ pub fn generate(
     threads: Option<usize>,
 ) -> Result<()> {
     let config = Config::load_with(config, overrides)?;
-    let out = out.map_or_else(|| default_run_dir(&config).join("data"), Path::to_path_buf);
+    let out = out.map_or_else(|| config.default_run_dir().join("data"), Path::to_path_buf);
     let data = config.data.as_ref().with_context(|| {
         format!(
             "{} has no `data` section, so there is nothing to generate",
@@ -161,7 +124,7 @@ pub fn generate(
         )
     })?;
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
-    let threads = threads.unwrap_or_else(default_threads);
+    let threads = threads.unwrap_or_else(crate::envs::default_threads);
     for plan in crate::data::plans(
         data,
         config.seed,
@@ -212,7 +175,7 @@ pub fn import_kitchen(from: &Path, out: &Path, image_size: usize) -> Result<()> 
         start.elapsed().as_secs_f64()
     );
     println!(
-        "dropped as mislabelled (REFERENCE.md §1.3): {:?}",
+        "dropped as mislabelled (docs/reference.md §1.3): {:?}",
         summary.dropped_mislabelled
     );
     if summary.derived_orders {

@@ -1,13 +1,16 @@
-//! Run configs (`configs/*.yaml`): parsing with unknown-key rejection, validation with file:line
-//! errors, and the exported graphs a config needs.
+//! Run configs (`configs/*.yaml`): the schema, with unknown keys refused, and loading with `--set`
+//! overrides (`overrides`). The rules a config's values must meet are in `validate`, and the
+//! exported graphs a config needs in `graph_plan`.
 
-use crate::artifacts::ShapeKey;
-use anyhow::{bail, Context, Result};
+use crate::artifacts::Artifacts;
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod graph_plan;
 mod overrides;
+mod validate;
 pub use overrides::Override;
 
 #[derive(
@@ -70,6 +73,17 @@ pub const FEATURES: u32 = 64;
 pub const RESNET_FEATURES: u32 = 512;
 
 impl Representation {
+    /// The config's (and the run directory's) name of the representation.
+    pub fn name(self) -> &'static str {
+        match self {
+            Representation::PixelsAug => "pixels_aug",
+            Representation::States => "states",
+            Representation::Imagenet => "imagenet",
+            Representation::R3m => "r3m",
+            other => other.encoder().expect("pretrained").name(),
+        }
+    }
+
     /// Whether the representation is a frozen network on weights the user brings.
     pub fn brings_weights(self) -> bool {
         matches!(self, Representation::Imagenet | Representation::R3m)
@@ -208,7 +222,7 @@ pub struct FinetuneConfig {
     pub episodes: usize,
     pub steps: u64,
     /// Per-representation step counts, e.g. the kitchen's 30k for the scratch baselines
-    /// (DESIGN.md §3: the reference's, where the paper says 10k everywhere).
+    /// (docs/reference.md §10: the reference's, where the paper says 10k everywhere).
     #[serde(default)]
     pub steps_overrides: BTreeMap<Representation, u64>,
     pub batch_size: u32,
@@ -229,7 +243,7 @@ pub struct FinetuneConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seeds: Option<Vec<usize>>,
     /// The ResNet-18 weights of `imagenet` and `r3m` (safetensors in torchvision's names; see the
-    /// README's "Bring your own weights"): they cannot be downloaded here.
+    /// README's "Bring your own weights"): idx does not bundle them; bring them.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub weights: BTreeMap<Representation, std::path::PathBuf>,
 }
@@ -243,7 +257,7 @@ impl FinetuneConfig {
     }
 }
 
-/// The datasets a run generates (REFERENCE.md §2, the paper's Table 2).
+/// The datasets a run generates (docs/reference.md §2, the paper's Table 2).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
@@ -323,7 +337,7 @@ pub struct Config {
     pub path: PathBuf,
 }
 
-/// The representation probes of REFERENCE.md §6: BC heads (MLP 256-256, dropout 0.1, tanh output)
+/// The representation probes of docs/reference.md §6: BC heads (MLP 256-256, dropout 0.1, tanh output)
 /// that regress one representation, or the low-dimensional state, from another, on the pretraining
 /// data; the metric is the last validation loss on `pretrain-eval`.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -345,6 +359,37 @@ fn one_step() -> Vec<u32> {
 impl Config {
     pub fn load(path: &Path) -> Result<Config> {
         Config::load_with(path, &[])
+    }
+
+    /// Loads a config and its artifacts, checking that every graph it needs was exported, before
+    /// any other work starts.
+    pub fn open(
+        path: &Path,
+        overrides: &[Override],
+        artifacts_dir: &Path,
+    ) -> Result<(Config, Artifacts)> {
+        let config = Config::load_with(path, overrides)?;
+        let artifacts = Artifacts::open(artifacts_dir)?;
+        config.check_exported(&artifacts).with_context(|| {
+            format!(
+                "{} needs a graph that is not exported",
+                config.path.display()
+            )
+        })?;
+        Ok((config, artifacts))
+    }
+
+    /// Every shape set the config needs is in the manifest (the error says how to export it).
+    pub fn check_exported(&self, artifacts: &Artifacts) -> Result<()> {
+        for key in self.shape_keys() {
+            artifacts.shape_set(&key)?;
+        }
+        Ok(())
+    }
+
+    /// Where the config's run lives unless `--out` says otherwise.
+    pub fn default_run_dir(&self) -> PathBuf {
+        Path::new("runs").join(&self.name)
     }
 
     /// Loads `path` with `--set` overrides applied; errors about an overridden key name its
@@ -371,435 +416,6 @@ impl Config {
         config.validate(text, overrides)?;
         Ok(config)
     }
-
-    fn validate(&self, text: &str, overrides: &[Override]) -> Result<()> {
-        let fail = |key: &str, why: String| -> Result<()> {
-            match overrides::set_by(overrides, key) {
-                Some(item) => bail!("{}: {item}: `{key}` {why}", self.path.display()),
-                None => bail!(
-                    "{}:{}: `{key}` {why}",
-                    self.path.display(),
-                    line_of(text, key)
-                ),
-            }
-        };
-        let env = &self.env;
-        if env.image_size < 32 {
-            fail(
-                "env.image_size",
-                format!(
-                    "is {}, but the conv encoder needs at least 32 px",
-                    env.image_size
-                ),
-            )?;
-        }
-        let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
-        let tasks = match env.name {
-            _ if splits.contains(&env.name) => 5,
-            EnvName::Kitchen => 3,
-            _ => 1,
-        };
-        if env.finetune_task >= tasks {
-            fail(
-                "env.finetune_task",
-                format!(
-                    "is {}, but {:?} has {tasks} finetuning task(s), numbered from 0",
-                    env.finetune_task, env.name
-                ),
-            )?;
-        }
-        let kitchen_only = [
-            ("env.ordered_success", env.ordered_success),
-            ("env.noise_free_success", env.noise_free_success),
-            ("env.action_noise", env.action_noise != 0.0),
-        ];
-        for (key, set) in kitchen_only {
-            if set && env.name != EnvName::Kitchen {
-                fail(
-                    key,
-                    format!(
-                        "is set, but only the kitchen has it (env is {:?})",
-                        env.name
-                    ),
-                )?;
-            }
-        }
-        if env.episode_steps == Some(0) {
-            fail("env.episode_steps", "must be at least 1".into())?;
-        }
-        if !(0.0..=1.0).contains(&env.action_noise) {
-            fail(
-                "env.action_noise",
-                format!(
-                    "is {}, expected a standard deviation in [0, 1]",
-                    env.action_noise
-                ),
-            )?;
-        }
-        if self.data.as_ref().is_some_and(|d| d.import.is_some()) && env.name != EnvName::Kitchen {
-            fail(
-                "data.import",
-                format!(
-                    "is set, but only kitchen data is imported (env is {:?})",
-                    env.name
-                ),
-            )?;
-        }
-        let held_out = [EnvName::Door, EnvName::Kitchen];
-        if env.in_distribution && !splits.contains(&env.name) && !held_out.contains(&env.name) {
-            fail(
-                "env.in_distribution",
-                format!(
-                    "is set, but {:?} holds no tasks out of pretraining (its finetuning contexts \
-                     are fresh draws from the pretraining distribution already); it applies to \
-                     door, kitchen, metaworld_ml45 and metaworld_r3m",
-                    env.name
-                ),
-            )?;
-        }
-        for (key, value) in [
-            ("env.action_dim", env.action_dim),
-            ("env.state_dim", env.state_dim),
-        ] {
-            if value == 0 {
-                fail(key, "must be at least 1".into())?;
-            }
-        }
-        if let Some(data) = &self.data {
-            for (key, value) in [
-                ("data.pretrain_episodes", data.pretrain_episodes),
-                ("data.episodes_per_context", data.episodes_per_context),
-                ("data.finetune_episodes", data.finetune_episodes),
-                ("data.finetune_seeds", data.finetune_seeds),
-                ("data.finetune_contexts", data.finetune_contexts),
-                ("data.eval_contexts", data.eval_contexts),
-                ("data.max_episodes", data.max_episodes.unwrap_or(1)),
-            ] {
-                if value == 0 {
-                    fail(key, "must be at least 1".into())?;
-                }
-            }
-            if !data
-                .pretrain_episodes
-                .is_multiple_of(data.episodes_per_context)
-            {
-                fail(
-                    "data.episodes_per_context",
-                    format!(
-                        "is {}, which does not divide data.pretrain_episodes ({})",
-                        data.episodes_per_context, data.pretrain_episodes
-                    ),
-                )?;
-            }
-            if !data
-                .finetune_episodes
-                .is_multiple_of(data.finetune_contexts)
-            {
-                fail(
-                    "data.finetune_contexts",
-                    format!(
-                        "is {}, which does not divide data.finetune_episodes ({})",
-                        data.finetune_contexts, data.finetune_episodes
-                    ),
-                )?;
-            }
-        }
-        if self.eval.num_envs == 0 {
-            fail("eval.num_envs", "must be at least 1".into())?;
-        }
-        if let Some(pretrain) = &self.pretrain {
-            if pretrain.objectives.is_empty() {
-                fail("pretrain.objectives", "is empty".into())?;
-            }
-            if pretrain.objectives.contains(&Objective::FdE)
-                && (env.image_size < 24 || !env.image_size.is_multiple_of(4))
-            {
-                fail(
-                    "env.image_size",
-                    format!(
-                        "is {}, but the FD-e decoder needs 4·s + 20 px",
-                        env.image_size
-                    ),
-                )?;
-            }
-            if let Some(n) = pretrain.nsteps.iter().find(|&&n| n == 0 || n > 50) {
-                fail(
-                    "pretrain.nsteps",
-                    format!("has {n}; n-step horizons must lie in 1..=50"),
-                )?;
-            }
-            let batches = std::iter::once(pretrain.batch_size)
-                .chain(pretrain.batch_overrides.values().copied());
-            if batches.into_iter().any(|b| b < 2) {
-                fail(
-                    "pretrain.batch_size",
-                    "must be at least 2 (InfoNCE needs negatives)".into(),
-                )?;
-            }
-            check_schedule(&fail, "pretrain", pretrain.steps, pretrain.lr)?;
-            if pretrain.checkpoint_every == 0 {
-                fail("pretrain.checkpoint_every", "must be at least 1".into())?;
-            }
-            if pretrain.device_frames == Some(0) {
-                fail("pretrain.device_frames", "must be at least 1".into())?;
-            }
-        }
-        if let Some(finetune) = &self.finetune {
-            if finetune.head_batches.iter().any(|&h| h < 2) {
-                fail(
-                    "finetune.head_batches",
-                    "lists widths of at least 2 heads (1 is the plain head)".into(),
-                )?;
-            }
-            for representation in &finetune.representations {
-                if representation.brings_weights() && !finetune.weights.contains_key(representation)
-                {
-                    fail(
-                        "finetune.representations",
-                        format!(
-                            "has {}, whose ResNet-18 weights cannot be downloaded here; give them \
-                             as finetune.weights.{} (a safetensors file; README: Bring your own \
-                             weights)",
-                            crate::run::representation_name(*representation),
-                            crate::run::representation_name(*representation)
-                        ),
-                    )?;
-                }
-            }
-            if let Some(r) = finetune.weights.keys().find(|r| !r.brings_weights()) {
-                fail(
-                    "finetune.weights",
-                    format!(
-                        "has {}; only imagenet and r3m take brought weights",
-                        crate::run::representation_name(*r)
-                    ),
-                )?;
-            }
-            if let Some(width) = finetune.head_width {
-                if width != 1 && !finetune.head_batches.contains(&width) {
-                    fail(
-                        "finetune.head_width",
-                        format!(
-                            "is {width}; give 1 (no batching) or one of finetune.head_batches ({:?})",
-                            finetune.head_batches
-                        ),
-                    )?;
-                }
-            }
-            if finetune.batch_size == 0 {
-                fail("finetune.batch_size", "must be at least 1".into())?;
-            }
-            check_schedule(&fail, "finetune", finetune.steps, finetune.lr)?;
-            if finetune.checkpoint_every == 0 {
-                fail("finetune.checkpoint_every", "must be at least 1".into())?;
-            }
-            if let Some(data) = &self.data {
-                if let Some(seeds) = &finetune.seeds {
-                    let mut sorted = seeds.clone();
-                    sorted.sort_unstable();
-                    sorted.dedup();
-                    if seeds.is_empty() || sorted.len() != seeds.len() {
-                        fail(
-                            "finetune.seeds",
-                            "must list distinct finetuning seeds".into(),
-                        )?;
-                    }
-                    if let Some(s) = seeds.iter().find(|&&s| s >= data.finetune_seeds) {
-                        fail(
-                            "finetune.seeds",
-                            format!(
-                                "has {s}, but data.finetune_seeds is {} (seeds 0..{})",
-                                data.finetune_seeds, data.finetune_seeds
-                            ),
-                        )?;
-                    }
-                }
-                if finetune.episodes == 0 || finetune.episodes > data.finetune_episodes {
-                    fail(
-                        "finetune.episodes",
-                        format!(
-                            "is {}, but must lie in 1..={} (data.finetune_episodes)",
-                            finetune.episodes, data.finetune_episodes
-                        ),
-                    )?;
-                }
-            }
-        }
-        if let Some(probe) = &self.probe {
-            if self.pretrain.is_none() {
-                fail(
-                    "probe",
-                    "needs a pretrain section: probes read the pretrained encoders".into(),
-                )?;
-            }
-            if probe.episodes == 0 || probe.batch_size == 0 || probe.checkpoint_every == 0 {
-                fail(
-                    "probe",
-                    "episodes, batch_size and checkpoint_every must be at least 1".into(),
-                )?;
-            }
-            check_schedule(&fail, "probe", probe.steps, probe.lr)?;
-        }
-        if self.eval.episodes == 0 {
-            fail("eval.episodes", "must be at least 1".into())?;
-        }
-        Ok(())
-    }
-
-    /// The shape sets this config's stages need; jax_export/shapes.py derives the same list.
-    pub fn shape_keys(&self) -> Vec<ShapeKey> {
-        let env = &self.env;
-        let infer = self.eval.num_envs;
-        let key = |objective: &str, image, target, state, nstep, batch| ShapeKey {
-            objective: objective.into(),
-            image_size: image,
-            action_dim: env.action_dim,
-            target_dim: target,
-            state_dim: state,
-            nstep,
-            batch,
-            infer_batch: infer,
-            heads: 1,
-            frames: 0,
-        };
-        let mut keys = Vec::new();
-        if let Some(pretrain) = &self.pretrain {
-            for objective in &pretrain.objectives {
-                let batch = *pretrain
-                    .batch_overrides
-                    .get(objective)
-                    .unwrap_or(&pretrain.batch_size);
-                for &nstep in &pretrain.nsteps {
-                    // Cont sees no action, so one graph serves every horizon.
-                    let n = if *objective == Objective::Cont {
-                        1
-                    } else {
-                        nstep
-                    };
-                    keys.push(key(
-                        objective.name(),
-                        env.image_size,
-                        env.target_dim,
-                        0,
-                        n,
-                        batch,
-                    ));
-                }
-            }
-            // One gather per batch layout of the pretraining stages (deduplicated below).
-            let gathers: Vec<ShapeKey> = keys.iter().filter_map(|k| self.gather_key(k)).collect();
-            keys.extend(gathers);
-        }
-        if let Some(finetune) = &self.finetune {
-            let batch = finetune.batch_size;
-            for representation in &finetune.representations {
-                let Some(width) = representation.feature_width() else {
-                    keys.push(match representation {
-                        Representation::PixelsAug => {
-                            key("pixels_aug", env.image_size, 0, 0, 1, batch)
-                        }
-                        _ => key("states", 0, 0, env.state_dim, 1, batch),
-                    });
-                    continue;
-                };
-                keys.push(key("finetune_bc", 0, 0, width, 1, batch));
-                for &heads in &finetune.head_batches {
-                    keys.push(ShapeKey {
-                        heads,
-                        ..key("finetune_bc", 0, 0, width, 1, batch)
-                    });
-                }
-                if representation.brings_weights() {
-                    keys.push(resnet_key(env.image_size, infer));
-                }
-            }
-        }
-        if let (Some(probe), Some(pretrain)) = (&self.probe, &self.pretrain) {
-            // Regressions between the 64-d features and the state, each way (ProbePair).
-            let batch = probe.batch_size;
-            let head = |input: u32, output: u32| ShapeKey {
-                action_dim: output,
-                ..key("finetune_bc", 0, 0, input, 1, batch)
-            };
-            let states = |output: u32| ShapeKey {
-                action_dim: output,
-                ..key("states", 0, 0, env.state_dim, 1, batch)
-            };
-            if !pretrain.objectives.is_empty() {
-                keys.extend([head(64, 64), head(64, env.state_dim), states(64)]);
-            }
-            keys.push(states(env.state_dim));
-        }
-        keys.sort_by_key(|k| k.key());
-        keys.dedup();
-        keys
-    }
-
-    /// The device-resident sampler's gather for a pretraining stage's batch layout, when
-    /// `pretrain.device_frames` asks for one.
-    pub fn gather_key(&self, pretrain_key: &ShapeKey) -> Option<ShapeKey> {
-        let frames = self.pretrain.as_ref()?.device_frames?;
-        Some(ShapeKey {
-            objective: "gather".into(),
-            state_dim: 0,
-            infer_batch: 0,
-            heads: 1,
-            frames,
-            ..pretrain_key.clone()
-        })
-    }
-
-    /// The shape set of the frozen ResNet-18 behind `imagenet` and `r3m`.
-    pub fn resnet_key(&self) -> ShapeKey {
-        resnet_key(self.env.image_size, self.eval.num_envs)
-    }
-
-    /// The finetuning datasets (seed indices) this run finetunes on.
-    pub fn finetune_seed_indices(&self) -> Vec<usize> {
-        let all = self.data.as_ref().map_or(0, |d| d.finetune_seeds);
-        match self.finetune.as_ref().and_then(|f| f.seeds.clone()) {
-            Some(seeds) => seeds,
-            None => (0..all).collect(),
-        }
-    }
-
-    /// The pretraining shape set of one objective at its first n-step horizon.
-    pub fn pretrain_key(&self, objective: Objective) -> Result<ShapeKey> {
-        let nstep = self.pretrain.as_ref().map(|p| p.nsteps[0]).unwrap_or(1);
-        let nstep = if objective == Objective::Cont {
-            1
-        } else {
-            nstep
-        };
-        self.shape_keys()
-            .into_iter()
-            .find(|k| k.objective == objective.name() && k.nstep == nstep)
-            .with_context(|| {
-                format!(
-                    "{} does not pretrain {} (see pretrain.objectives)",
-                    self.path.display(),
-                    objective.name()
-                )
-            })
-    }
-}
-
-fn check_schedule(
-    fail: &dyn Fn(&str, String) -> Result<()>,
-    section: &str,
-    steps: u64,
-    lr: f32,
-) -> Result<()> {
-    if steps == 0 {
-        fail(&format!("{section}.steps"), "must be at least 1".into())?;
-    }
-    if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
-        fail(
-            &format!("{section}.lr"),
-            format!("is {lr}, but must lie in (0, 1]"),
-        )?;
-    }
-    Ok(())
 }
 
 /// A YAML parse error (unknown key, wrong type) as `file:line:column: message`.
@@ -829,22 +445,6 @@ pub(crate) fn line_of(text: &str, dotted: &str) -> usize {
         }
     }
     line.max(1)
-}
-
-/// The frozen ResNet-18's shape set: pixels in, 512-d features out, no training.
-fn resnet_key(image_size: u32, infer_batch: u32) -> ShapeKey {
-    ShapeKey {
-        objective: "resnet18".into(),
-        image_size,
-        action_dim: 0,
-        target_dim: 0,
-        state_dim: 0,
-        nstep: 1,
-        batch: 0,
-        infer_batch,
-        heads: 1,
-        frames: 0,
-    }
 }
 
 #[cfg(test)]

@@ -1,8 +1,9 @@
 //! The reference side of parity tests and benchmarks: jax running the same exported graphs, through
 //! `jax_export/run_exported.py` in the project's virtual environment, on batches Rust wrote.
 
+use crate::data::HostBatch;
 use crate::npy;
-use crate::train::{HostBatch, Schedule};
+use crate::train::Schedule;
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use std::io::{BufRead, BufReader, Write};

@@ -418,7 +418,7 @@ fn main() -> Result<()> {
                     repeats,
                     steps,
                 },
-        } => idx::bench::render(&env, repeats, steps, idx::commands::default_threads()),
+        } => idx::bench::render(&env, repeats, steps, idx::envs::default_threads()),
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),

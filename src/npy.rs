@@ -1,6 +1,6 @@
 //! Minimal `.npy` (format 1.0) reading and writing, so numpy and jax read idx's arrays directly.
 
-use crate::artifacts::TensorSpec;
+use crate::runtime::TensorSpec;
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
 

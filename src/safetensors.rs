@@ -2,7 +2,7 @@
 //! shape and byte range, then the bytes): checkpoints, and weights that users bring. A truncated
 //! or malformed file is an error naming it, never a panic.
 
-use crate::artifacts::TensorSpec;
+use crate::runtime::TensorSpec;
 use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -1,5 +1,5 @@
 //! Weights that users bring: the frozen ResNet-18 of the ImageNet (timm) and R3M baselines, which
-//! cannot be downloaded here. A safetensors file holds torchvision's state-dict names
+//! idx does not bundle. A safetensors file holds torchvision's state-dict names
 //! (`conv1.weight`, `layer1.0.bn1.running_var`, …), under one common prefix or none (R3M's
 //! checkpoints say `module.convnet.`); `fc.*` and `num_batches_tracked` are ignored.
 //! `jax_export/convert_weights.py` writes such a file from timm or R3M.
@@ -16,7 +16,7 @@ const PARAM_PREFIX: &str = "params/resnet18/";
 pub fn load_resnet(client: &Client, set: &ShapeSet, path: &Path) -> Result<Vec<Buffer>> {
     ensure!(
         path.exists(),
-        "{} does not exist. ResNet-18 weights cannot be downloaded here: convert timm's \
+        "{} does not exist. idx does not bundle ResNet-18 weights: convert timm's \
          resnet18 or R3M's with jax_export/convert_weights.py on a machine that has them (README: \
          Bring your own weights)",
         path.display()

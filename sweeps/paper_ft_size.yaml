@@ -1,4 +1,4 @@
-# The paper's finetuning-size sweep (REFERENCE.md §7 `finetune_sweep_ft_data_size` and the scratch
+# The paper's finetuning-size sweep (docs/reference.md §7 `finetune_sweep_ft_data_size` and the scratch
 # baselines): every representation, Table 2's finetuning sizes per dataset, 5 seeds, every
 # evaluation context, at the default pretraining sizes. One encoder per representation and dataset
 # serves all of its sizes, seeds and contexts. GPU-scale: 7 x (4x5 x 3 + 4x5x5 x 2 + 4x5x3) runs.

@@ -1,4 +1,4 @@
-# The paper's in-distribution ablation (REFERENCE.md §7 `pretrain_sweep_data_all`): pretraining
+# The paper's in-distribution ablation (docs/reference.md §7 `pretrain_sweep_data_all`): pretraining
 # with and without the evaluation contexts, on the datasets that hold them out. Both arms use the
 # default pretraining sizes; the reference's door-all pretrained on 100 episodes instead.
 name: paper_in_distribution

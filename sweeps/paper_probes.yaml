@@ -1,4 +1,4 @@
-# The paper's representation probes (REFERENCE.md §6 `rep_compare_direct`): on each dataset, every
+# The paper's representation probes (docs/reference.md §6 `rep_compare_direct`): on each dataset, every
 # pretrained representation and the state regressed from each other (the cross-representation
 # matrix, representation -> state, state -> representation), on the first 200 pretraining episodes
 # for 10k steps; the default finetuning runs of the same bases give the action-prediction probe.

@@ -1,4 +1,4 @@
-# The paper's pretraining-size sweep (REFERENCE.md §7 `pretrain_sweep_data_size` and
+# The paper's pretraining-size sweep (docs/reference.md §7 `pretrain_sweep_data_size` and
 # `finetune_sweep_pt_data_size`): the five pretrained representations at three pretraining sizes per
 # dataset, default finetuning sizes, 5 seeds, every evaluation context.
 name: paper_pt_size

@@ -1,5 +1,5 @@
 //! `idx generate` and the episode store, through the real binary: byte-identical datasets for any
-//! thread count, resume after SIGKILL, checksums that catch corruption, and the README's Python
+//! thread count, resume after SIGKILL, checksums that catch corruption, and the documented Python
 //! snippet reading an episode.
 
 use idx::data::Store;
@@ -164,14 +164,14 @@ fn corrupt_and_truncated_files_are_named_and_the_rest_stays_readable() {
     store.load(&index.episodes[0]).unwrap();
 }
 
-/// The README's snippet, run as written except for the dataset path.
+/// docs/datasets.md's snippet, run as written except for the dataset path.
 #[test]
-fn the_readme_python_snippet_reads_an_episode() {
+fn the_documented_python_snippet_reads_an_episode() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(root.join("docs/datasets.md")).unwrap();
     let start = readme
         .find("<!-- read-episode -->")
-        .expect("README marks its Python snippet");
+        .expect("docs/datasets.md marks its Python snippet");
     let block = &readme[start..];
     let code = block
         .split("```python\n")
@@ -205,7 +205,7 @@ fn the_readme_python_snippet_reads_an_episode() {
     assert!(String::from_utf8_lossy(&output.stdout).starts_with("ok"));
 }
 
-/// The stored actions are the ones that produced the next observation (REFERENCE.md §5's
+/// The stored actions are the ones that produced the next observation (docs/reference.md §5's
 /// off-by-one): replaying them from the episode's seed and context reproduces every stored state.
 /// And the streamed store (pixels read from disk) samples exactly what the in-memory episodes do,
 /// with o' = o_{min(t+n, T)}.

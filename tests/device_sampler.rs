@@ -9,7 +9,9 @@ use idx::config::Config;
 use idx::data::{DeviceDataset, Episode, Gather, TransitionSampler};
 use idx::runtime::{Client, Device};
 use idx::seeded::SplitMix64;
-use std::path::Path;
+
+mod common;
+use common::root;
 
 /// An episode of `len` transitions whose every pixel, action and target is distinct.
 fn episode(e: usize, len: usize) -> Episode {
@@ -31,10 +33,6 @@ fn episode(e: usize, len: usize) -> Episode {
         states: vec![0.0; (len + 1) * 2],
         successes: vec![false; len + 1],
     }
-}
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
 /// Every pretraining stage of `config`: host and device batches from the same seeds agree.

@@ -5,9 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 /// Runs `idx` and returns (success, stderr).
 fn idx(args: &[&str], env: &[(&str, &Path)]) -> (bool, String) {

@@ -4,10 +4,11 @@
 
 use idx::artifacts::Artifacts;
 use idx::config::Config;
+use idx::data::HostBatch;
 use idx::run::Rows;
 use idx::runtime::{Client, Device};
 use idx::seeded::SplitMix64;
-use idx::train::{HostBatch, Learner, Schedule};
+use idx::train::{Learner, Schedule};
 use std::path::Path;
 
 const HEADS: usize = 4;

@@ -251,8 +251,9 @@ fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> Demos {
 
 /// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
 /// seeded episodes each, 20 by default), on two threads, then per subtask how often it was
-/// completed once begun and how many steps it took (counting the move there):
-/// `cargo test --release --test kitchen demonstrator_table -- --ignored --nocapture`.
+/// completed once begun and how many steps it took (counting the move there). `make
+/// demonstrator-table` runs it; it fails below 470 of 480 episodes with all four subtasks done
+/// (`IDX_KITCHEN_MIN_SOLVED` sets another floor, e.g. for another episode count).
 #[test]
 #[ignore]
 fn demonstrator_table() {
@@ -288,6 +289,7 @@ fn demonstrator_table() {
         24 * episodes,
         subtasks as f64 / (24 * episodes) as f64
     );
+    let floor: usize = std::env::var("IDX_KITCHEN_MIN_SOLVED").map_or(470, |v| v.parse().unwrap());
     let spans: Vec<&(usize, bool, usize)> = results.iter().flat_map(|d| &d.spans).collect();
     for (task, subtask) in kitchen::SUBTASKS.iter().enumerate() {
         let begun: Vec<_> = spans.iter().filter(|s| s.0 == task).collect();
@@ -300,18 +302,25 @@ fn demonstrator_table() {
             begun.len()
         );
     }
+    assert!(
+        solved >= floor,
+        "the demonstrator completed {solved} of {} episodes, below {floor}",
+        24 * episodes
+    );
 }
 
 /// Three contexts that between them hold all seven subtasks (the full table is
-/// `demonstrator_table`, README): at least 5 of their 6 seeded episodes complete all four, with
-/// the noise on (6 of 6 on the development machine).
+/// `demonstrator_table`, docs/kitchen.md): every one of their 6 seeded episodes completes all
+/// four, with the noise on.
 #[test]
 fn the_demonstrator_completes_contexts() {
-    let mut solved = 0;
     for context in ["k-b-h-sl", "m-k-s-h", "b-t-sl-h"] {
-        solved += demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
+        let solved = demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
+        assert_eq!(
+            solved, 2,
+            "{context}: {solved} of 2 seeded episodes completed"
+        );
     }
-    assert!(solved >= 5, "{solved} of 6 episodes solved");
 }
 
 /// `env.action_noise` perturbs the demonstrator's actions, within [−1, 1], repeatably per seed.

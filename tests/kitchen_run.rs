@@ -6,6 +6,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 /// The shortening: counts only, so every exported shape stays the paper config's.
 const SHORTENED: &[&str] = &[
     "env.episode_steps=8",
@@ -56,12 +58,11 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("kitchen");
     let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
     command
-        .current_dir(root)
+        .current_dir(common::root())
         .args(["run", "configs/kitchen.yaml", "--out"])
         .arg(&out);
     for set in SHORTENED {
@@ -124,14 +125,13 @@ fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
         );
     }
 
-    let summary = json(&out.join("summary.json"));
-    let rows = summary.as_array().unwrap();
-    let names: Vec<&str> = rows
+    let summary = common::summary_matching_evaluations(&out);
+    let names: Vec<&str> = summary
         .iter()
         .map(|r| r["representation"].as_str().unwrap())
         .collect();
     assert_eq!(names, REPRESENTATIONS);
-    for row in rows {
+    for row in &summary {
         let name = row["representation"].as_str().unwrap();
         let seed = out.join("finetune").join(name).join("seed-0");
         let losses = column(&seed.join("train.csv"), "loss");
@@ -139,10 +139,6 @@ fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
             losses.iter().all(|(_, l)| l.is_finite()),
             "{name}: {losses:?}"
         );
-        // The summary is what the evaluation logged: one rollout, its success counted.
-        let rollouts = column(&seed.join("eval.csv"), "success");
-        assert_eq!(rollouts.len(), 1, "{name}");
         assert_eq!(row["episodes"].as_u64(), Some(1), "{name}");
-        assert_eq!(row["success_mean"].as_f64(), Some(rollouts[0].1), "{name}");
     }
 }

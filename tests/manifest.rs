@@ -48,7 +48,7 @@ fn reference_parameter_counts_reach_the_manifest() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let artifacts = Artifacts::open(&root.join("artifacts")).unwrap();
     let sets = &artifacts.manifest.shape_sets;
-    // REFERENCE.md §9 at 84 px, A = 2, t = 2 (FD-i without the reference's untrained second encoder).
+    // docs/reference.md §9 at 84 px, A = 2, t = 2 (FD-i without the reference's untrained second encoder).
     assert_eq!(sets["id-px84-a2-t2-s0-n1-b256-k20"].total_params(), 590_788);
     assert_eq!(sets["bc-px84-a2-t2-s0-n1-b256-k20"].total_params(), 574_404);
     assert_eq!(

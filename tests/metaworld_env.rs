@@ -57,7 +57,7 @@ fn renders_repeat_and_show_the_object_but_not_the_hidden_goal() {
 
 #[test]
 fn experts_solve_seeded_episodes() {
-    // Door-open's scripted policy succeeds in about 75% of episodes in metaworld too (README).
+    // Door-open's scripted policy succeeds in about 75% of episodes in metaworld too (docs/metaworld.md).
     for (task, at_least) in [
         ("pick-place", 9),
         ("door-close", 9),
@@ -159,7 +159,10 @@ fn the_ml45_and_r3m_splits_follow_the_reference() {
         "ENV_LIST names every ported task"
     );
     for (a, b) in [(28, 39), (33, 45), (31, 47)] {
-        assert_eq!(ENV_LIST[a], ENV_LIST[b], "REFERENCE.md §1.2's duplicates");
+        assert_eq!(
+            ENV_LIST[a], ENV_LIST[b],
+            "docs/reference.md §1.2's duplicates"
+        );
     }
     let name = |i: &usize| ENV_LIST[*i];
     let ml45 = Split::ml45();

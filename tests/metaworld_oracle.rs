@@ -8,7 +8,7 @@
 //! - on MuJoCo 3.17.0, the library idx links: the same episodes must agree to rounding, step by
 //!   step, with identical success flags and expert actions. This is the port's own error.
 //!
-//! One `oracle:` line per task prints the measurements (README's table comes from `make oracle`).
+//! One `oracle:` line per task prints the measurements (docs/metaworld.md's table comes from `make oracle`).
 
 use idx::envs::metaworld::{tasks, MetaWorld, StateKeys, EPISODE_STEPS};
 use idx::envs::Env;

@@ -6,17 +6,15 @@ use idx::config::Config;
 use idx::jax_reference;
 use idx::runtime::{Client, Device};
 use idx::train::{synthetic_batch, Learner, Schedule};
-use std::path::Path;
+
+mod common;
+use common::root;
 
 const STEPS: usize = 20;
 /// Every loss must agree to 1e-5 relative. Diagnostics (grad_norm, a sum of ~40 per-tensor norms
 /// through the projectors' normalization, accuracy, embedding norms) get 1e-4.
 const LOSS_RELATIVE: f32 = 1e-5;
 const DIAGNOSTIC_RELATIVE: f32 = 1e-4;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn check_objective(objective: &str, nstep: u32) {
     // smoke.yaml holds the 1-step shapes, smoke_nstep.yaml the n-step ones.

@@ -6,10 +6,11 @@
 use idx::artifacts::Artifacts;
 use idx::config::{Config, Objective};
 use idx::data::{collect_expert, Recording, TransitionSampler};
+use idx::data::{HostArray, HostBatch};
 use idx::envs::{Env, EnvFactory, PointMass, RenderSettings, VecEnv};
 use idx::runtime::{Client, Device};
 use idx::seeded::SplitMix64;
-use idx::train::{HostArray, HostBatch, Inference, Learner, Schedule};
+use idx::train::{Inference, Learner, Schedule};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -164,9 +165,11 @@ fn inverse_dynamics_learns_on_point_mass_expert_data() {
         let actions = act
             .run(head.params(), idx::runtime::bytes_of(&phi))
             .unwrap();
+        // Four environments in different states: one action for all would mean the frozen
+        // features or the head ignore the pixels.
         assert!(
-            actions.iter().all(|a| a.abs() <= 1.0),
-            "the policy's tanh output must lie in [-1, 1]"
+            actions.iter().all(|a| a.is_finite()) && actions[..2] != actions[2..4],
+            "the policy acts alike in different states: {actions:?}"
         );
         let actions: Vec<Vec<f32>> = actions.chunks(2).map(|a| a.to_vec()).collect();
         envs.step(&actions).unwrap();

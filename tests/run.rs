@@ -8,9 +8,8 @@ use idx::train::{load_params, Inference};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 fn idx_run(config: &Path, out: &Path, extra: &[&str]) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
@@ -115,7 +114,7 @@ fn smoke_config_runs_every_stage_and_representation() {
         );
     }
 
-    // Checkpoints read from Python as the README says: safetensors plus the layout sidecar.
+    // Checkpoints read from Python as docs/runs.md says: safetensors plus the layout sidecar.
     let stage = idx::run::pretrain_dir(&out, &config.pretrain_key(Objective::Id).unwrap());
     let script = "import json, sys\n\
         from safetensors.numpy import load_file\n\
@@ -139,14 +138,10 @@ fn smoke_config_runs_every_stage_and_representation() {
     );
 
     // Finetuning and evaluation: every representation and seed.
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    let rows = summary.as_array().unwrap();
+    let rows = common::summary_matching_evaluations(&out);
     assert_eq!(rows.len(), 7);
-    for row in rows {
+    for row in &rows {
         let name = row["representation"].as_str().unwrap();
-        let success = row["success_mean"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&success), "{name}: success {success}");
         assert_eq!(row["episodes"].as_u64(), Some(8), "{name}");
         for seed in 0..2 {
             let dir = out.join("finetune").join(name).join(format!("seed-{seed}"));

@@ -3,13 +3,12 @@
 //! array task requeued while it runs, and every run's output checked. Skipped, loudly, only where
 //! the packages cannot be installed or the test is not root (the daemons need it).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 fn cluster(args: &[&str]) -> std::process::ExitStatus {
     Command::new(root().join("tests/slurm/cluster.sh"))
@@ -159,10 +158,7 @@ fn a_one_node_slurm_cluster_runs_the_sweep_as_a_job_array() {
         "smoke_sweep-states-s1",
     ] {
         let run = out.join("runs").join(id);
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
-        let success = summary[0]["success_mean"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&success), "{id}: {success}");
+        common::summary_matching_evaluations(&run);
         assert!(run.join("log.txt").exists());
     }
     let pretrained: Vec<_> = std::fs::read_dir(out.join("shared/pretrain"))

@@ -8,9 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 fn idx(args: &[&str]) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
@@ -132,12 +131,8 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
             "{stdout}"
         );
     }
-    for (run, (_, bytes)) in &after {
-        let rows: serde_json::Value = serde_json::from_slice(bytes).unwrap();
-        for row in rows.as_array().unwrap() {
-            let success = row["success_mean"].as_f64().unwrap();
-            assert!((0.0..=1.0).contains(&success), "{run}: {success}");
-        }
+    for run in after.keys() {
+        common::summary_matching_evaluations(&out.join("runs").join(run));
         // The killed run resumed its stage: no training step logged twice or skipped.
         for csv in glob_csvs(&out.join("runs").join(run)) {
             let logged = steps(&csv);

@@ -1,7 +1,7 @@
 //! Brought weights (the ImageNet and R3M baselines' frozen ResNet-18): a safetensors file in
 //! torchvision's names, mapped by name onto the exported graph, gives the features jax computes
 //! from the same file; `idx run` finetunes and evaluates on it; a missing or wrong file is named.
-//! The weights are random (real ones cannot be downloaded here), in the real layout.
+//! The weights are random (the real ones are not bundled), in the real layout.
 
 use idx::artifacts::Artifacts;
 use idx::config::Config;
@@ -11,9 +11,8 @@ use idx::train::Inference;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 /// torchvision's resnet18 trunk: (name, shape) of every tensor `encode` reads.
 fn resnet18_layout() -> Vec<(String, Vec<usize>)> {
@@ -210,18 +209,13 @@ fn idx_run_finetunes_on_brought_weights_and_names_a_missing_file() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = common::summary_matching_evaluations(&out);
     let names: Vec<&str> = summary
-        .as_array()
-        .unwrap()
         .iter()
         .map(|r| r["representation"].as_str().unwrap())
         .collect();
     assert_eq!(names, ["imagenet", "r3m"]);
-    for row in summary.as_array().unwrap() {
-        let success = row["success_mean"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&success), "{row}");
+    for row in &summary {
         assert_eq!(row["episodes"], 4);
     }
     for name in ["imagenet", "r3m"] {

@@ -1,4 +1,4 @@
-"""A frozen ResNet-18 trunk for the ImageNet (timm) and R3M baselines (REFERENCE.md §5), on weights
+"""A frozen ResNet-18 trunk for the ImageNet (timm) and R3M baselines (docs/reference.md §5), on weights
 the user brings: 512-d pooled features of torchvision's layout (timm's `resnet18` has the same), with
 the reference's eval transform: bilinear resize to 256, centre crop 224, /255, ImageNet mean and
 std (timm's eval transform; R3M applies the same normalization inside its model).

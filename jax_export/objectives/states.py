@@ -1,3 +1,3 @@
-"""The States baseline: `policy-mlp-256-0.1` by BC on the low-dimensional state (REFERENCE.md §5 keys)."""
+"""The States baseline: `policy-mlp-256-0.1` by BC on the low-dimensional state (docs/reference.md §5 keys)."""
 
 from .finetune_bc import act, batch_spec, init, loss, obs_spec  # noqa: F401  the same head, on states

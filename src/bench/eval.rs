@@ -1,7 +1,6 @@
 //! `idx bench eval`: batched policy inference in rollouts against one call per environment.
 
 use super::median;
-use crate::commands::open;
 use crate::config::Objective;
 use crate::runtime::{Client, Device};
 use crate::train::{Learner, Schedule};
@@ -24,8 +23,8 @@ pub fn eval(
 ) -> Result<()> {
     use crate::run::{evaluate, Policy, PolicyInput};
     use crate::train::Inference;
-    let (config, artifacts) = open(config, &[], artifacts_dir)?;
-    let (single, _) = open(single_config, &[], artifacts_dir)?;
+    let (config, artifacts) = crate::config::Config::open(config, &[], artifacts_dir)?;
+    let (single, _) = crate::config::Config::open(single_config, &[], artifacts_dir)?;
     anyhow::ensure!(
         single.eval.num_envs == 1 && single.env.image_size == config.env.image_size,
         "{} must have the same shapes with eval.num_envs: 1",
@@ -33,8 +32,7 @@ pub fn eval(
     );
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
     let k = config.eval.num_envs as usize;
-    let envs =
-        crate::envs::VecEnv::new(setup.factory.clone(), k, crate::commands::default_threads())?;
+    let envs = crate::envs::VecEnv::new(setup.factory.clone(), k, crate::envs::default_threads())?;
     let client = Client::open(device)?;
     let schedule = Schedule {
         lr: 1e-3,

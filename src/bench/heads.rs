@@ -3,14 +3,14 @@
 
 use super::median;
 use crate::artifacts::ShapeKey;
-use crate::commands::open;
 use crate::config::Objective;
+use crate::data::HostBatch;
 use crate::data::Recording;
 use crate::envs::VecEnv;
 use crate::run::{evaluate, feature_rows, step_seed, Policy, PolicyInput, Rows};
 use crate::runtime::{Client, Device};
 use crate::seeded::SplitMix64;
-use crate::train::{HostBatch, Inference, Learner, Schedule};
+use crate::train::{Inference, Learner, Schedule};
 use anyhow::{Context, Result};
 use std::path::Path;
 use std::time::Instant;
@@ -29,7 +29,7 @@ pub struct HeadsBench<'a> {
 /// Each head trains on its own demonstrations: the config's expert on `per_head` seeded episodes,
 /// encoded once by the frozen encoder (randomly initialized: speed does not depend on training).
 pub fn heads(bench: &HeadsBench, artifacts_dir: &Path, device: Device) -> Result<()> {
-    let (config, artifacts) = open(bench.config, &[], artifacts_dir)?;
+    let (config, artifacts) = crate::config::Config::open(bench.config, &[], artifacts_dir)?;
     let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
     let client = Client::open(device)?;
     let k = config.eval.num_envs as usize;
@@ -62,7 +62,7 @@ pub fn heads(bench: &HeadsBench, artifacts_dir: &Path, device: Device) -> Result
     let encoder = Learner::new(&artifacts, &client, encoder_set, 0, schedule)?;
     let encode = Inference::new(&artifacts, &client, encoder_set, "encode")?;
 
-    let threads = crate::commands::default_threads();
+    let threads = crate::envs::default_threads();
     let few = VecEnv::new(setup.factory.clone(), k, threads)?;
     let many = VecEnv::new(setup.factory.clone(), k * bench.heads, threads)?;
     let recording = Recording {

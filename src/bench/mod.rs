@@ -5,7 +5,6 @@
 //! the host every step. Runs alternate A (jax), B (Rust), A, B so that machine noise hits both; the
 //! final `ratio` is the median over pairs of (Rust median / jax median) within the pair.
 
-use crate::commands::open;
 use crate::config::Objective;
 use crate::jax_reference::{self, JaxServer};
 use crate::runtime::{Client, Device};
@@ -46,7 +45,7 @@ pub fn train_step(
     if device != Device::Cpu {
         bail!("bench train-step compares against jax on the CPU; the venv's jax has no GPU backend here");
     }
-    let (config, artifacts) = open(config, &[], artifacts_dir)?;
+    let (config, artifacts) = crate::config::Config::open(config, &[], artifacts_dir)?;
     let set = artifacts.shape_set(&config.pretrain_key(objective)?)?;
     let schedule = Schedule {
         lr: config.pretrain.as_ref().map(|p| p.lr).unwrap_or(1e-3),

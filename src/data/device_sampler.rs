@@ -5,10 +5,10 @@
 //! their row indices cross to the device, so both paths train on the same batches, bit for bit.
 
 use super::{EpisodeSource, TransitionSampler};
+use super::{HostArray, HostBatch};
 use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
 use crate::runtime::{bytes_of, Buffer, Client, Executable};
 use crate::seeded::SplitMix64;
-use crate::train::{HostArray, HostBatch};
 use anyhow::{bail, ensure, Context, Result};
 use std::sync::Arc;
 
@@ -38,7 +38,7 @@ impl RowIndex {
     }
 
     /// The gather's index inputs for `picks`: o_t, o_{min(t+n, T)} and the action rows
-    /// a_{min(t+k, T-1)}, k < n (the host sampler's clamping, REFERENCE.md §5).
+    /// a_{min(t+k, T-1)}, k < n (the host sampler's clamping, docs/reference.md §5).
     pub fn indices(&self, specs: &[TensorSpec], picks: &[(usize, usize)]) -> Result<HostBatch> {
         let nstep = specs[2].shape[1] as usize;
         let row = |e: usize, t: usize| (self.offsets[e] + t) as i32;

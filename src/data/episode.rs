@@ -1,7 +1,7 @@
 //! One episode held in memory: T + 1 observations and the T actions between them.
 
 /// Frames are uint8 HWC, stacked in time; `targets` holds the low-dimensional probe target of every
-/// observation (REFERENCE.md §4: position and object state) and `states` the States baseline's input.
+/// observation (docs/reference.md §4: position and object state) and `states` the States baseline's input.
 #[derive(Clone, Debug)]
 pub struct Episode {
     pub image_size: usize,

@@ -1,5 +1,5 @@
 //! `idx import kitchen`: the relay-policy-learning demonstrations, as play-to-policy preprocessed
-//! them (REFERENCE.md §1.3), into an idx episode store with re-rendered images.
+//! them (docs/reference.md §1.3), into an idx episode store with re-rendered images.
 //!
 //! Everything is read and checked before anything is written, and the store is built in a
 //! temporary directory that is renamed into place at the end, so bad input leaves no dataset.
@@ -19,7 +19,7 @@ const COMPLETED: &str = "completed_task_ids.npy";
 /// play-to-policy's observation width: 30 state dims, then 30 D4RL goal dims (dropped).
 const OBSERVATION_DIM: usize = 60;
 const ACTION_DIM: usize = 9;
-/// Episodes the reference drops as mislabelled (REFERENCE.md §1.3).
+/// Episodes the reference drops as mislabelled (docs/reference.md §1.3).
 pub const MISLABELLED: [usize; 13] = [
     77, 106, 133, 158, 322, 364, 365, 391, 414, 493, 511, 540, 546,
 ];
@@ -236,7 +236,7 @@ fn empty_info() -> DatasetInfo {
 }
 
 /// An imported episode in idx's layout: observation t is state t (rendered), action t is the
-/// relay action taken there; the last action is unused (REFERENCE.md §1.3), so L states give
+/// relay action taken there; the last action is unused (docs/reference.md §1.3), so L states give
 /// L − 1 transitions. Success is the reference's: all four subtasks done by step t.
 fn to_episode(env: &mut Kitchen, relay: &RelayEpisode, image_size: usize) -> Result<Episode> {
     let length = relay.states.len() / STATE_DIM;

@@ -1,4 +1,4 @@
-//! Which episodes a dataset holds: the reference's generator protocol (REFERENCE.md §2), seeded.
+//! Which episodes a dataset holds: the reference's generator protocol (docs/reference.md §2), seeded.
 //!
 //! A dataset of C contexts × P episodes draws, per context, a task id (which fixes the context) and
 //! an initial-state seed; its validation split revisits the first min(20, C) contexts with fresh

@@ -1,13 +1,13 @@
-//! Uniform transition sampling into a shape set's batch layout (REFERENCE.md §5).
+//! Uniform transition sampling into a shape set's batch layout (docs/reference.md §5).
 //!
 //! A transition is (o_t, a_{t:t+n}, o_{min(t+n, T)}, target_t): the n-step action stack is padded
 //! past the episode's end with its last action, and o' repeats the last frame. Transitions are drawn
 //! i.i.d. uniformly; the paper's tf.data pipeline used a 10,000-transition windowed shuffle instead.
 
 use super::EpisodeSource;
+use super::{HostArray, HostBatch};
 use crate::artifacts::TensorSpec;
 use crate::seeded::SplitMix64;
-use crate::train::{HostArray, HostBatch};
 use anyhow::{bail, ensure, Result};
 
 pub struct TransitionSampler<'a> {

@@ -1,5 +1,5 @@
 //! Datasets selected from an imported store (the relay kitchen data) by the reference's protocol
-//! (REFERENCE.md §1.3): pretraining draws `data.pretrain_episodes` episodes of the contexts that
+//! (docs/reference.md §1.3): pretraining draws `data.pretrain_episodes` episodes of the contexts that
 //! are not evaluation orderings (all of them in distribution) with the run seed; finetuning set i
 //! draws `data.finetune_episodes` of the split's ordering with seed 10⁶ + i. Each validation split
 //! is the rest, in index order, at most 50 episodes. The draws use idx's seeded generator, not

@@ -1,9 +1,9 @@
 //! The EGL contexts headless rendering draws in, spread over more than one EGL display.
 //!
 //! Mesa's llvmpipe rasterizes every context of one display in that display's one pool of
-//! rasterizer threads, so two workers rendering on one display queue behind each other (the C
-//! program of session 10, pick-place at 320x240, `LP_NUM_THREADS=1`: 2 threads on one display drew
-//! 1.65x one thread's frames, on two displays 2.05x). Mesa offers two displays with the same
+//! rasterizer threads, so two workers rendering on one display queue behind each other (measured
+//! on pick-place at 320x240 with `LP_NUM_THREADS=1`: 2 threads on one display drew 1.65x one
+//! thread's frames, on two displays 2.05x). Mesa offers two displays with the same
 //! software rasterizer: the device platform's software device and the surfaceless platform. Each
 //! worker thread takes the next of them in turn, and the second is used only when its GL renderer
 //! is the first's, so a frame does not depend on which display drew it.

@@ -13,12 +13,12 @@ pub use assets::asset_dir;
 pub use camera::{thread_renderers, Camera, RenderSettings};
 pub use point_mass::{PointMass, MODEL as POINT_MASS_MODEL};
 pub use registry::{setup, EnvSetup};
-pub use vec_env::{EnvFactory, VecEnv};
+pub use vec_env::{default_threads, EnvFactory, VecEnv};
 
 use anyhow::Result;
 
 /// One observation: pixels as uint8 HWC plus the named low-dimensional parts, in the reference's
-/// key order (REFERENCE.md §1).
+/// key order (docs/reference.md §1).
 #[derive(Clone, Debug)]
 pub struct Observation {
     pub pixels: Vec<u8>,

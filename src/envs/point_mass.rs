@@ -1,4 +1,4 @@
-//! The planar point mass of REFERENCE.md §1.1: dm_control's `point_mass.xml` with a 0.05 s
+//! The planar point mass of docs/reference.md §1.1: dm_control's `point_mass.xml` with a 0.05 s
 //! timestep, 100 control steps, an invisible goal as the context, and the PD expert.
 
 use super::{asset_dir, Camera, Env, Observation, RenderSettings};
@@ -145,7 +145,7 @@ impl Env for PointMass {
             .collect()
     }
 
-    /// The reference's point-mass States input is `position` only (REFERENCE.md §8.10).
+    /// The reference's point-mass States input is `position` only (docs/reference.md §8.10).
     fn state(&self) -> Vec<f32> {
         self.position().iter().map(|&x| x as f32).collect()
     }

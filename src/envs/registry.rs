@@ -11,7 +11,7 @@ use std::sync::Arc;
 /// One environment kind, built for a config.
 pub struct EnvSetup {
     pub factory: EnvFactory,
-    /// The observation part that pretraining's probe head predicts (REFERENCE.md §4).
+    /// The observation part that pretraining's probe head predicts (docs/reference.md §4).
     pub target_key: &'static str,
     /// Agent steps per episode, at most.
     pub max_steps: usize,
@@ -21,7 +21,7 @@ pub struct EnvSetup {
     pub context_of: ContextOf,
     /// The same for finetuning datasets (the door split finetunes on a task it never pretrains on).
     pub finetune_context_of: ContextOf,
-    /// Evaluation draws fresh layouts of the finetuning task (task splits, DESIGN.md §3) rather
+    /// Evaluation draws fresh layouts of the finetuning task (task splits, docs/reference.md §10) rather
     /// than revisiting the demos' contexts (a latent goal, as point mass's and pick-place's).
     pub eval_draws_layouts: bool,
 }
@@ -76,7 +76,7 @@ fn door_lock_context(task_id: u64) -> Vec<f64> {
 }
 
 /// The kitchen's pretraining contexts: the 24 scripted orderings less the three evaluation ones
-/// (21, as the paper says; DESIGN.md §3), or all 24 in distribution.
+/// (21, as the paper says; docs/reference.md §10), or all 24 in distribution.
 fn kitchen_pretrain_contexts(in_distribution: bool) -> Vec<Vec<f64>> {
     let evals = kitchen::subtasks::eval_contexts();
     kitchen::subtasks::scripted_contexts()

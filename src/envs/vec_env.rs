@@ -204,3 +204,8 @@ fn serve(
         }
     }
 }
+
+/// The simulation worker threads to use when the user names none: every core.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

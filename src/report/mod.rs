@@ -23,7 +23,7 @@ pub struct Record {
     pub representation: String,
     pub success: f64,
     /// The last `actor_loss` of its train.csv (dropout on) and val.csv (the action-prediction
-    /// probe, REFERENCE.md §6).
+    /// probe, docs/reference.md §6).
     pub train_loss: Option<f64>,
     pub val_loss: Option<f64>,
 }
@@ -164,7 +164,7 @@ fn load_probes(sweep_dir: &Path, runs: &[RunFacts]) -> Vec<ProbeRecord> {
 }
 
 /// Representation → state: each source's train and validation loss, divided by ID's train loss of
-/// the same base (REFERENCE.md §6) when the sweep has it.
+/// the same base (docs/reference.md §6) when the sweep has it.
 fn state_probe(probes: &[ProbeRecord]) -> Chart {
     let mut normalized = true;
     let panels = first_seen(probes.iter().map(|p| p.base.clone()))

@@ -7,7 +7,7 @@
 //!
 //! W is `finetune.head_width` where the config fixes it; otherwise it is measured per device and
 //! shape: a few train steps at each exported width, the fastest per head wins (on CPU, vmap can
-//! lose to a loop; DESIGN.md §2). Measurements are kept in `head_widths.json` beside the shared
+//! lose to a loop; docs/reference.md §11). Measurements are kept in `head_widths.json` beside the shared
 //! stages (or in the run's directory), so a sweep measures once.
 //!
 //! ```text
@@ -18,16 +18,17 @@
 //! ```
 
 use super::{
-    evaluate, feature_rows, finetune_dir, pixel_rows, representation_name, short_key, state_rows,
-    step_seed, train, Policy, PolicyInput, Rollout, Rows, Run, SeedResult, Stage,
+    evaluate, feature_rows, finetune_dir, pixel_rows, short_key, state_rows, step_seed, train,
+    Policy, PolicyInput, Rollout, Rows, Run, SeedResult, Stage,
 };
 use crate::artifacts::ShapeSet;
 use crate::config::Representation;
+use crate::data::HostBatch;
 use crate::envs::VecEnv;
 use crate::runtime::Buffer;
 use crate::seeded::SplitMix64;
 use crate::stage_lock::StageLock;
-use crate::train::{load_params, HostBatch, Inference, Learner, Schedule};
+use crate::train::{load_params, Inference, Learner, Schedule};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::btree_map::{BTreeMap, Entry};
@@ -182,7 +183,7 @@ fn open_encoder(head: Head) -> Result<Option<Encoder>> {
         }
         None if head.representation.brings_weights() => {
             let set = run.artifacts.shape_set(&run.config.resnet_key())?;
-            let name = representation_name(head.representation);
+            let name = head.representation.name();
             let path = &head.finetune().weights[&head.representation];
             let params =
                 crate::weights::load_resnet(&run.client, set, path).with_context(|| {
@@ -333,7 +334,7 @@ fn train_and_evaluate(
     let run = first.run;
     let width = chunk.len();
     let set = set_of_width(run, single, width)?;
-    let name = representation_name(first.representation);
+    let name = first.representation.name();
     let seeds: Vec<u64> = chunk.iter().map(|l| l.head.seed()).collect();
     let schedule = first.schedule();
     let mut learner = Learner::with_seeds(&run.artifacts, &run.client, set, &seeds, schedule)?;
@@ -452,7 +453,7 @@ fn member_name(head: &Head) -> String {
     format!(
         "{}/{}/seed-{}",
         run.display(),
-        representation_name(head.representation),
+        head.representation.name(),
         head.seed_index
     )
 }

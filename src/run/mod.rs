@@ -135,7 +135,7 @@ impl Run {
     /// The run's config resolved and written to its directory, and its datasets generated.
     fn open(config_path: &Path, options: &RunOptions, client: &Client) -> Result<Run> {
         let (config, artifacts) =
-            crate::commands::open(config_path, &options.overrides, &options.artifacts_dir)?;
+            crate::config::Config::open(config_path, &options.overrides, &options.artifacts_dir)?;
         let data = config.data.clone().with_context(|| {
             format!(
                 "{}: `idx run` needs a `data` section (what to generate)",
@@ -146,7 +146,7 @@ impl Run {
         let dir = options
             .out
             .clone()
-            .unwrap_or_else(|| crate::commands::default_run_dir(&config));
+            .unwrap_or_else(|| config.default_run_dir());
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let resolved = serde_yaml::to_string(&config)?;
         let resolved_path = dir.join("config.yaml");
@@ -158,9 +158,7 @@ impl Run {
         );
         crate::interrupt::install();
         let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
-        let threads = options
-            .threads
-            .unwrap_or_else(crate::commands::default_threads);
+        let threads = options.threads.unwrap_or_else(crate::envs::default_threads);
         let env_json = serde_json::to_string(&config.env)?;
         let mut datasets = BTreeMap::new();
         match &data.import {
@@ -356,16 +354,6 @@ fn stream_of(name: &str) -> u64 {
     u64::from_str_radix(&digest[..16], 16).expect("hex digits")
 }
 
-pub fn representation_name(representation: Representation) -> &'static str {
-    match representation {
-        Representation::PixelsAug => "pixels_aug",
-        Representation::States => "states",
-        Representation::Imagenet => "imagenet",
-        Representation::R3m => "r3m",
-        other => other.encoder().expect("pretrained").name(),
-    }
-}
-
 /// The directory of one pretraining stage.
 pub fn pretrain_dir(run_dir: &Path, key: &ShapeKey) -> PathBuf {
     run_dir
@@ -376,7 +364,7 @@ pub fn pretrain_dir(run_dir: &Path, key: &ShapeKey) -> PathBuf {
 pub fn finetune_dir(run_dir: &Path, representation: Representation, seed_index: usize) -> PathBuf {
     run_dir
         .join("finetune")
-        .join(representation_name(representation))
+        .join(representation.name())
         .join(format!("seed-{seed_index}"))
 }
 
@@ -633,7 +621,7 @@ impl Run {
         let mut seeds = SplitMix64::new(step_seed(self.config.seed, 7, seed_index as u64));
         let count = self.config.eval.episodes;
         if self.setup.eval_draws_layouts {
-            // Task splits evaluate the finetuning task on fresh seeded layouts (DESIGN.md §3),
+            // Task splits evaluate the finetuning task on fresh seeded layouts (docs/reference.md §10),
             // from task ids of their own stream, not the demos'.
             let mut ids = SplitMix64::new(step_seed(self.config.seed, 8, seed_index as u64));
             return Ok((0..count)

@@ -1,12 +1,13 @@
 //! The finetuning data of each policy kind, as (observation, action) rows: frozen-encoder features,
 //! raw pixels (Pixels+Aug crops inside its graph) or low-dimensional states. Finetuning data is
-//! encoded once, without crops, as in the reference (REFERENCE.md §5).
+//! encoded once, without crops, as in the reference (docs/reference.md §5).
 
 use crate::artifacts::TensorSpec;
 use crate::data::Episode;
+use crate::data::{HostArray, HostBatch};
 use crate::runtime::{bytes_of, Buffer};
 use crate::seeded::SplitMix64;
-use crate::train::{HostArray, HostBatch, Inference};
+use crate::train::Inference;
 use anyhow::{ensure, Result};
 
 /// One row per transition (o_t, a_t), o_t already in the policy's input layout.

@@ -1,4 +1,4 @@
-//! The representation probes (REFERENCE.md §6): a BC head (MLP 256-256, dropout 0.1, tanh output)
+//! The representation probes (docs/reference.md §6): a BC head (MLP 256-256, dropout 0.1, tanh output)
 //! regresses one side from another on the first `probe.episodes` pretraining episodes, where a
 //! side is a pretrained encoder's 64-d features or the low-dimensional state; validation is on
 //! `pretrain-eval`. Every ordered pair runs (the cross-representation matrix, representation →

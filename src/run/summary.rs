@@ -1,7 +1,7 @@
 //! `summary.json` and the printed table: success per representation, with the mean and standard
 //! error over finetuning seeds (the paper's mean ± standard error over seeds and contexts).
 
-use super::{finetune_dir, representation_name};
+use super::finetune_dir;
 use crate::config::Config;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -47,7 +47,7 @@ pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSu
         let rates: Vec<f64> = seeds.iter().map(SeedResult::rate).collect();
         let (mean, stderr) = mean_and_stderr(&rates);
         out.push(RepresentationSummary {
-            representation: representation_name(representation).into(),
+            representation: representation.name().into(),
             success_mean: mean,
             success_stderr: stderr,
             episodes: seeds.iter().map(|s| s.episodes).sum(),

@@ -6,8 +6,9 @@
 
 use super::csv_log::CsvLog;
 use crate::checkpoint;
+use crate::data::HostBatch;
 use crate::runtime::Buffer;
-use crate::train::{HostBatch, Learner};
+use crate::train::Learner;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -21,9 +21,11 @@ mod executable;
 #[rustfmt::skip]
 mod ffi;
 mod plugin;
+mod tensor;
 
 pub use buffer::{Buffer, ElementType};
 pub use client::{bytes_of, Client, ClientOptions, GPU_MEMORY_FRACTION};
 pub use error::{Result, RuntimeError};
 pub use executable::Executable;
 pub use plugin::{Device, Plugin};
+pub use tensor::TensorSpec;

@@ -237,7 +237,7 @@ impl Point {
     fn id(&self, base: &Config) -> String {
         let mut parts = vec![base.name.clone()];
         if let Some(r) = self.representation {
-            parts.push(crate::run::representation_name(r).to_string());
+            parts.push(r.name().to_string());
         }
         if let Some(n) = self.pretrain_episodes {
             parts.push(format!("pt{n}"));
@@ -350,7 +350,7 @@ impl Point {
                 .map(|f| {
                     f.representations
                         .iter()
-                        .map(|&r| crate::run::representation_name(r).to_string())
+                        .map(|&r| r.name().to_string())
                         .collect()
                 })
                 .unwrap_or_default(),

@@ -77,7 +77,7 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
     let sweep = Sweep::load_with(path, &options.overrides)?;
     let artifacts = Artifacts::open(&options.artifacts_dir)?;
     for run in &sweep.runs {
-        crate::commands::check_exported(&run.config, &artifacts).with_context(|| {
+        run.config.check_exported(&artifacts).with_context(|| {
             format!(
                 "{}: the run {} needs a graph that is not exported",
                 path.display(),

@@ -1,8 +1,8 @@
 //! The exported inference graphs, `encode` (pixels -> frozen features) and `act` (obs -> actions),
 //! run on a trained parameter set with dropout and augmentation off.
 
-use super::HostArray;
 use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
+use crate::data::HostArray;
 use crate::runtime::{Buffer, Client, Executable};
 use anyhow::{Context, Result};
 use std::sync::Arc;

@@ -5,8 +5,8 @@
 //! o, ID off (o, o'), FD can predict o' from (o, a), and the target (the square's position) is
 //! predictable from o. Feature and state inputs get a = 0.9·tanh(2·x) of their first dims.
 
-use super::host_batch::{HostArray, HostBatch};
 use crate::artifacts::TensorSpec;
+use crate::data::{HostArray, HostBatch};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Result};
 

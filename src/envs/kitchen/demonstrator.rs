@@ -25,9 +25,8 @@ type Mat3 = [f64; 9];
 /// site. (Reaching door handles to 1.2 cm before closing did not help the table.)
 const TIP: f64 = 0.025;
 /// For the hinge cabinet's handle only, the aimed point moves this far up (along the gripper's
-/// own x axis in the plans' orientations), which seats the handle between the pads (session 8,
-/// with the Cartesian controller: the hinge completed 93 of 207 times begun instead of 52).
-/// Shifting it for every subtask helped the hinge but hurt the rest.
+/// own x axis in the plans' orientations), which seats the handle between the pads. Shifting it
+/// for every subtask helped the hinge but hurt the rest.
 const HINGE_TIP_SHIFT: Vec3 = [0.0, 0.0, 0.018];
 /// The fraction of the hinge door's angle the gripper turns with it (see `Step::Arc`): turning
 /// fully drove joint 1 through 3.5 rad into joint 5's limit.
@@ -71,8 +70,8 @@ const IK_RESIDUAL: f64 = 0.01;
 /// How far a knob's turn moves the last joint.
 const KNOB_TURN: f64 = 1.1;
 const OPEN: f64 = 0.04;
-/// Steps the fingers close on a knob or a door handle before it is turned (8 before session 10:
-/// 4 hold as well and leave the m-k-…-h contexts the time they lacked).
+/// Steps the fingers close on a knob or a door handle before it is turned: 4 hold as well as 8
+/// and leave the m-k-…-h contexts the time they need.
 const GRIP_STEPS: usize = 4;
 const CLOSED: f64 = 0.0;
 /// The gripper pointing forward (+y) with the fingers closing along x (the initial pose).

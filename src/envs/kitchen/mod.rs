@@ -1,4 +1,4 @@
-//! The Franka kitchen of D4RL (REFERENCE.md §1.3) on gymnasium-robotics 1.4.2's model: joint
+//! The Franka kitchen of D4RL (docs/reference.md §1.3) on gymnasium-robotics 1.4.2's model: joint
 //! velocity actions integrated from the noisy observation into position servos, D4RL's
 //! observation noise, seven subtasks, and images from the reference's free camera rendered at the
 //! observed (noisy) state.

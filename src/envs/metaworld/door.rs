@@ -1,4 +1,4 @@
-//! The four door tasks (REFERENCE.md §1.2's door split): `door-open` and `door-close` swing the
+//! The four door tasks (docs/reference.md §1.2's door split): `door-open` and `door-close` swing the
 //! door of `sawyer_door_pull.xml` by its handle; `door-lock` and `door-unlock` turn the lock of
 //! `sawyer_door_lock.xml`. Each follows its metaworld 3.1.1 env and scripted policy.
 

@@ -1,5 +1,5 @@
 //! Meta-World (metaworld 3.1.1, goal-observable v3 tasks) in Rust, on the package's own XML
-//! assets, with the reference's wrapper on top (REFERENCE.md §1.2): hand jitter of ±5 cm and one
+//! assets, with the reference's wrapper on top (docs/reference.md §1.2): hand jitter of ±5 cm and one
 //! random action per reset, episodes of 250 steps, 120×120 crops of camera `corner2`.
 
 mod basketball;
@@ -56,7 +56,7 @@ const ASSETS: &str = "metaworld/assets";
 const HAND_SPACE_LOW: [f64; 3] = [-0.525, 0.348, -0.0525];
 const HAND_SPACE_HIGH: [f64; 3] = [0.525, 1.025, 0.7];
 
-/// The reference's `ENV_LIST` (REFERENCE.md §1.2): metaworld's ML45 test tasks, then its train
+/// The reference's `ENV_LIST` (docs/reference.md §1.2): metaworld's ML45 test tasks, then its train
 /// list as the v2 benchmark had it, 48 entries with peg-insert-side, push and reach twice (at 28/39,
 /// 33/45 and 31/47). Its splits are index ranges: ML45 pretrains on [5..] and finetunes on [..5].
 /// Five to a row, so that row r, column c is entry 5r + c.
@@ -134,12 +134,12 @@ impl Split {
     }
 }
 
-/// The door split (REFERENCE.md §1.2): pretraining draws one of the first three tasks per
+/// The door split (docs/reference.md §1.2): pretraining draws one of the first three tasks per
 /// context; finetuning and its evaluation use door-lock.
 pub const DOOR_TASKS: &[&str] = &["door-unlock", "door-close", "door-open", "door-lock"];
 pub const DOOR_PRETRAIN_TASKS: usize = 3;
 
-/// Which observation parts make up the States baseline's input (REFERENCE.md §5).
+/// Which observation parts make up the States baseline's input (docs/reference.md §5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StateKeys {
     /// `position_object`: hand, gripper and objects (pick-place, 18-d).

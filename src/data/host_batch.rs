@@ -1,7 +1,6 @@
 //! Batches on the host, laid out as a shape set's batch inputs, and their upload.
 
-use crate::artifacts::TensorSpec;
-use crate::runtime::{Buffer, Client, ElementType};
+use crate::runtime::{Buffer, Client, ElementType, TensorSpec};
 use anyhow::{bail, Result};
 
 /// One host array of a batch: raw little-endian bytes in the spec's dtype.

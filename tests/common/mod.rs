@@ -1,0 +1,60 @@
+//! Helpers shared by the end-to-end tests.
+#![allow(dead_code)]
+
+use std::path::Path;
+
+/// The repository root: tests run the binary on the configs checked in there.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A run directory's `summary.json`, checked against the evaluations it summarizes: for every
+/// representation, each seed's count equals its `eval.csv` rows (the rollouts' success column),
+/// and the mean is the mean of the seeds' rates. A summary written from anything but the
+/// evaluations fails this. Returns the summary's rows.
+pub fn summary_matching_evaluations(run_dir: &Path) -> Vec<serde_json::Value> {
+    let path = run_dir.join("summary.json");
+    let text = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let summary: serde_json::Value = serde_json::from_slice(&text).unwrap();
+    let rows = summary.as_array().unwrap().clone();
+    for row in &rows {
+        let name = row["representation"].as_str().unwrap();
+        let mut rates = Vec::new();
+        for seed in row["seeds"].as_array().unwrap() {
+            let index = seed["seed_index"].as_u64().unwrap();
+            let csv = run_dir
+                .join("finetune")
+                .join(name)
+                .join(format!("seed-{index}"))
+                .join("eval.csv");
+            let text =
+                std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+            let mut lines = text.lines();
+            let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+            let at = header.iter().position(|c| *c == "success").unwrap();
+            let successes: Vec<u64> = lines
+                .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
+                .collect();
+            assert_eq!(
+                seed["episodes"].as_u64(),
+                Some(successes.len() as u64),
+                "{name} seed {index}: episodes against {}",
+                csv.display()
+            );
+            assert_eq!(
+                seed["successes"].as_u64(),
+                Some(successes.iter().sum()),
+                "{name} seed {index}: successes against {}",
+                csv.display()
+            );
+            rates.push(successes.iter().sum::<u64>() as f64 / successes.len() as f64);
+        }
+        let mean = rates.iter().sum::<f64>() / rates.len() as f64;
+        let reported = row["success_mean"].as_f64().unwrap();
+        assert!(
+            (reported - mean).abs() < 1e-12,
+            "{name}: summary says {reported}, its evaluations give {mean}"
+        );
+    }
+    rows
+}
