@@ -209,8 +209,12 @@ fn interrupt(config: &Path, out: &Path, signal: &str) -> Output {
     let log = out.join("pretrain").join("id-n1").join("train.csv");
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
     loop {
-        let rows = std::fs::read_to_string(&log).map_or(0, |t| t.lines().count());
-        if rows > 6 {
+        let last_step = std::fs::read_to_string(&log).ok().and_then(|t| {
+            let last = t.lines().skip(1).last()?.split(',').next()?.to_string();
+            last.parse::<u64>().ok()
+        });
+        // Past step 50, so that the checkpoint of step 50 is on disk.
+        if last_step.is_some_and(|step| step > 50) {
             break;
         }
         assert!(
