@@ -149,7 +149,9 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
     assert!(pretrained[0].join("done.json").exists());
     assert_eq!(
         steps(&pretrained[0].join("train.csv")),
-        (1..=6).map(|i| i * 10).collect::<Vec<_>>()
+        std::iter::once(1)
+            .chain((1..=6).map(|i| i * 10))
+            .collect::<Vec<_>>()
     );
     assert_eq!(dirs(&out.join("shared/data")).len(), 6);
 
