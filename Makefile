@@ -15,7 +15,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check demonstrator-table bindings clean
+.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -75,6 +75,11 @@ $(STAMPS)/oracle: tests/oracle/requirements.txt $(STAMPS)/apt
 # The fidelity table of docs/metaworld.md: 100 seeded expert episodes per task on each side.
 oracle: setup $(STAMPS)/oracle build
 	IDX_ORACLE_EPISODES=100 cargo test --release --locked --test metaworld_oracle -- --nocapture
+
+# Every paper config end to end at its shapes, shortened (scripts/paper-smoke): one line per config
+# with its wall time and peak RSS.
+paper-smoke: setup export build
+	scripts/paper-smoke
 
 # The kitchen demonstrator's table (docs/kitchen.md): 20 seeded episodes on each of the 24 contexts;
 # fails below 470 of 480 with all four subtasks done.

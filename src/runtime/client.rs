@@ -118,7 +118,13 @@ impl Client {
         let mut args = args!(PJRT_Client_Create_Args);
         args.create_options = named.as_ptr();
         args.num_options = named.len();
-        let created = quiet_stderr(|| unsafe { (api.PJRT_Client_Create.unwrap())(&mut args) });
+        // The CPU plugin's start-up lines are noise; the CUDA plugin's may be the only account of
+        // a failure (it can abort), so they are left alone.
+        let mut create = || unsafe { (api.PJRT_Client_Create.unwrap())(&mut args) };
+        let created = match device {
+            Device::Cpu => quiet_stderr(create),
+            Device::Cuda => create(),
+        };
         plugin.check("PJRT_Client_Create", created)?;
         let raw = args.client;
 
