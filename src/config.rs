@@ -73,6 +73,19 @@ pub const FEATURES: u32 = 64;
 pub const RESNET_FEATURES: u32 = 512;
 
 impl Representation {
+    /// Every representation in the paper's order (its figures and tables).
+    pub const PAPER_ORDER: [Representation; 9] = [
+        Representation::Id,
+        Representation::Bc,
+        Representation::FdI,
+        Representation::FdE,
+        Representation::Cont,
+        Representation::Imagenet,
+        Representation::R3m,
+        Representation::PixelsAug,
+        Representation::States,
+    ];
+
     /// The config's (and the run directory's) name of the representation.
     pub fn name(self) -> &'static str {
         match self {

@@ -9,6 +9,7 @@
 
 mod chart;
 
+use crate::config::Representation;
 use crate::run::RepresentationSummary;
 use crate::sweep::RunFacts;
 use anyhow::{Context, Result};
@@ -271,23 +272,11 @@ fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
     out
 }
 
-/// The paper's order of representations.
-const ORDER: [&str; 9] = [
-    "id",
-    "bc",
-    "fd_i",
-    "fd_e",
-    "cont",
-    "imagenet",
-    "r3m",
-    "pixels_aug",
-    "states",
-];
-
 /// The distinct names, representations in the paper's order (others, such as `state`, first).
 fn in_paper_order(names: impl IntoIterator<Item = String>) -> Vec<String> {
     let mut names: Vec<String> = names.into_iter().collect();
-    names.sort_by_key(|n| (ORDER.iter().position(|o| o == n), n.clone()));
+    let order = Representation::PAPER_ORDER;
+    names.sort_by_key(|n| (order.iter().position(|r| r.name() == n), n.clone()));
     names.dedup();
     names
 }
