@@ -110,9 +110,9 @@ demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	$(IDX) run configs/demo.yaml --out runs/demo --artifacts $(DEMO_ARTIFACTS)
 	@echo
 	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 1,000 ID steps"
-	@echo "at 48 px), not the paper's (1,000 episodes, 200k steps at 84 px). ID's encoder is not trained yet at"
-	@echo "1,000 steps, so expect States > Pixels+Aug > ID here: this is not the paper's ordering and says"
-	@echo "nothing against the method. configs/point_mass.yaml is the paper-scale run (a GPU's work)."
+	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 1,000"
+	@echo "steps ID's encoder is barely trained and 2 seeds x 20 rollouts are noisy, so the order of ID and"
+	@echo "Pixels+Aug here says nothing about the method. configs/point_mass.yaml is the paper-scale run (GPU)."
 
 test: setup $(STAMPS)/oracle export build
 	$(PY) -m pytest -q jax_export
