@@ -137,7 +137,7 @@ pub struct Artifacts {
     /// Executables compiled in earlier processes ($IDX_CACHE).
     pub cache: CompileCache,
     /// How many graphs this process compiled, loaded from the cache, or recompiled over a bad entry.
-    origins: Mutex<BTreeMap<&'static str, usize>>,
+    origins: Mutex<BTreeMap<Origin, usize>>,
 }
 
 impl Artifacts {
@@ -238,9 +238,9 @@ impl Artifacts {
         Ok(executable)
     }
 
-    /// Graphs this process has compiled (`compiled`), loaded from the compile cache (`cached`), or
-    /// recompiled because their cache entry failed a check (`replaced`).
-    pub fn compile_origins(&self) -> BTreeMap<&'static str, usize> {
+    /// How many graphs this process has compiled, loaded from the compile cache, or recompiled
+    /// because their cache entry failed a check.
+    pub fn compile_origins(&self) -> BTreeMap<Origin, usize> {
         self.origins.lock().expect("not poisoned").clone()
     }
 
@@ -285,11 +285,6 @@ impl Artifacts {
                 options.as_deref(),
             )
             .with_context(|| format!("compiling {}", path.display()))?;
-        let origin = match origin {
-            Origin::Cached => "cached",
-            Origin::Compiled => "compiled",
-            Origin::Replaced => "replaced",
-        };
         *self
             .origins
             .lock()

@@ -1,6 +1,6 @@
 //! The commands behind the CLI, callable (and testable) without it.
 
-use crate::compile_cache::CompileCache;
+use crate::compile_cache::{CompileCache, Origin};
 use crate::config::{Config, Objective, Override};
 use crate::runtime::{Client, Device};
 use crate::train::{synthetic_batch, Learner, Schedule};
@@ -23,22 +23,15 @@ pub fn check(
         println!("ok  {}  ({} parameters)", key.key(), set.total_params());
     }
     let origins = artifacts.compile_origins();
-    let count = |origin| origins.get(origin).copied().unwrap_or(0);
+    let count = |origin| origins.get(&origin).copied().unwrap_or(0);
     println!(
         "graphs: {} compiled, {} from the compile cache, {} recompiled over a bad cache entry ({})",
-        count("compiled"),
-        count("cached"),
-        count("replaced"),
-        cache_location(&artifacts.cache)
+        count(Origin::Compiled),
+        count(Origin::Cached),
+        count(Origin::Replaced),
+        artifacts.cache.location()
     );
     Ok(())
-}
-
-fn cache_location(cache: &CompileCache) -> String {
-    match cache.dir() {
-        Some(dir) => dir.display().to_string(),
-        None => "cache off: IDX_CACHE=off".into(),
-    }
 }
 
 /// `idx cache`: where the compile cache is and its size; with `clear`, empties it.
@@ -46,16 +39,10 @@ pub fn cache(clear: bool) -> Result<()> {
     let cache = CompileCache::from_env();
     if clear {
         let removed = cache.clear()?;
-        println!("removed {removed} entries from {}", cache_location(&cache));
+        println!("removed {removed} entries from {}", cache.location());
         return Ok(());
     }
-    let usage = cache.usage()?;
-    println!(
-        "{}: {} executables, {:.1} MB",
-        cache_location(&cache),
-        usage.entries,
-        usage.bytes as f64 / 1e6
-    );
+    println!("{}", cache.describe()?);
     Ok(())
 }
 

@@ -28,7 +28,7 @@ const EXTENSION: &str = "pjrt";
 const HEADER_LEN: usize = 8 + 32 + 8 + 32;
 
 /// How an executable was obtained.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Origin {
     /// Loaded from a valid cache entry.
     Cached,
@@ -104,6 +104,25 @@ impl CompileCache {
                 .with_context(|| format!("writing compile cache entry {}", path.display()))?;
         }
         Ok((executable, origin))
+    }
+
+    /// Where the cache is, or that it is off.
+    pub fn location(&self) -> String {
+        match &self.dir {
+            Some(dir) => dir.display().to_string(),
+            None => "cache off: IDX_CACHE=off".into(),
+        }
+    }
+
+    /// `<location>: <entries> executables, <size> MB`, as `idx cache` and `idx doctor` print it.
+    pub fn describe(&self) -> Result<String> {
+        let usage = self.usage()?;
+        Ok(format!(
+            "{}: {} executables, {:.1} MB",
+            self.location(),
+            usage.entries,
+            usage.bytes as f64 / 1e6
+        ))
     }
 
     pub fn usage(&self) -> Result<CacheUsage> {

@@ -3,7 +3,7 @@
 use crate::artifacts::Artifacts;
 use crate::compile_cache::CompileCache;
 use crate::runtime::{Client, Device, Plugin};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::Path;
 
 /// Free disk below which `doctor` fails: a paper-scale pretraining set alone is 5–11 GB.
@@ -33,63 +33,45 @@ pub fn doctor(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Result<b
 }
 
 pub fn checks(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Vec<Finding> {
-    let text = |e: anyhow::Error| format!("{e:#}");
-    let gpus = (device == Device::Cuda).then(|| Finding {
-        what: "gpus",
-        result: crate::sweep::visible_gpus()
-            .and_then(|gpus| {
-                let egl = crate::envs::egl::display_count()?.1;
-                anyhow::ensure!(
-                    !egl.contains("llvmpipe"),
-                    "{} GPU(s) visible, but EGL renders with {egl}, on the CPU: install the \
-                     NVIDIA driver's EGL library (libnvidia-egl, e.g. from the driver package)",
-                    gpus.len()
-                );
-                Ok(format!(
-                    "visible: {} (EGL renders on {egl})",
-                    gpus.join(", ")
-                ))
-            })
-            .map_err(text),
-    });
-    gpus.into_iter()
-        .chain([
-            Finding {
-                what: "plugin",
-                result: plugin(device).map_err(text),
-            },
-            Finding {
-                what: "mujoco",
-                result: mujoco().map_err(text),
-            },
-            Finding {
-                what: "assets",
-                result: assets().map_err(text),
-            },
-            Finding {
-                what: "egl",
-                result: crate::envs::egl::display_count()
-                    .map(|(n, renderer)| format!("{n} display(s), GL renderer {renderer}"))
-                    .map_err(text),
-            },
-            Finding {
-                what: "fonts",
-                result: fonts().map_err(text),
-            },
-            Finding {
-                what: "artifacts",
-                result: artifacts(artifacts_dir).map_err(text),
-            },
-            Finding {
-                what: "cache",
-                result: cache().map_err(text),
-            },
-            Finding {
-                what: "disk",
-                result: disk(runs_dir),
-            },
-        ])
-        .collect()
+    let finding = |what, result: Result<String>| Finding {
+        what,
+        result: result.map_err(|e| format!("{e:#}")),
+    };
+    let mut findings = Vec::new();
+    if device == Device::Cuda {
+        findings.push(finding("gpus", gpus()));
+    }
+    findings.extend([
+        finding("plugin", plugin(device)),
+        finding("mujoco", mujoco()),
+        finding("assets", assets()),
+        finding(
+            "egl",
+            crate::envs::egl::display_count()
+                .map(|(n, renderer)| format!("{n} display(s), GL renderer {renderer}")),
+        ),
+        finding("fonts", fonts()),
+        finding("artifacts", artifacts(artifacts_dir)),
+        finding("cache", cache()),
+        finding("disk", disk(runs_dir)),
+    ]);
+    findings
+}
+
+/// The visible GPUs, and that EGL renders on one of them rather than on the CPU.
+fn gpus() -> Result<String> {
+    let gpus = crate::sweep::visible_gpus()?;
+    let egl = crate::envs::egl::display_count()?.1;
+    anyhow::ensure!(
+        !egl.contains("llvmpipe"),
+        "{} GPU(s) visible, but EGL renders with {egl}, on the CPU: install the NVIDIA driver's \
+         EGL library (libnvidia-egl, e.g. from the driver package)",
+        gpus.len()
+    );
+    Ok(format!(
+        "visible: {} (EGL renders on {egl})",
+        gpus.join(", ")
+    ))
 }
 
 fn plugin(device: Device) -> Result<String> {
@@ -168,16 +150,10 @@ fn cache() -> Result<String> {
     std::fs::write(&probe, b"")
         .map_err(|e| anyhow::anyhow!("cannot write in {}: {e}; set IDX_CACHE", dir.display()))?;
     let _ = std::fs::remove_file(probe);
-    let usage = cache.usage()?;
-    Ok(format!(
-        "{}: {} executables, {:.1} MB",
-        dir.display(),
-        usage.entries,
-        usage.bytes as f64 / 1e6
-    ))
+    cache.describe()
 }
 
-fn disk(runs_dir: &Path) -> std::result::Result<String, String> {
+fn disk(runs_dir: &Path) -> Result<String> {
     // The nearest existing ancestor: runs/ itself may not exist yet.
     let mut dir = runs_dir;
     while !dir.exists() {
@@ -186,16 +162,15 @@ fn disk(runs_dir: &Path) -> std::result::Result<String, String> {
             dir = Path::new(".");
         }
     }
-    let free = free_bytes(dir).map_err(|e| format!("statvfs {}: {e}", dir.display()))?;
+    let free = free_bytes(dir).with_context(|| format!("statvfs {}", dir.display()))?;
     let gb = free as f64 / 1e9;
-    match gb >= MIN_FREE_GB {
-        true => Ok(format!("{gb:.0} GB free under {}", dir.display())),
-        false => Err(format!(
-            "{gb:.1} GB free under {}; paper-scale runs need {MIN_FREE_GB:.0} GB or more (a \
-             pretraining set is 5-11 GB): free space, or choose another --out",
-            dir.display()
-        )),
-    }
+    anyhow::ensure!(
+        gb >= MIN_FREE_GB,
+        "{gb:.1} GB free under {}; paper-scale runs need {MIN_FREE_GB:.0} GB or more (a \
+         pretraining set is 5-11 GB): free space, or choose another --out",
+        dir.display()
+    );
+    Ok(format!("{gb:.0} GB free under {}", dir.display()))
 }
 
 fn free_bytes(dir: &Path) -> std::io::Result<u64> {

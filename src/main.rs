@@ -28,9 +28,8 @@ enum Command {
     /// Check a config and that every graph it needs is exported and compiles.
     Check {
         config: PathBuf,
-        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<idx::config::Override>,
+        #[command(flatten)]
+        overrides: Overrides,
     },
     /// Pretrain one objective on the synthetic dataset (fresh batch per step) and print the loss.
     TrainSynthetic {
@@ -44,9 +43,8 @@ enum Command {
     /// Run a config end to end: generate data, pretrain, finetune, evaluate, summarize.
     Run {
         config: PathBuf,
-        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<idx::config::Override>,
+        #[command(flatten)]
+        overrides: Overrides,
         /// Run directory (default: runs/<config name>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -77,9 +75,8 @@ enum Command {
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
         config: PathBuf,
-        /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<idx::config::Override>,
+        #[command(flatten)]
+        overrides: Overrides,
         /// Output directory (default: runs/<config name>/data).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -91,9 +88,8 @@ enum Command {
     /// encoders; finished runs are skipped on a rerun, failed ones reported at the end.
     Sweep {
         sweep: PathBuf,
-        /// Override a key of every base config, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<idx::config::Override>,
+        #[command(flatten)]
+        overrides: Overrides,
         /// Sweep directory (default: runs/sweep-<name>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -136,6 +132,15 @@ enum Command {
         #[command(subcommand)]
         bench: Bench,
     },
+}
+
+/// `--set KEY=VALUE`, shared by the commands that read a config (for a sweep: every base config).
+#[derive(clap::Args)]
+struct Overrides {
+    /// Override a config key, e.g. `--set pretrain.steps=200` (repeatable; the value is YAML; for
+    /// a sweep, every base config's).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<idx::config::Override>,
 }
 
 #[derive(Subcommand)]
@@ -267,7 +272,7 @@ fn main() -> Result<()> {
         .unwrap_or_else(idx::artifacts::Artifacts::default_dir);
     match cli.command {
         Command::Check { config, overrides } => {
-            idx::commands::check(&config, &overrides, &artifacts_dir, cli.device)
+            idx::commands::check(&config, &overrides.set, &artifacts_dir, cli.device)
         }
         Command::TrainSynthetic {
             config,
@@ -291,7 +296,7 @@ fn main() -> Result<()> {
                 artifacts_dir,
                 pretrain_only,
                 shared,
-                overrides,
+                overrides: overrides.set,
             };
             idx::run::run(&config, &options).map(|_| ())
         }
@@ -329,7 +334,7 @@ fn main() -> Result<()> {
                 slurm,
                 device: cli.device,
                 artifacts_dir,
-                overrides,
+                overrides: overrides.set,
             };
             idx::sweep::sweep(&sweep, &options).map(|_| ())
         }
@@ -345,7 +350,7 @@ fn main() -> Result<()> {
             overrides,
             out,
             threads,
-        } => idx::commands::generate(&config, &overrides, out.as_deref(), threads),
+        } => idx::commands::generate(&config, &overrides.set, out.as_deref(), threads),
         Command::Doctor => {
             if !idx::doctor::doctor(cli.device, &artifacts_dir, std::path::Path::new("runs"))? {
                 std::process::exit(1);

@@ -35,20 +35,6 @@ fn action_term(objective: &str) -> &'static str {
     }
 }
 
-/// (step, value) rows of one column of a CSV log.
-fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let at = header.iter().position(|c| *c == name).unwrap();
-    lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            (cells[0].parse().unwrap(), cells[at].parse().unwrap())
-        })
-        .collect()
-}
-
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_slice(
         &std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
@@ -108,7 +94,7 @@ fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
         ] {
             assert!(dir.join(file).exists(), "{}: no {file}", dir.display());
         }
-        let losses = column(&dir.join("train.csv"), "loss");
+        let losses = common::column(&dir.join("train.csv"), "loss");
         let steps: Vec<u64> = losses.iter().map(|r| r.0).collect();
         assert_eq!(steps, [1, 2], "{objective}");
         assert!(
@@ -117,7 +103,7 @@ fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
         );
         // One step at batch 256 reliably lowers each objective's action-prediction term; the
         // InfoNCE and probe terms of two different batches need not move in order.
-        let action = column(&dir.join("train.csv"), action_term(objective));
+        let action = common::column(&dir.join("train.csv"), action_term(objective));
         assert!(
             action[1].1 < action[0].1,
             "{objective}: {} did not fall after one step: {action:?}",
@@ -134,7 +120,7 @@ fn the_kitchen_config_runs_end_to_end_at_its_shapes() {
     for row in &summary {
         let name = row["representation"].as_str().unwrap();
         let seed = out.join("finetune").join(name).join("seed-0");
-        let losses = column(&seed.join("train.csv"), "loss");
+        let losses = common::column(&seed.join("train.csv"), "loss");
         assert!(
             losses.iter().all(|(_, l)| l.is_finite()),
             "{name}: {losses:?}"

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::root;
+use common::{column, root};
 
 fn idx_run(config: &Path, out: &Path, extra: &[&str]) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
@@ -36,20 +36,6 @@ fn succeed(mut command: Command) -> Output {
 /// (step, loss) of every row of a train.csv.
 fn losses(path: &Path) -> Vec<(u64, f64)> {
     column(path, "loss")
-}
-
-/// (step, value) of one column of a CSV log.
-fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let column = header.iter().position(|c| *c == name).unwrap();
-    lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            (cells[0].parse().unwrap(), cells[column].parse().unwrap())
-        })
-        .collect()
 }
 
 fn mean(values: &[(u64, f64)]) -> f64 {

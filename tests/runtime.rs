@@ -2,6 +2,7 @@
 //! reuses their memory for the new state), while the batch, rng and hparams are only borrowed.
 
 use idx::artifacts::Artifacts;
+use idx::compile_cache::Origin;
 use idx::config::{Config, Objective};
 use idx::runtime::{Client, Device};
 use idx::seeded::jax_key_data;
@@ -56,7 +57,7 @@ fn train_step_donates_state_and_borrows_the_batch() {
 
 /// Trains the smoke config's States set for 5 steps with graphs from `cache`; returns the losses
 /// and how each graph was obtained.
-fn train_states(cache: &Path) -> (Vec<f32>, std::collections::BTreeMap<&'static str, usize>) {
+fn train_states(cache: &Path) -> (Vec<f32>, std::collections::BTreeMap<Origin, usize>) {
     use idx::train::{Learner, Schedule};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = Config::load(&root.join("configs/smoke.yaml")).unwrap();
@@ -99,12 +100,12 @@ fn cache_entries(cache: &Path) -> Vec<std::path::PathBuf> {
 fn the_compile_cache_reloads_what_it_stored_and_replaces_bad_entries() {
     let cache = tempfile::tempdir().unwrap();
     let (compiled, origins) = train_states(cache.path());
-    assert_eq!(origins.get("compiled"), Some(&3), "{origins:?}");
+    assert_eq!(origins.get(&Origin::Compiled), Some(&3), "{origins:?}");
     let entries = cache_entries(cache.path());
     assert_eq!(entries.len(), 3, "one entry per graph");
 
     let (cached, origins) = train_states(cache.path());
-    assert_eq!(origins.get("cached"), Some(&3), "{origins:?}");
+    assert_eq!(origins.get(&Origin::Cached), Some(&3), "{origins:?}");
     assert_eq!(
         cached, compiled,
         "a cached executable trains bit for bit the same"
@@ -118,7 +119,7 @@ fn the_compile_cache_reloads_what_it_stored_and_replaces_bad_entries() {
     let (losses, origins) = train_states(cache.path());
     assert_eq!(losses, compiled);
     assert_eq!(
-        (origins.get("cached"), origins.get("replaced")),
+        (origins.get(&Origin::Cached), origins.get(&Origin::Replaced)),
         (Some(&2), Some(&1)),
         "{origins:?}"
     );
@@ -126,8 +127,8 @@ fn the_compile_cache_reloads_what_it_stored_and_replaces_bad_entries() {
     std::fs::copy(&entries[1], &entries[0]).unwrap();
     let (losses, origins) = train_states(cache.path());
     assert_eq!(losses, compiled);
-    assert_eq!(origins.get("replaced"), Some(&1), "{origins:?}");
+    assert_eq!(origins.get(&Origin::Replaced), Some(&1), "{origins:?}");
     // The rewritten entries are trusted again.
     let (_, origins) = train_states(cache.path());
-    assert_eq!(origins.get("cached"), Some(&3), "{origins:?}");
+    assert_eq!(origins.get(&Origin::Cached), Some(&3), "{origins:?}");
 }

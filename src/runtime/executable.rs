@@ -54,14 +54,7 @@ impl Executable {
                 },
                 other => other,
             })?;
-        let mut executable = Executable {
-            client: inner.clone(),
-            raw: args.executable,
-            name: name.to_string(),
-            num_outputs: 0,
-        };
-        executable.num_outputs = executable.query_num_outputs()?;
-        Ok(executable)
+        Executable::loaded(client, args.executable, name)
     }
 
     /// Loads an executable that [`Executable::serialize`] wrote, for the same plugin and device.
@@ -76,9 +69,18 @@ impl Executable {
         inner
             .plugin
             .check("PJRT_Executable_DeserializeAndLoad", call)?;
+        Executable::loaded(client, args.loaded_executable, name)
+    }
+
+    /// Takes ownership of a loaded executable that the plugin returned, and reads its output count.
+    fn loaded(
+        client: &Client,
+        raw: *mut ffi::PJRT_LoadedExecutable,
+        name: &str,
+    ) -> Result<Executable> {
         let mut executable = Executable {
-            client: inner.clone(),
-            raw: args.loaded_executable,
+            client: client.inner.clone(),
+            raw,
             name: name.to_string(),
             num_outputs: 0,
         };

@@ -8,6 +8,20 @@ pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// (step, value) rows of one column of a CSV log.
+pub fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header.iter().position(|c| *c == name).unwrap();
+    lines
+        .map(|line| {
+            let cells: Vec<&str> = line.split(',').collect();
+            (cells[0].parse().unwrap(), cells[at].parse().unwrap())
+        })
+        .collect()
+}
+
 /// A run directory's `summary.json`, checked against the evaluations it summarizes: for every
 /// representation, each seed's count equals its `eval.csv` rows (the rollouts' success column),
 /// and the mean is the mean of the seeds' rates. A summary written from anything but the
@@ -27,13 +41,9 @@ pub fn summary_matching_evaluations(run_dir: &Path) -> Vec<serde_json::Value> {
                 .join(name)
                 .join(format!("seed-{index}"))
                 .join("eval.csv");
-            let text =
-                std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
-            let mut lines = text.lines();
-            let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-            let at = header.iter().position(|c| *c == "success").unwrap();
-            let successes: Vec<u64> = lines
-                .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
+            let successes: Vec<u64> = column(&csv, "success")
+                .iter()
+                .map(|&(_, success)| success as u64)
                 .collect();
             assert_eq!(
                 seed["episodes"].as_u64(),
