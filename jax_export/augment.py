@@ -11,11 +11,14 @@ def to_float(pixels):
     return pixels.astype(jnp.float32) / 255.0
 
 
-def random_crop(key, images):
-    """Edge-pad 8 px, then crop back to H x W: an integer shift in [-8, 8]^2 drawn per sample."""
+def random_crop(key, images, pad=CROP_PAD):
+    """Edge-pad `pad` px (the reference's 8), then crop back to H x W: an integer shift in
+    [-pad, pad]^2 drawn per sample. The same key draws the same shifts; pad 0 is no crop."""
+    if pad == 0:
+        return images
     batch, height, width, channels = images.shape
-    padded = jnp.pad(images, ((0, 0), (CROP_PAD, CROP_PAD), (CROP_PAD, CROP_PAD), (0, 0)), mode="edge")
-    offsets = jax.random.randint(key, (batch, 2), 0, 2 * CROP_PAD + 1)
+    padded = jnp.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    offsets = jax.random.randint(key, (batch, 2), 0, 2 * pad + 1)
 
     def crop_one(image, offset):
         return jax.lax.dynamic_slice(image, (offset[0], offset[1], 0), (height, width, channels))

@@ -17,6 +17,10 @@ POLICY_OBJECTIVES = ("finetune_bc", "pixels_aug", "states")
 BROUGHT_WEIGHTS = ("imagenet", "r3m")
 # The device-resident sampler's batch gather (graphs.py): not an objective, no parameters.
 GATHER = "gather"
+# The pretraining objectives that crop their frames, and those of them that crop two frames (o, o').
+CROPPING = ("id", "bc", "fd_i", "cont")
+PAIRED = ("id", "fd_i")
+CROP_PAD = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,14 +35,19 @@ class Shape:
     infer_batch: int  # batch of the encode and act graphs
     heads: int = 1  # independent models trained side by side (vmapped), for sweeps
     frames: int = 0  # observations the device-resident dataset holds (the gather only), else 0
+    crop_pad: int = CROP_PAD  # the random crop's edge padding in px (0: no crop)
+    shared_crop: bool = False  # one crop for o and o' (the reference's `single_aug`)
 
     @property
     def key(self) -> str:
         heads = f"-h{self.heads}" if self.heads > 1 else ""
         frames = f"-f{self.frames}" if self.frames > 0 else ""
+        crop = ""
+        if (self.crop_pad, self.shared_crop) != (CROP_PAD, False):
+            crop = f"-c{self.crop_pad}" + ("s" if self.shared_crop else "")
         return (
             f"{self.objective}-px{self.image_size}-a{self.action_dim}-t{self.target_dim}"
-            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}{heads}{frames}"
+            f"-s{self.state_dim}-n{self.nstep}-b{self.batch}-k{self.infer_batch}{heads}{frames}{crop}"
         )
 
     @property
@@ -52,13 +61,17 @@ def shapes_for_config(config: dict) -> list[Shape]:
     finetune = config.get("finetune", {})
     infer = config.get("eval", {}).get("num_envs", 1)
     image, action, target, state = env["image_size"], env["action_dim"], env["target_dim"], env["state_dim"]
+    crop = pretrain.get("crop") or {}
     out = []
     for objective in pretrain.get("objectives", []):
         batch = pretrain.get("batch_overrides", {}).get(objective, pretrain["batch_size"])
+        # Only objectives that crop carry the crop; only those with two frames can share one.
+        pad = crop.get("pad", CROP_PAD) if objective in CROPPING else CROP_PAD
+        shared = bool(crop.get("shared", False)) and objective in PAIRED
         for nstep in pretrain.get("nsteps", [1]):
             # Cont sees no action, so its n-step horizon is irrelevant: one graph serves all.
             n = 1 if objective == "cont" else nstep
-            out.append(Shape(objective, image, action, target, 0, n, batch, infer))
+            out.append(Shape(objective, image, action, target, 0, n, batch, infer, crop_pad=pad, shared_crop=shared))
     frames = pretrain.get("device_frames")
     if frames:
         # One gather per batch layout (horizon, batch size) of the pretraining stages.
@@ -101,8 +114,9 @@ def shapes_for_configs(paths) -> dict[str, Shape]:
 
 def shapes_for_sweeps(paths) -> dict[str, Shape]:
     """The shapes of sweeps/*.yaml's runs: a grid's `nstep` axis sets its bases' pretrain.nsteps
-    (src/sweep/grid.rs), and `representation` narrows pretrain.objectives; the other axes change
-    sizes and seeds, not shapes."""
+    (src/sweep/grid.rs), its `crop` axis pretrain.crop (one config per value), and
+    `representation` narrows pretrain.objectives; the other axes change sizes, steps and seeds,
+    not shapes."""
     shapes = {}
     for path in sorted(paths):
         with open(path) as f:
@@ -118,13 +132,16 @@ def shapes_for_sweeps(paths) -> dict[str, Shape]:
                     config["pretrain"]["nsteps"] = grid["nstep"]
                 if "probe" in grid:
                     config["probe"] = grid["probe"]
-                for shape in shapes_for_config(config):
-                    shapes[shape.key] = shape
+                for crop in grid.get("crop", [None]):
+                    if crop is not None and "pretrain" in config:
+                        config["pretrain"]["crop"] = crop
+                    for shape in shapes_for_config(config):
+                        shapes[shape.key] = shape
     return dict(sorted(shapes.items()))
 
 
 # Files that run graphs rather than define them: editing them does not make artifacts stale.
-NOT_GRAPH_SOURCES = ("run_exported.py", "convert_weights.py")
+NOT_GRAPH_SOURCES = ("run_exported.py", "convert_weights.py", "state_floor.py")
 
 
 def source_hash(root: pathlib.Path) -> str:

@@ -183,3 +183,48 @@ def test_gather_picks_rows_and_stacks_actions_dimension_major():
     # action[b, a, k] = actions[action_index[b, k], a]
     np.testing.assert_array_equal(action, actions[action_index].transpose(0, 2, 1))
     np.testing.assert_array_equal(target, targets[obs_index])
+
+
+def _shifts(crops, images):
+    """Per sample, the (row, column) shift that turned `images` into `crops` (exact match)."""
+    pad = 8
+    padded = np.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    out = []
+    for crop, source in zip(np.asarray(crops), padded):
+        size = crop.shape[0]
+        found = [
+            (r - pad, c - pad)
+            for r in range(2 * pad + 1)
+            for c in range(2 * pad + 1)
+            if np.array_equal(source[r : r + size, c : c + size], crop)
+        ]
+        out.append(found[0])
+    return out
+
+
+@pytest.mark.parametrize("pad", [0, 4, 8])
+def test_crop_pad_bounds_the_shift(pad):
+    from augment import random_crop
+
+    images = jax.random.uniform(jax.random.key(1), (64, 16, 16, 3))
+    shifts = _shifts(random_crop(jax.random.key(2), images, pad), np.asarray(images))
+    assert max(max(abs(r), abs(c)) for r, c in shifts) == pad
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_shared_crop_shifts_o_and_next_o_alike(shared):
+    from objectives.common import pair_keys, views
+
+    shape = Shape("id", 16, 2, 2, 0, 1, 32, 4, shared_crop=shared)
+    frames = jax.random.randint(jax.random.key(3), (32, 16, 16, 3), 0, 256).astype(jnp.uint8)
+    crop_obs, crop_next, _ = pair_keys(jax.random.key(4), shape)
+    obs, next_obs = views(crop_obs, frames, True, shape), views(crop_next, frames, True, shape)
+    same = np.array_equal(np.asarray(obs), np.asarray(next_obs))
+    assert same == shared
+
+
+def test_crop_keys_name_only_non_reference_crops():
+    base = Shape("id", 48, 2, 2, 0, 1, 64, 10)
+    assert base.key == "id-px48-a2-t2-s0-n1-b64-k10"
+    assert Shape("id", 48, 2, 2, 0, 1, 64, 10, crop_pad=4).key.endswith("-c4")
+    assert Shape("id", 48, 2, 2, 0, 1, 64, 10, shared_crop=True).key.endswith("-c8s")

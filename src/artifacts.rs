@@ -50,10 +50,23 @@ pub struct ShapeKey {
     /// Observations the device-resident dataset holds: the gather's capacity (0 for other sets).
     #[serde(default)]
     pub frames: u32,
+    /// The random crop's edge padding in px (0: no crop); the default for sets that never crop.
+    #[serde(default = "default_crop_pad")]
+    pub crop_pad: u32,
+    /// One crop for o and o' (the reference's `single_aug`).
+    #[serde(default)]
+    pub shared_crop: bool,
 }
 
 fn one_head() -> u32 {
     1
+}
+
+/// The reference's crop padding (jax_export/augment.py's CROP_PAD).
+pub const DEFAULT_CROP_PAD: u32 = 8;
+
+fn default_crop_pad() -> u32 {
+    DEFAULT_CROP_PAD
 }
 
 impl ShapeKey {
@@ -67,8 +80,12 @@ impl ShapeKey {
             0 => String::new(),
             f => format!("-f{f}"),
         };
+        let crop = match (self.crop_pad, self.shared_crop) {
+            (DEFAULT_CROP_PAD, false) => String::new(),
+            (pad, shared) => format!("-c{pad}{}", if shared { "s" } else { "" }),
+        };
         format!(
-            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}{heads}{frames}",
+            "{}-px{}-a{}-t{}-s{}-n{}-b{}-k{}{heads}{frames}{crop}",
             self.objective,
             self.image_size,
             self.action_dim,
@@ -304,7 +321,7 @@ impl Artifacts {
 }
 
 /// Files that run graphs rather than define them (jax_export/shapes.py's NOT_GRAPH_SOURCES).
-const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py", "convert_weights.py"];
+const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py", "convert_weights.py", "state_floor.py"];
 
 /// sha256 over `*.py` under `root` (tests and runners excluded), in sorted relative-path order: the
 /// same bytes jax_export/shapes.py hashes.

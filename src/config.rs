@@ -2,7 +2,7 @@
 //! overrides (`overrides`). The rules a config's values must meet are in `validate`, and the
 //! exported graphs a config needs in `graph_plan`.
 
-use crate::artifacts::Artifacts;
+use crate::artifacts::{Artifacts, DEFAULT_CROP_PAD};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -48,6 +48,29 @@ impl Objective {
             Objective::FdI => "fd_i",
             Objective::FdE => "fd_e",
             Objective::Cont => "cont",
+        }
+    }
+
+    /// Whether the objective randomly crops its frames while training (FD-e reconstructs pixels
+    /// and never does).
+    pub fn crops(self) -> bool {
+        self != Objective::FdE
+    }
+
+    /// Whether it crops two frames, o and o', that one shared crop can cover.
+    pub fn crops_a_pair(self) -> bool {
+        matches!(self, Objective::Id | Objective::FdI)
+    }
+
+    /// The crop this objective's graph applies under `crop`: the reference's where it never
+    /// crops, and an unshared one where it sees one frame.
+    pub fn effective_crop(self, crop: CropConfig) -> CropConfig {
+        if !self.crops() {
+            return CropConfig::default();
+        }
+        CropConfig {
+            pad: crop.pad,
+            shared: crop.shared && self.crops_a_pair(),
         }
     }
 }
@@ -220,6 +243,46 @@ pub struct PretrainConfig {
     /// at this size.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub device_frames: Option<u32>,
+    /// The random crop of the objectives that crop (ID, BC, FD-i, Cont); FD-e never crops, and
+    /// Pixels+Aug keeps the reference's crop.
+    #[serde(default, skip_serializing_if = "CropConfig::is_reference")]
+    pub crop: CropConfig,
+}
+
+/// `pretrain.crop`: the reference crops o and o' independently after an 8 px edge pad. `pad: 0`
+/// turns crops off; `shared: true` draws one crop for both frames (the reference's `single_aug`,
+/// off there by default), which only ID and FD-i can use.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct CropConfig {
+    #[serde(default = "reference_crop_pad")]
+    pub pad: u32,
+    #[serde(default)]
+    pub shared: bool,
+}
+
+impl Default for CropConfig {
+    fn default() -> CropConfig {
+        CropConfig {
+            pad: DEFAULT_CROP_PAD,
+            shared: false,
+        }
+    }
+}
+
+impl CropConfig {
+    pub fn is_reference(&self) -> bool {
+        *self == CropConfig::default()
+    }
+
+    /// `crop8`, `crop0`, `crop8s`: the crop in a sweep run's name.
+    pub fn label(&self) -> String {
+        format!("crop{}{}", self.pad, if self.shared { "s" } else { "" })
+    }
+}
+
+fn reference_crop_pad() -> u32 {
+    DEFAULT_CROP_PAD
 }
 
 fn thousand() -> u64 {
@@ -520,6 +583,60 @@ eval:
         // The resolved config (what a run directory records) carries the overridden values.
         let resolved = serde_yaml::to_string(&config).unwrap();
         assert!(resolved.contains("steps: 7"), "{resolved}");
+    }
+
+    #[test]
+    fn the_crop_reaches_the_shape_keys_of_the_objectives_that_crop() {
+        let keys = |sets: &[&str]| -> Vec<String> {
+            let config = with_sets(sets).unwrap();
+            config.shape_keys().iter().map(|k| k.key()).collect()
+        };
+        let reference = keys(&[]);
+        assert!(reference.iter().all(|k| !k.contains("-c")), "{reference:?}");
+        let padded = keys(&[
+            "pretrain.objectives=[id, bc, fd_i, fd_e, cont]",
+            "finetune.representations=[id, pixels_aug]",
+            "pretrain.crop.pad=4",
+        ]);
+        for objective in ["id", "bc", "fd_i", "cont"] {
+            let prefix = format!("{objective}-");
+            assert!(
+                padded
+                    .iter()
+                    .any(|k| k.starts_with(&prefix) && k.ends_with("-c4")),
+                "{objective}: {padded:?}"
+            );
+        }
+        // FD-e never crops, and Pixels+Aug keeps its own crop.
+        for objective in ["fd_e-", "pixels_aug-"] {
+            let key = padded.iter().find(|k| k.starts_with(objective));
+            assert!(key.is_some_and(|k| !k.contains("-c")), "{padded:?}");
+        }
+        let shared = keys(&["pretrain.objectives=[id, bc]", "pretrain.crop.shared=true"]);
+        assert!(shared
+            .iter()
+            .any(|k| k.starts_with("id-") && k.ends_with("-c8s")));
+        // BC sees one frame: a shared crop is the reference's graph.
+        assert!(shared
+            .iter()
+            .any(|k| k.starts_with("bc-") && !k.contains("-c")));
+        let err = format!(
+            "{:#}",
+            with_sets(&[
+                "pretrain.objectives=[id, cont]",
+                "pretrain.crop.shared=true"
+            ])
+            .unwrap_err()
+        );
+        assert!(
+            err.contains("pretrain.crop.shared") && err.contains("cont"),
+            "{err}"
+        );
+        let err = format!("{:#}", with_sets(&["pretrain.crop.pad=20"]).unwrap_err());
+        assert!(
+            err.contains("pretrain.crop.pad") && err.contains("half"),
+            "{err}"
+        );
     }
 
     #[test]

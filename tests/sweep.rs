@@ -238,6 +238,11 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
         markdown.contains("| | state | id |"),
         "the cross-representation table: {markdown}"
     );
+    // The ID encoder's validation loss curve, read through the runs' pretrain_stages.json.
+    assert!(
+        markdown.contains("| id 60 steps, lr "),
+        "the pretraining-loss table: {markdown}"
+    );
     if let Some(keep) = std::env::var_os("IDX_SAVE_FIGURES") {
         let keep = PathBuf::from(keep);
         std::fs::create_dir_all(&keep).unwrap();

@@ -25,7 +25,7 @@ def init(key, shape):
 
 def loss(params, batch, key, train, shape):
     crop, dropout = jax.random.split(key)
-    phi = common.ENCODER.apply(params["encoder"], common.views(crop, batch["obs"], train))
+    phi = common.ENCODER.apply(params["encoder"], common.views(crop, batch["obs"], train, shape))
     predicted = PolicyHead(shape.action_dim).apply(params["policy"], phi, train, rngs={"dropout": dropout})
     actor_loss = jnp.mean((predicted - batch["action"][:, :, 0]) ** 2)
     target_loss = common.target_loss(params, phi, batch["target"])

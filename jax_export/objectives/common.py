@@ -24,10 +24,17 @@ def dummy_pixels(shape):
     return jnp.zeros((1, shape.image_size, shape.image_size, 3), jnp.float32)
 
 
-def views(key, pixels, train):
-    """Float pixels, randomly cropped with a key of their own when training."""
+def views(key, pixels, train, shape):
+    """Float pixels, randomly cropped (by `shape.crop_pad`) with a key of their own when training."""
     pixels = to_float(pixels)
-    return random_crop(key, pixels) if train else pixels
+    return random_crop(key, pixels, shape.crop_pad) if train else pixels
+
+
+def pair_keys(key, shape):
+    """The crop keys of o and o' and a dropout key: one crop for both frames where
+    `shape.shared_crop` (the reference's `single_aug`), else one each."""
+    crop_obs, crop_next, dropout = jax.random.split(key, 3)
+    return crop_obs, crop_obs if shape.shared_crop else crop_next, dropout
 
 
 def init_encoder(key, shape):

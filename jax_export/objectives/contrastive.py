@@ -31,8 +31,8 @@ def init(key, shape):
 
 def loss(params, batch, key, train, shape):
     crop_a, crop_b, dropout = jax.random.split(key, 3)
-    view_a = common.views(crop_a, batch["obs"], train)
-    view_b = common.views(crop_b, batch["obs"], train)
+    view_a = common.views(crop_a, batch["obs"], train, shape)
+    view_b = common.views(crop_b, batch["obs"], train, shape)
     both = common.ENCODER.apply(params["encoder"], jnp.concatenate([view_a, view_b]))
     phi_a, phi_b = jnp.split(both, 2)
     u = Projector().apply(params["projector_a"], phi_a, train)

@@ -29,9 +29,9 @@ def init(key, shape):
 
 
 def loss(params, batch, key, train, shape):
-    crop_obs, crop_next, dropout = jax.random.split(key, 3)
-    obs = common.views(crop_obs, batch["obs"], train)
-    next_obs = common.views(crop_next, batch["next_obs"], train)
+    crop_obs, crop_next, dropout = common.pair_keys(key, shape)
+    obs = common.views(crop_obs, batch["obs"], train, shape)
+    next_obs = common.views(crop_next, batch["next_obs"], train, shape)
     both = common.ENCODER.apply(params["encoder"], jnp.concatenate([obs, next_obs]))
     phi, phi_next = jnp.split(both, 2)
     phi_action = ActionEncoder().apply(params["action_encoder"], batch["action"], train)

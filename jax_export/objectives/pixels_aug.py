@@ -28,7 +28,7 @@ def act(params, obs, shape):
 
 def loss(params, batch, key, train, shape):
     crop, dropout = jax.random.split(key)
-    pixels = common.views(crop, batch["obs"], train)
+    pixels = common.views(crop, batch["obs"], train, shape)
     predicted = ConvPolicy(shape.action_dim).apply(params["policy"], pixels, train, rngs={"dropout": dropout})
     actor_loss = jnp.mean((predicted - batch["action"]) ** 2)
     return actor_loss, {"actor_loss": actor_loss, "loss": actor_loss}

@@ -1,7 +1,7 @@
 //! The exported graphs a config needs: its shape sets, and the key of each stage's graph.
 
 use super::{Config, Objective, Representation};
-use crate::artifacts::ShapeKey;
+use crate::artifacts::{ShapeKey, DEFAULT_CROP_PAD};
 use anyhow::{Context, Result};
 
 impl Config {
@@ -20,6 +20,8 @@ impl Config {
             infer_batch: infer,
             heads: 1,
             frames: 0,
+            crop_pad: DEFAULT_CROP_PAD,
+            shared_crop: false,
         };
         let mut keys = Vec::new();
         if let Some(pretrain) = &self.pretrain {
@@ -35,14 +37,19 @@ impl Config {
                     } else {
                         nstep
                     };
-                    keys.push(key(
-                        objective.name(),
-                        env.image_size,
-                        env.target_dim,
-                        0,
-                        n,
-                        batch,
-                    ));
+                    let crop = objective.effective_crop(pretrain.crop);
+                    keys.push(ShapeKey {
+                        crop_pad: crop.pad,
+                        shared_crop: crop.shared,
+                        ..key(
+                            objective.name(),
+                            env.image_size,
+                            env.target_dim,
+                            0,
+                            n,
+                            batch,
+                        )
+                    });
                 }
             }
             // One gather per batch layout of the pretraining stages (deduplicated below).
@@ -104,6 +111,8 @@ impl Config {
             infer_batch: 0,
             heads: 1,
             frames,
+            crop_pad: DEFAULT_CROP_PAD,
+            shared_crop: false,
             ..pretrain_key.clone()
         })
     }
@@ -156,5 +165,7 @@ fn resnet_key(image_size: u32, infer_batch: u32) -> ShapeKey {
         infer_batch,
         heads: 1,
         frames: 0,
+        crop_pad: DEFAULT_CROP_PAD,
+        shared_crop: false,
     }
 }

@@ -176,6 +176,26 @@ impl Config {
             if pretrain.device_frames == Some(0) {
                 fail("pretrain.device_frames", "must be at least 1".into())?;
             }
+            if pretrain.crop.pad > self.env.image_size / 2 {
+                fail(
+                    "pretrain.crop.pad",
+                    format!(
+                        "is {} px, more than half the {} px image; the reference pads 8",
+                        pretrain.crop.pad, self.env.image_size
+                    ),
+                )?;
+            }
+            if pretrain.crop.shared && pretrain.objectives.contains(&Objective::Cont) {
+                fail(
+                    "pretrain.crop.shared",
+                    "cannot be used with cont, whose positive pair is two crops of one frame \
+                     (one shared crop makes them the same image)"
+                        .into(),
+                )?;
+            }
+            if pretrain.crop.shared && pretrain.crop.pad == 0 {
+                fail("pretrain.crop.shared", "needs a crop: pad is 0".into())?;
+            }
         }
         if let Some(finetune) = &self.finetune {
             if finetune.head_batches.iter().any(|&h| h < 2) {

@@ -250,3 +250,73 @@ where
     root.present().map_err(err)?;
     Ok(())
 }
+
+/// One curve: (x, y) points; dashed for reference levels.
+pub struct Line {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub dashed: bool,
+}
+
+/// Curves on one pair of axes.
+pub struct Lines {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub lines: Vec<Line>,
+}
+
+/// Writes `<stem>.png` and `<stem>.svg`.
+pub fn write_lines(lines: &Lines, stem: &Path) -> Result<()> {
+    let size = (760, 460);
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    draw_lines(BitMapBackend::new(&png, size).into_drawing_area(), lines)?;
+    draw_lines(SVGBackend::new(&svg, size).into_drawing_area(), lines)?;
+    Ok(())
+}
+
+fn draw_lines<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, spec: &Lines) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing {}: {e:?}", spec.title);
+    root.fill(&WHITE).map_err(err)?;
+    let points = || spec.lines.iter().flat_map(|l| l.points.iter());
+    let x_max = points().map(|p| p.0).fold(1.0, f64::max);
+    let y_max = points().map(|p| p.1).fold(1e-3, f64::max) * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&spec.title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(52)
+        .build_cartesian_2d(0f64..x_max, 0f64..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(spec.x_label.as_str())
+        .y_desc(spec.y_label.as_str())
+        .draw()
+        .map_err(err)?;
+    for (i, line) in spec.lines.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let style = ShapeStyle::from(&color).stroke_width(if line.dashed { 1 } else { 2 });
+        let series = match line.dashed {
+            true => chart.draw_series(DashedLineSeries::new(line.points.clone(), 6, 4, style)),
+            false => chart.draw_series(LineSeries::new(line.points.clone(), style)),
+        };
+        series
+            .map_err(err)?
+            .label(line.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -8,6 +8,7 @@
 //! evaluation, whichever of those the sweep has.
 
 mod chart;
+mod pretraining;
 
 use crate::config::Representation;
 use crate::run::RepresentationSummary;
@@ -30,7 +31,7 @@ pub struct Record {
 }
 
 /// The figure files and the tables `report` writes, by stem.
-pub const FIGURES: [&str; 9] = [
+pub const FIGURES: [&str; 14] = [
     "fig1_success",
     "success_vs_finetune_size",
     "success_vs_pretrain_size",
@@ -38,8 +39,13 @@ pub const FIGURES: [&str; 9] = [
     "in_distribution",
     "latent_vs_inferrable",
     "probe_action_prediction",
+    "success_vs_pretrain_steps",
+    "success_vs_pretrain_lr",
+    "success_by_crop",
     "probe_state_prediction",
+    "probe_state_vs_pretrain_steps",
     "probe_cross_representation",
+    "pretrain_loss",
 ];
 
 /// Reads the sweep's records, writes every figure and `report.md` under `out`, and returns the
@@ -69,14 +75,18 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let probes = load_probes(sweep_dir, &runs);
     let mut bars = charts(&records);
     bars.push(state_probe(&probes));
+    bars.push(state_probe_against_steps(&probes));
+    let [.., cross_stem, curves_stem] = FIGURES;
     for (stem, chart) in FIGURES.iter().zip(&bars) {
-        let path = out.join(stem);
-        chart::write(chart, &path)?;
+        chart::write(chart, &out.join(stem))?;
         markdown.push_str(&table(chart, stem));
     }
     let heatmap = cross_probe(&probes);
-    chart::write_heatmap(&heatmap, &out.join(FIGURES[8]))?;
-    markdown.push_str(&heatmap_table(&heatmap, FIGURES[8]));
+    chart::write_heatmap(&heatmap, &out.join(cross_stem))?;
+    markdown.push_str(&heatmap_table(&heatmap, cross_stem));
+    let curves = pretraining::loss_curves(sweep_dir, &runs)?;
+    chart::write_lines(&curves, &out.join(curves_stem))?;
+    markdown.push_str(&pretraining::table(&curves, curves_stem));
     for stem in FIGURES {
         written.push(out.join(stem).with_extension("png"));
         written.push(out.join(stem).with_extension("svg"));
@@ -134,9 +144,10 @@ fn load_plan(sweep_dir: &Path) -> Result<Vec<RunFacts>> {
     Ok(runs)
 }
 
-/// One probe of a finished run (its `probes.json`), with the run's base.
+/// One probe of a finished run (its `probes.json`), with the run's base and facts.
 struct ProbeRecord {
     base: String,
+    facts: RunFacts,
     result: crate::run::ProbeResult,
 }
 
@@ -148,6 +159,7 @@ fn load_probes(sweep_dir: &Path, runs: &[RunFacts]) -> Vec<ProbeRecord> {
             // Runs that share a probe stage list the same result; count it once.
             let seen = out.iter().any(|p: &ProbeRecord| {
                 p.base == facts.base
+                    && p.facts.pretrain_steps == facts.pretrain_steps
                     && p.result.source == result.source
                     && p.result.target == result.target
                     && p.result.val_loss.to_bits() == result.val_loss.to_bits()
@@ -156,6 +168,7 @@ fn load_probes(sweep_dir: &Path, runs: &[RunFacts]) -> Vec<ProbeRecord> {
             if !seen {
                 out.push(ProbeRecord {
                     base: facts.base.clone(),
+                    facts: facts.clone(),
                     result,
                 });
             }
@@ -199,6 +212,49 @@ fn state_probe(probes: &[ProbeRecord]) -> Chart {
             true => "loss / ID's train loss".into(),
             false => "loss (no ID probe to normalize by)".into(),
         },
+        panels,
+    }
+}
+
+/// Representation → state validation loss against the encoders' pretraining steps, one series
+/// per pretrained representation, beside the state → state probe (the head's own floor).
+fn state_probe_against_steps(probes: &[ProbeRecord]) -> Chart {
+    let panels = first_seen(probes.iter().map(|p| p.base.clone()))
+        .into_iter()
+        .map(|base| {
+            let of_base: Vec<&ProbeRecord> = probes.iter().filter(|p| p.base == base).collect();
+            let lrs: Vec<f64> = of_base.iter().map(|p| p.facts.pretrain_lr as f64).collect();
+            let lr = most_common(&lrs);
+            // The curve's encoders: the reference crop, at the lr most of them use.
+            let rows: Vec<&ProbeRecord> = of_base
+                .into_iter()
+                .filter(|p| p.result.target == "state" && p.facts.crop.is_reference())
+                .filter(|p| Some(p.facts.pretrain_lr as f64) == lr)
+                .collect();
+            let mut steps: Vec<u64> = rows.iter().map(|p| p.facts.pretrain_steps).collect();
+            steps.sort_unstable();
+            steps.dedup();
+            let series = in_paper_order(rows.iter().map(|p| p.result.source.clone()));
+            let bars = bar_grid(&series, &steps, |source, &n| {
+                rows.iter()
+                    .filter(|p| &p.result.source == source)
+                    // The state → state probe needs no encoder: the same at every step.
+                    .filter(|p| source == "state" || p.facts.pretrain_steps == n)
+                    .map(|p| p.result.val_loss)
+                    .collect()
+            });
+            Panel {
+                title: base,
+                categories: steps.iter().map(u64::to_string).collect(),
+                series,
+                bars,
+            }
+        })
+        .collect();
+    Chart {
+        title: "State probe (source → state) against pretraining steps".into(),
+        x_label: "pretraining steps".into(),
+        y_label: "validation loss".into(),
         panels,
     }
 }
@@ -296,6 +352,18 @@ fn first_seen(values: impl IntoIterator<Item = String>) -> Vec<String> {
     out
 }
 
+/// `bars[series][x]`: a bar over the values `of(series, x)` picks, `None` where there are none.
+fn bar_grid<S, X>(
+    series: &[S],
+    xs: &[X],
+    of: impl Fn(&S, &X) -> Vec<f64>,
+) -> Vec<Vec<Option<Bar>>> {
+    series
+        .iter()
+        .map(|s| xs.iter().map(|x| mean_stderr(&of(s, x))).collect())
+        .collect()
+}
+
 /// A bar over `values`, with the same mean and standard error as a run's `summary.json`.
 fn mean_stderr(values: &[f64]) -> Option<Bar> {
     if values.is_empty() {
@@ -316,35 +384,97 @@ enum Axis {
     FinetuneSize,
     Nstep,
     InDistribution,
+    PretrainSteps,
+    PretrainLr,
+    Crop,
 }
 
-fn value(facts: &RunFacts, axis: Axis) -> i64 {
+fn value(facts: &RunFacts, axis: Axis) -> f64 {
     match axis {
-        Axis::PretrainSize => facts.pretrain_episodes as i64,
-        Axis::FinetuneSize => facts.finetune_episodes as i64,
-        Axis::Nstep => facts.nstep as i64,
-        Axis::InDistribution => facts.in_distribution as i64,
+        Axis::PretrainSize => facts.pretrain_episodes as f64,
+        Axis::FinetuneSize => facts.finetune_episodes as f64,
+        Axis::Nstep => facts.nstep as f64,
+        Axis::InDistribution => facts.in_distribution as u8 as f64,
+        Axis::PretrainSteps => facts.pretrain_steps as f64,
+        Axis::PretrainLr => facts.pretrain_lr as f64,
+        // The reference's crop (pad 8, independent) is 16, shared crops are odd, none is 0.
+        Axis::Crop => (2 * facts.crop.pad + facts.crop.shared as u32) as f64,
     }
 }
 
-const AXES: [Axis; 4] = [
+/// An axis value as a figure's category.
+fn label(axis: Axis, x: f64) -> String {
+    match axis {
+        Axis::InDistribution => ["out of distribution", "in distribution"][x as usize].into(),
+        Axis::PretrainLr => format!("{x:e}"),
+        Axis::Crop => {
+            let (pad, shared) = ((x as u32) / 2, (x as u32) % 2 == 1);
+            match (pad, shared) {
+                (0, _) => "no crop".into(),
+                (pad, false) => format!("pad {pad}"),
+                (pad, true) => format!("pad {pad}, shared"),
+            }
+        }
+        _ => x.to_string(),
+    }
+}
+
+const AXES: [Axis; 7] = [
     Axis::PretrainSize,
     Axis::FinetuneSize,
     Axis::Nstep,
     Axis::InDistribution,
+    Axis::PretrainSteps,
+    Axis::PretrainLr,
+    Axis::Crop,
 ];
 
-/// Whether a record sits at its base's default point on every axis but `free`.
+/// Axes that only an encoder's pretraining has: a scratch baseline (Pixels+Aug, States) is the
+/// same at every value, so a figure over them shows it at each.
+fn pretraining_only(axis: Axis) -> bool {
+    matches!(axis, Axis::PretrainSteps | Axis::PretrainLr | Axis::Crop)
+}
+
+fn is_scratch(record: &Record) -> bool {
+    record.facts.pretrain_steps == 0
+}
+
+/// Whether a record sits at its base's default point on every axis but `free`: the largest
+/// sizes and step count, the smallest horizon, out-of-distribution evaluation, the reference's
+/// crop and the learning rate most of the base's encoders use.
 fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
     AXES.iter().filter(|&&a| Some(a) != free).all(|&axis| {
-        let of_base = records.iter().filter(|r| r.facts.base == record.facts.base);
-        let values = of_base.map(|r| value(&r.facts, axis));
+        if pretraining_only(axis) && is_scratch(record) {
+            return true;
+        }
+        let of_base = records
+            .iter()
+            .filter(|r| r.facts.base == record.facts.base)
+            .filter(|r| !(pretraining_only(axis) && is_scratch(r)));
+        let values: Vec<f64> = of_base.map(|r| value(&r.facts, axis)).collect();
         let default = match axis {
-            Axis::PretrainSize | Axis::FinetuneSize => values.max(),
-            Axis::Nstep | Axis::InDistribution => values.min(),
+            Axis::PretrainSize | Axis::FinetuneSize | Axis::PretrainSteps => {
+                values.iter().copied().reduce(f64::max)
+            }
+            Axis::Nstep | Axis::InDistribution => values.iter().copied().reduce(f64::min),
+            Axis::Crop => Some((2 * crate::artifacts::DEFAULT_CROP_PAD) as f64),
+            Axis::PretrainLr => most_common(&values),
         };
         Some(value(&record.facts, axis)) == default
     })
+}
+
+/// The value that occurs most often (the smallest among ties).
+fn most_common(values: &[f64]) -> Option<f64> {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let mut best: Option<(f64, usize)> = None;
+    for run in sorted.chunk_by(|a, b| a == b) {
+        if best.is_none_or(|(_, n)| run.len() > n) {
+            best = Some((run[0], run.len()));
+        }
+    }
+    best.map(|(v, _)| v)
 }
 
 fn bases(records: &[Record]) -> Vec<String> {
@@ -360,37 +490,26 @@ fn against(records: &[Record], axis: Axis, title: &str, x_label: &str) -> Chart 
                 .iter()
                 .filter(|r| r.facts.base == base && at_default(records, r, Some(axis)))
                 .collect();
-            let mut xs: Vec<i64> = rows.iter().map(|r| value(&r.facts, axis)).collect();
-            xs.sort_unstable();
+            // A scratch baseline sits at every value of a pretraining axis.
+            let everywhere = |r: &Record| pretraining_only(axis) && is_scratch(r);
+            let mut xs: Vec<f64> = rows
+                .iter()
+                .filter(|r| !everywhere(r))
+                .map(|r| value(&r.facts, axis))
+                .collect();
+            xs.sort_by(f64::total_cmp);
             xs.dedup();
             let series = sorted_representations(&rows);
-            let bars = series
-                .iter()
-                .map(|name| {
-                    xs.iter()
-                        .map(|&x| {
-                            let values: Vec<f64> = rows
-                                .iter()
-                                .filter(|r| &r.representation == name && value(&r.facts, axis) == x)
-                                .map(|r| r.success)
-                                .collect();
-                            mean_stderr(&values)
-                        })
-                        .collect()
-                })
-                .collect();
-            let categories = xs
-                .iter()
-                .map(|&x| match axis {
-                    Axis::InDistribution => {
-                        ["out of distribution", "in distribution"][x as usize].to_string()
-                    }
-                    _ => x.to_string(),
-                })
-                .collect();
+            let bars = bar_grid(&series, &xs, |name, &x| {
+                rows.iter()
+                    .filter(|r| &r.representation == name)
+                    .filter(|r| everywhere(r) || value(&r.facts, axis) == x)
+                    .map(|r| r.success)
+                    .collect()
+            });
             Panel {
                 title: base,
-                categories,
+                categories: xs.iter().map(|&x| label(axis, x)).collect(),
                 series,
                 bars,
             }
@@ -498,6 +617,19 @@ fn charts(records: &[Record]) -> Vec<Chart> {
         in_distribution,
         latent_chart,
         action_probe(records),
+        against(
+            records,
+            Axis::PretrainSteps,
+            "Success against pretraining steps",
+            "pretraining steps",
+        ),
+        against(
+            records,
+            Axis::PretrainLr,
+            "Success against the pretraining learning rate",
+            "peak lr (before batch scaling)",
+        ),
+        against(records, Axis::Crop, "Success by pretraining crop", "crop"),
     ]
 }
 

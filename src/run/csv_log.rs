@@ -67,6 +67,24 @@ impl CsvLog {
 }
 
 /// The last row's value of `column` in a CSV log, if the log has it.
+/// Every row's (step, value) of one column of a log with a `step` column; `None` if the file or
+/// either column is missing.
+pub fn column_by_step(path: &Path, column: &str) -> Option<Vec<(f64, f64)>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let step = header.iter().position(|&c| c == "step")?;
+    let index = header.iter().position(|&c| c == column)?;
+    let rows = lines.filter_map(|line| {
+        let cells: Vec<&str> = line.split(',').collect();
+        Some((
+            cells.get(step)?.parse().ok()?,
+            cells.get(index)?.parse().ok()?,
+        ))
+    });
+    Some(rows.collect())
+}
+
 pub fn last_value(path: &Path, column: &str) -> Option<f64> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut lines = text.lines();

@@ -26,7 +26,7 @@ mod probe;
 mod summary;
 mod train_loop;
 
-pub use csv_log::last_value;
+pub use csv_log::{column_by_step, last_value};
 pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
 pub use probe::{read_probes, ProbeResult};
@@ -192,10 +192,13 @@ impl Run {
                 }
             }
         }
-        // A pretraining stage's result depends on the env, its two datasets, the schedule and the
-        // seed (the objective, n-step and batch are in its shape key).
+        // A pretraining stage's result depends on the env, its two datasets, the schedule, the
+        // batch, the crop and the seed (the objective and n-step name its directory).
         let shared = options.shared.as_ref().map(|root| {
-            let pretrain = config.pretrain.as_ref().map(|p| (p.steps, p.lr));
+            let pretrain = config
+                .pretrain
+                .as_ref()
+                .map(|p| (p.steps, p.lr, p.batch_size, &p.batch_overrides, p.crop));
             let parts = [
                 env_json.clone(),
                 // The datasets' directory names (their plan hashes), not their paths: the same
@@ -354,6 +357,10 @@ fn stream_of(name: &str) -> u64 {
     u64::from_str_radix(&digest[..16], 16).expect("hex digits")
 }
 
+/// The run directory's map from each encoder (`id-n1`) to its stage directory, relative to the
+/// stage root.
+pub const PRETRAIN_STAGES: &str = "pretrain_stages.json";
+
 /// The directory of one pretraining stage.
 pub fn pretrain_dir(run_dir: &Path, key: &ShapeKey) -> PathBuf {
     run_dir
@@ -454,11 +461,29 @@ impl Run {
             .collect()
     }
 
+    /// `pretrain_stages.json`: where each of this run's encoders lives, relative to the stage
+    /// root (the sweep's shared directory, else the run's), so a report can read their logs.
+    fn record_stages(&self, keys: &[ShapeKey]) -> Result<()> {
+        let root = self.stage_root();
+        let stages: BTreeMap<String, String> = keys
+            .iter()
+            .map(|k| {
+                let dir = self.pretrain_dir(k);
+                let relative = dir.strip_prefix(root).unwrap_or(&dir);
+                let name = format!("{}-n{}", k.objective, k.nstep);
+                (name, relative.to_string_lossy().into_owned())
+            })
+            .collect();
+        let json = serde_json::to_vec_pretty(&stages)?;
+        crate::atomic_file::write_atomic(&self.dir.join(PRETRAIN_STAGES), &json)
+    }
+
     fn pretrain_all(&self) -> Result<()> {
         let Some(pretrain) = &self.config.pretrain else {
             return Ok(());
         };
         let keys = self.pretrain_keys();
+        self.record_stages(&keys)?;
         if keys
             .iter()
             .all(|k| train_loop::done_path(&self.pretrain_dir(k)).exists())

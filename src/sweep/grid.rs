@@ -7,12 +7,14 @@
 //!     representation: [id, pixels_aug]   # finetune.representations (and the encoder it needs)
 //!     finetune_episodes: [1, 2]          # finetune.episodes (nested subsets of one dataset)
 //!     seed: [0, 1]                       # finetune.seeds: which finetuning dataset and head seed
-//!     # pretrain_episodes, context (env.finetune_task), nstep, in_distribution
+//!     # pretrain_episodes, context (env.finetune_task), nstep, in_distribution,
+//!     # pretrain_steps, pretrain_lr (pretrain.steps and pretrain.lr),
+//!     # crop (pretrain.crop, e.g. [{pad: 8}, {pad: 0}, {pad: 8, shared: true}])
 //!     # probe: {episodes, steps, batch_size, lr}   not an axis: the probes for these runs
 //!   - base: [...]                        # another grid, e.g. other sizes for another dataset
 //! ```
 
-use crate::config::{Config, Override, Representation};
+use crate::config::{Config, CropConfig, Override, Representation};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -36,6 +38,9 @@ struct Grid {
     seed: Option<Vec<usize>>,
     nstep: Option<Vec<u32>>,
     in_distribution: Option<Vec<bool>>,
+    pretrain_steps: Option<Vec<u64>>,
+    pretrain_lr: Option<Vec<f32>>,
+    crop: Option<Vec<CropConfig>>,
     /// Not an axis: the representation probes (a config's `probe` section) for every run here.
     probe: Option<crate::config::ProbeConfig>,
 }
@@ -57,6 +62,14 @@ pub struct RunFacts {
     pub seeds: Vec<usize>,
     pub nstep: u32,
     pub in_distribution: bool,
+    /// The encoder's pretraining steps and peak lr (0 for a scratch baseline); absent in a
+    /// sweep.json written before they were recorded.
+    #[serde(default)]
+    pub pretrain_steps: u64,
+    #[serde(default)]
+    pub pretrain_lr: f32,
+    #[serde(default)]
+    pub crop: CropConfig,
 }
 
 pub struct PlannedRun {
@@ -109,6 +122,9 @@ impl Sweep {
                 ("seed", problem(&grid.seed)),
                 ("nstep", problem(&grid.nstep)),
                 ("in_distribution", problem(&grid.in_distribution)),
+                ("pretrain_steps", problem(&grid.pretrain_steps)),
+                ("pretrain_lr", problem(&grid.pretrain_lr)),
+                ("crop", problem(&grid.crop)),
             ];
             if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
                 return Err(fail(g, axis, why));
@@ -188,6 +204,9 @@ struct Point {
     seed: Option<usize>,
     nstep: Option<u32>,
     in_distribution: Option<bool>,
+    pretrain_steps: Option<u64>,
+    pretrain_lr: Option<f32>,
+    crop: Option<CropConfig>,
 }
 
 /// Every combination of the grid's values, the last axis varying fastest.
@@ -229,6 +248,11 @@ fn grid_points(grid: &Grid) -> Vec<Point> {
     points = expand(points, &grid.in_distribution, |p, v| {
         p.in_distribution = Some(v)
     });
+    points = expand(points, &grid.pretrain_steps, |p, v| {
+        p.pretrain_steps = Some(v)
+    });
+    points = expand(points, &grid.pretrain_lr, |p, v| p.pretrain_lr = Some(v));
+    points = expand(points, &grid.crop, |p, v| p.crop = Some(v));
     points = expand(points, &grid.seed, |p, v| p.seed = Some(v));
     points
 }
@@ -253,6 +277,15 @@ impl Point {
         }
         if let Some(b) = self.in_distribution {
             parts.push(if b { "indist" } else { "ood" }.to_string());
+        }
+        if let Some(n) = self.pretrain_steps {
+            parts.push(format!("steps{n}"));
+        }
+        if let Some(lr) = self.pretrain_lr {
+            parts.push(format!("lr{lr:e}"));
+        }
+        if let Some(crop) = self.crop {
+            parts.push(crop.label());
         }
         if let Some(s) = self.seed {
             parts.push(format!("s{s}"));
@@ -323,6 +356,17 @@ impl Point {
         if let Some(b) = self.in_distribution {
             config.env.in_distribution = b;
         }
+        if let Some(pretrain) = config.pretrain.as_mut() {
+            if let Some(n) = self.pretrain_steps {
+                pretrain.steps = n;
+            }
+            if let Some(lr) = self.pretrain_lr {
+                pretrain.lr = lr;
+            }
+            if let Some(crop) = self.crop {
+                pretrain.crop = crop;
+            }
+        }
         if grid.probe.is_some() {
             config.probe = grid.probe.clone();
         }
@@ -360,6 +404,12 @@ impl Point {
             seeds: config.finetune_seed_indices(),
             nstep: config.pretrain.as_ref().map_or(1, |p| p.nsteps[0]),
             in_distribution: config.env.in_distribution,
+            pretrain_steps: config.pretrain.as_ref().map_or(0, |p| p.steps),
+            pretrain_lr: config.pretrain.as_ref().map_or(0.0, |p| p.lr),
+            crop: config
+                .pretrain
+                .as_ref()
+                .map_or_else(CropConfig::default, |p| p.crop),
         };
         Ok(PlannedRun { facts, config })
     }
@@ -401,6 +451,38 @@ mod tests {
                 _ => assert_eq!(pretrains, None),
             }
         }
+    }
+
+    #[test]
+    fn steps_lr_and_crop_axes_set_the_encoders_pretraining() {
+        let (_dir, path) = sweep_file(
+            "    representation: [id]\n    pretrain_steps: [5, 9]\n    pretrain_lr: [1.0e-3]\n    \
+             crop: [{pad: 0}, {pad: 8, shared: true}]\n",
+        );
+        let sweep = Sweep::load(&path).unwrap();
+        let ids: Vec<&str> = sweep.runs.iter().map(|r| r.facts.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "smoke_sweep-id-steps5-lr1e-3-crop0",
+                "smoke_sweep-id-steps5-lr1e-3-crop8s",
+                "smoke_sweep-id-steps9-lr1e-3-crop0",
+                "smoke_sweep-id-steps9-lr1e-3-crop8s",
+            ]
+        );
+        let last = &sweep.runs[3];
+        let pretrain = last.config.pretrain.as_ref().unwrap();
+        assert_eq!((pretrain.steps, pretrain.lr), (9, 1.0e-3));
+        assert!(pretrain.crop.shared);
+        assert_eq!(
+            (last.facts.pretrain_steps, last.facts.crop),
+            (9, pretrain.crop)
+        );
+        let key = last
+            .config
+            .pretrain_key(crate::config::Objective::Id)
+            .unwrap();
+        assert!(key.key().ends_with("-c8s"), "{}", key.key());
     }
 
     #[test]

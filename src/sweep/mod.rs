@@ -220,18 +220,28 @@ pub fn run_dir(out: &Path, id: &str) -> PathBuf {
     out.join("runs").join(id)
 }
 
-/// `sweep.json` and every run's config; a different grid in the same directory is refused.
+/// `sweep.json` and every run's config. A sweep may grow (new grid points join the finished
+/// ones), but a directory whose runs the grid drops or changes is refused.
 fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let facts: Vec<&RunFacts> = sweep.runs.iter().map(|r| &r.facts).collect();
-    let plan = serde_json::to_vec_pretty(&facts)?;
     let plan_path = out.join("sweep.json");
-    ensure!(
-        crate::atomic_file::write_or_compare(&plan_path, &plan)?,
-        "{} holds another sweep's grid ({}); choose another --out or delete it",
-        out.display(),
-        plan_path.display()
-    );
+    if plan_path.exists() {
+        let text = std::fs::read(&plan_path)
+            .with_context(|| format!("reading {}", plan_path.display()))?;
+        let before: Vec<RunFacts> = serde_json::from_slice(&text)
+            .with_context(|| format!("{} is not a sweep plan", plan_path.display()))?;
+        let lost = before.iter().find(|old| !facts.contains(old));
+        ensure!(
+            lost.is_none(),
+            "{} holds another sweep's grid ({}: this grid drops or changes its run {}); choose \
+             another --out or delete it",
+            out.display(),
+            plan_path.display(),
+            lost.map_or("", |r| r.id.as_str())
+        );
+    }
+    crate::atomic_file::write_atomic(&plan_path, &serde_json::to_vec_pretty(&facts)?)?;
     for run in &sweep.runs {
         let dir = run_dir(out, &run.facts.id);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -363,6 +373,32 @@ fn print_statuses(out: &Path, statuses: &[(String, RunStatus)]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sweep_directory_takes_more_runs_but_not_changed_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke_sweep.yaml");
+        let load = |grid: &str| {
+            let path = dir.path().join("sweep.yaml");
+            let text = format!("name: t\ngrids:\n  - base: [{}]\n{grid}", base.display());
+            std::fs::write(&path, text).unwrap();
+            Sweep::load(&path).unwrap()
+        };
+        let out = dir.path().join("out");
+        write_plan(&out, &load("    seed: [0, 1]\n")).unwrap();
+        write_plan(&out, &load("    seed: [0, 1, 2]\n")).unwrap();
+        let facts: Vec<RunFacts> =
+            serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
+        assert_eq!(facts.len(), 3);
+        let err = format!(
+            "{:#}",
+            write_plan(&out, &load("    seed: [0, 1]\n")).unwrap_err()
+        );
+        assert!(
+            err.contains("drops or changes its run smoke_sweep-s2"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn runs_differing_in_size_seed_and_context_share_a_group() {
