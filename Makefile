@@ -15,7 +15,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv oracle export build demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv oracle export build python demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -100,6 +100,17 @@ build: $(IDX)
 $(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 	cargo build --release --locked
 
+# The `idx` Python package (python/, pyo3): an abi3 wheel in target/wheels, installed into .venv.
+# It finds libmujoco through the same rpath as the CLI, and the model assets as the CLI does.
+PYTHON_SOURCES := $(shell find python/src python/python -name '*.rs' -o -name '*.py') python/Cargo.toml python/pyproject.toml
+WHEEL := target/wheels/idx-0.1.0-cp311-abi3-linux_x86_64.whl
+python: $(STAMPS)/python
+$(STAMPS)/python: $(PYTHON_SOURCES) $(RUST_SOURCES) python/requirements.txt $(STAMPS)/mujoco
+	$(PY) -m pip install -q --disable-pip-version-check -r python/requirements.txt
+	cd python && ../$(VENV)/bin/maturin build --release --locked --auditwheel skip -o ../target/wheels
+	$(PY) -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL)
+	@touch $@
+
 # The demo exports only the shape sets configs/demo.yaml needs, into a directory of its own, so a
 # first run does not wait for all of `make export`.
 DEMO_ARTIFACTS := artifacts-demo
@@ -114,15 +125,15 @@ demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	@echo "steps ID's encoder is barely trained and 2 seeds x 20 rollouts are noisy, so the order of ID and"
 	@echo "Pixels+Aug here says nothing about the method. configs/point_mass.yaml is the paper-scale run (GPU)."
 
-test: setup $(STAMPS)/oracle export build
-	$(PY) -m pytest -q jax_export
+test: setup $(STAMPS)/oracle export build python
+	$(PY) -m pytest -q jax_export tests/python
 	cargo test --release --locked
 	$(MAKE) lint
 
 lint: $(STAMPS)/mujoco
 	scripts/check-wording
 	cargo fmt --all -- --check
-	cargo clippy --release --locked --all-targets -- -D warnings
+	cargo clippy --release --locked --workspace --all-targets -- -D warnings
 
 # The GPU's checks in one command (scripts/gpu-check; about 10 minutes on one GPU). It stops at
 # `idx doctor --device cuda`, with the fix, where there is no GPU or CUDA plugin.

@@ -1,7 +1,8 @@
 # When does ID pay off on the point mass? (docs/results/point_mass_steps.md) configs/point_mass_48.yaml
-# at 48 px and 1000 pretraining episodes: the peak lr for ID at 1000 steps, then ID and BC
-# encoders at 1k, 4k and 16k pretraining steps, three crop ablations of ID, beside Pixels+Aug and States on the same five
-# finetuning sets (5 seeds x 2 demos x 50 rollouts). About 3 hours on 2 CPU cores.
+# at 48 px and 1000 pretraining episodes: the peak lr for ID at 1000 steps, ID and BC encoders at
+# 1k, 4k and 16k pretraining steps, and three crop ablations of ID, beside Pixels+Aug and States on
+# the same five finetuning sets (5 seeds x 2 demos x 50 rollouts). Grids run in file order, the
+# longest first; on 2 CPU cores with --workers 2 the whole sweep takes about 3 hours.
 name: point_mass_steps
 grids:
   # The learning rate: ID at 1000 steps, three peaks (0.5e-3, 1e-3 and 2.5e-3 after batch scaling).
@@ -10,27 +11,36 @@ grids:
     pretrain_steps: [1000]
     pretrain_lr: [2.0e-3, 4.0e-3, 1.0e-2]
     seed: [0, 1, 2, 3, 4]
+  # The curve: success and the state probe against pretraining steps (1000 is the lr grid's).
+  - base: [../configs/point_mass_48.yaml]
+    representation: [id]
+    pretrain_steps: [16000]
+    seed: [0, 1, 2, 3, 4]
   # The scratch baselines, trained on the same finetuning sets.
   - base: [../configs/point_mass_48.yaml]
     representation: [pixels_aug, states]
     seed: [0, 1, 2, 3, 4]
-  # The curve: success and the state probe against pretraining steps.
   - base: [../configs/point_mass_48.yaml]
     representation: [id]
     pretrain_steps: [4000]
     seed: [0, 1, 2, 3, 4]
   # The crops, on ID at 4000 steps: o and o' cropped independently after an 8 px pad (the
-  # reference's, above), a pad scaled to 48 px, one crop shared by o and o', and no crop.
+  # reference's, above), no crop, one crop shared by o and o', and a pad scaled to 48 px.
   - base: [../configs/point_mass_48.yaml]
     representation: [id]
     pretrain_steps: [4000]
-    crop: [{pad: 4}, {pad: 8, shared: true}, {pad: 0}]
-    seed: [0, 1, 2, 3, 4]
-  - base: [../configs/point_mass_48.yaml]
-    representation: [id]
-    pretrain_steps: [16000]
+    crop: [{pad: 0}, {pad: 8, shared: true}]
     seed: [0, 1, 2, 3, 4]
   - base: [../configs/point_mass_48.yaml]
     representation: [bc]
-    pretrain_steps: [1000, 4000, 16000]
+    pretrain_steps: [1000, 4000]
+    seed: [0, 1, 2, 3, 4]
+  - base: [../configs/point_mass_48.yaml]
+    representation: [id]
+    pretrain_steps: [4000]
+    crop: [{pad: 4}]
+    seed: [0, 1, 2, 3, 4]
+  - base: [../configs/point_mass_48.yaml]
+    representation: [bc]
+    pretrain_steps: [16000]
     seed: [0, 1, 2, 3, 4]

@@ -12,8 +12,8 @@ mod vec_env;
 pub use assets::asset_dir;
 pub use camera::{thread_renderers, Camera, RenderSettings};
 pub use point_mass::{PointMass, MODEL as POINT_MASS_MODEL};
-pub use registry::{setup, EnvSetup};
-pub use vec_env::{default_threads, EnvFactory, VecEnv};
+pub use registry::{setup, single_task, ContextOf, EnvSetup};
+pub use vec_env::{default_threads, Advance, EnvFactory, VecEnv};
 
 use anyhow::Result;
 

@@ -90,6 +90,51 @@ fn point_mass_goal(task_id: u64) -> Vec<f64> {
     PointMass::sample_goal(&mut SplitMix64::new(task_id))
 }
 
+/// One task by name, for callers outside a config (the Python package): `point-mass`, `kitchen`
+/// (contexts over all 24 scripted orderings) or any Meta-World task (`metaworld::tasks()`), whose
+/// contexts are layouts drawn from the seed. Pick-place hides its goal, as `configs/pick_place.yaml`.
+pub fn single_task(name: &str, image_size: u32, settings: RenderSettings) -> Result<EnvSetup> {
+    let config = |name, action_dim, state_dim| EnvConfig {
+        name,
+        image_size,
+        action_dim,
+        target_dim: state_dim,
+        state_dim,
+        in_distribution: true,
+        ..EnvConfig::default()
+    };
+    match name {
+        "point-mass" => setup(&config(EnvName::PointMass, 2, 2), settings),
+        "kitchen" => setup(&config(EnvName::Kitchen, 9, 30), settings),
+        task => {
+            let spec = metaworld::spec(task).map_err(|_| {
+                let known: Vec<&str> = metaworld::tasks().collect();
+                anyhow::anyhow!(
+                    "unknown task {task:?}; idx has point-mass, kitchen and the Meta-World tasks {}",
+                    known.join(", ")
+                )
+            })?;
+            let pixels = Pixels {
+                settings,
+                image_size: image_size as usize,
+                hide_goal: task == "pick-place",
+            };
+            let task = spec.name;
+            let layout: ContextOf =
+                Arc::new(move |seed| metaworld::draw_layout(spec, &mut SplitMix64::new(seed)));
+            Ok(metaworld_setup(
+                Arc::new(move || {
+                    let env = MetaWorld::new(task, Some(pixels), StateKeys::PositionGoalObject)?;
+                    Ok(Box::new(env) as Box<dyn Env>)
+                }),
+                layout.clone(),
+                layout,
+                false,
+            ))
+        }
+    }
+}
+
 /// The environment `env` names, checked against the config's declared shapes.
 pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
     let mut setup = env_setup(env, settings)?;

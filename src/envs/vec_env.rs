@@ -16,8 +16,16 @@ pub type EnvFactory = Arc<dyn Fn() -> Result<Box<dyn Env>> + Send + Sync>;
 enum Command {
     Reset(Vec<(u64, Vec<f64>)>),
     Step(Vec<Vec<f32>>),
+    Advance(Vec<Advance>),
     Observe,
     Expert,
+}
+
+/// What one environment does in [`VecEnv::advance`]: step with an action, or start an episode.
+#[derive(Clone, Debug)]
+pub enum Advance {
+    Step(Vec<f32>),
+    Reset(u64, Vec<f64>),
 }
 
 enum Reply {
@@ -120,6 +128,13 @@ impl VecEnv {
         Ok(())
     }
 
+    /// Steps some environments and resets the others (Gymnasium's autoreset), each as told.
+    pub fn advance(&self, per_env: &[Advance]) -> Result<()> {
+        self.check_len(per_env.len())?;
+        self.gather(|range| Command::Advance(per_env[range].to_vec()))?;
+        Ok(())
+    }
+
     /// Every environment's observation and success flag.
     pub fn observe(&self) -> Result<Vec<(Observation, bool)>> {
         let mut all = Vec::with_capacity(self.len);
@@ -189,6 +204,14 @@ fn serve(
                 .iter_mut()
                 .zip(actions)
                 .try_for_each(|(env, a)| env.step(&a))
+                .map(|_| Reply::Done),
+            Command::Advance(per_env) => envs
+                .iter_mut()
+                .zip(per_env)
+                .try_for_each(|(env, what)| match what {
+                    Advance::Step(action) => env.step(&action),
+                    Advance::Reset(seed, context) => env.reset(seed, &context),
+                })
                 .map(|_| Reply::Done),
             Command::Observe => envs
                 .iter_mut()

@@ -1,0 +1,16 @@
+"""idx's MuJoCo environments, scripted experts and episode stores, from Python.
+
+    import idx
+    envs = idx.make_vec("pick-place", 8, image_size=84, threads=2, seed=0)
+    obs, info = envs.reset(seed=0)
+    obs, reward, terminated, truncated, info = envs.step(info["expert_action"])
+
+`obs` holds `pixels` (N, H, W, 3) uint8, `state` (N, S) and `goal` (N, C) float32 (the episode's
+context); `info` holds `success`, the expert's action for the current observation and the
+episode's seed. Episodes autoreset as Gymnasium's vector envs do by default (next-step mode).
+`idx.gym` wraps them as Gymnasium environments (`pip install gymnasium`).
+"""
+
+from ._native import Store, VecEnv, __version__, make_vec, make_vec_from_config, tasks
+
+__all__ = ["Store", "VecEnv", "make_vec", "make_vec_from_config", "tasks", "__version__"]

@@ -1,0 +1,33 @@
+//! `idx._native`: idx's environments and episode stores for Python (the `idx` package re-exports
+//! them). Arrays cross as numpy arrays; the GIL is released while Rust steps and renders.
+
+mod store;
+mod vec_env;
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// An anyhow error as a Python `ValueError` carrying the whole chain of causes.
+pub(crate) fn value_error(error: anyhow::Error) -> PyErr {
+    PyValueError::new_err(format!("{error:#}"))
+}
+
+/// The task names `make_vec` accepts.
+#[pyfunction]
+fn tasks() -> Vec<&'static str> {
+    let mut names = vec!["point-mass", "kitchen"];
+    names.extend(idx::envs::metaworld::tasks());
+    names
+}
+
+#[pymodule]
+#[pyo3(name = "_native")]
+fn native(module: &Bound<'_, PyModule>) -> PyResult<()> {
+    module.add_function(wrap_pyfunction!(tasks, module)?)?;
+    module.add_function(wrap_pyfunction!(vec_env::make_vec, module)?)?;
+    module.add_function(wrap_pyfunction!(vec_env::make_vec_from_config, module)?)?;
+    module.add_class::<vec_env::VecEnv>()?;
+    module.add_class::<store::Store>()?;
+    module.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
