@@ -406,7 +406,8 @@ fn value(facts: &RunFacts, axis: Axis) -> f64 {
 fn label(axis: Axis, x: f64) -> String {
     match axis {
         Axis::InDistribution => ["out of distribution", "in distribution"][x as usize].into(),
-        Axis::PretrainLr => format!("{x:e}"),
+        // Learning rates are f32 in configs: print them as written there.
+        Axis::PretrainLr => format!("{:e}", x as f32),
         Axis::Crop => {
             let (pad, shared) = ((x as u32) / 2, (x as u32) % 2 == 1);
             match (pad, shared) {
