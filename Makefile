@@ -123,7 +123,9 @@ demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 1,000 ID steps"
 	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 1,000"
 	@echo "steps ID's encoder is barely trained and 2 seeds x 20 rollouts are noisy, so the order of ID and"
-	@echo "Pixels+Aug here says nothing about the method. configs/point_mass.yaml is the paper-scale run (GPU)."
+	@echo "Pixels+Aug here says nothing about the method. docs/results/point_mass_steps.md follows ID, BC,"
+	@echo "Pixels+Aug and States as pretraining grows on 1,000 episodes, with the loss floor the data allows"
+	@echo "and crop ablations; configs/point_mass.yaml is the paper-scale run (GPU)."
 
 test: setup $(STAMPS)/oracle export build python
 	$(PY) -m pytest -q jax_export tests/python

@@ -14,6 +14,10 @@ Inputs, one floor each:
 The velocity is not stored: the point mass integrates with semi-implicit Euler at a 0.05 s step
 from rest, so v_t = (x_t - x_{t-1}) / 0.05 with v_0 = 0, exactly (src/envs/point_mass.rs).
 
+`--noise` adds floors on (x_t, x_t+1) seen through independent Gaussian noise of each standard
+deviation (metres, drawn afresh per sample): how precisely an encoder must locate the mass in each
+frame for ID's loss to fall (a 48 px frame is 1.3 cm per pixel; one step moves the mass < 0.5 cm).
+
     python jax_export/state_floor.py PRETRAIN_DIR EVAL_DIR --out floor.json
 """
 
@@ -63,9 +67,11 @@ def features(data, names):
     return np.concatenate([data[n] for n in names], axis=1)
 
 
-def floor(train, val, names, steps, batch, lr, seed):
+def floor(train, val, names, steps, batch, lr, seed, noise=0.0):
     x_train, y_train = features(train, names), train["action"]
     x_val, y_val = features(val, names), val["action"]
+    noisy = np.random.default_rng(seed + 1)
+    x_val = x_val + noise * noisy.standard_normal(x_val.shape).astype(np.float32)
     head = PolicyHead(y_train.shape[1])
     key = jax.random.PRNGKey(seed)
     params = head.init(key, x_train[:1], train=False)
@@ -91,7 +97,8 @@ def floor(train, val, names, steps, batch, lr, seed):
     for i in range(1, steps + 1):
         rows = rng.integers(0, len(x_train), batch)
         key, dropout = jax.random.split(key)
-        params, state, value = step(params, state, x_train[rows], y_train[rows], dropout)
+        inputs = x_train[rows] + noise * noisy.standard_normal((batch, x_train.shape[1])).astype(np.float32)
+        params, state, value = step(params, state, inputs, y_train[rows], dropout)
         if i % max(steps // 20, 1) == 0 or i == steps:
             curve.append({"step": i, "train": float(value), "val": float(val_loss(params))})
     return {"val_loss": curve[-1]["val"], "train_loss": curve[-1]["train"], "curve": curve}
@@ -106,6 +113,7 @@ def main(argv=None):
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", type=float, nargs="*", default=[], help="position noise levels (m)")
     args = parser.parse_args(argv)
     train, val = load(args.pretrain), load(args.eval)
     result = {
@@ -121,6 +129,10 @@ def main(argv=None):
     }
     for name, names in INPUTS.items():
         result["floors"][name] = floor(train, val, names, args.steps, args.batch, args.lr, args.seed)
+        print(f"{name:>16}: val {result['floors'][name]['val_loss']:.5f}", file=sys.stderr)
+    for sigma in args.noise:
+        name = f"x_t, x_t+1 with {sigma * 1000:g} mm noise"
+        result["floors"][name] = floor(train, val, INPUTS["x_t, x_t+1"], args.steps, args.batch, args.lr, args.seed, sigma)
         print(f"{name:>16}: val {result['floors'][name]['val_loss']:.5f}", file=sys.stderr)
     out = pathlib.Path(args.out)
     tmp = out.with_name(f".{out.name}.tmp")

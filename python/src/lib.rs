@@ -1,6 +1,7 @@
 //! `idx._native`: idx's environments and episode stores for Python (the `idx` package re-exports
 //! them). Arrays cross as numpy arrays; the GIL is released while Rust steps and renders.
 
+mod sampler;
 mod store;
 mod vec_env;
 
@@ -28,6 +29,7 @@ fn native(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(vec_env::make_vec_from_config, module)?)?;
     module.add_class::<vec_env::VecEnv>()?;
     module.add_class::<store::Store>()?;
+    module.add_class::<sampler::Sampler>()?;
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

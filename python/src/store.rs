@@ -110,6 +110,23 @@ impl Store {
         Ok(out)
     }
 
+    /// A sampler of `idx run`'s pretraining batches over every episode, loaded and verified now
+    /// (see `idx.Sampler`).
+    #[pyo3(signature = (batch_size, *, nstep = 1, seed = 0, objective = "id"))]
+    fn sampler(
+        &self,
+        py: Python<'_>,
+        batch_size: usize,
+        nstep: u32,
+        seed: u64,
+        objective: &str,
+    ) -> PyResult<crate::sampler::Sampler> {
+        let store = &self.store;
+        let entries = &self.index.episodes;
+        let episodes = py.detach(|| store.load_all(entries)).map_err(value_error)?;
+        crate::sampler::Sampler::new(episodes, batch_size, nstep, seed, objective)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Store({:?}, env={}, episodes={})",

@@ -347,8 +347,13 @@ fn capped(entries: Vec<EpisodeEntry>, cap: usize, seed: u64) -> Vec<EpisodeEntry
 /// The sampling stream of a pretraining stage: fixed by its objective and horizon, not by its
 /// place in the config, so a stage trained alone (a sweep's run) equals the same stage trained
 /// beside others.
-fn pretrain_stream(key: &ShapeKey) -> u64 {
-    stream_of(&key.objective) ^ u64::from(key.nstep) << 56
+pub fn pretrain_stream(key: &ShapeKey) -> u64 {
+    objective_stream(&key.objective, key.nstep)
+}
+
+/// [`pretrain_stream`] from the objective's name and horizon.
+pub fn objective_stream(objective: &str, nstep: u32) -> u64 {
+    stream_of(objective) ^ u64::from(nstep) << 56
 }
 
 /// A sampling stream named by `name`, the same wherever the stage sits in a config.

@@ -180,3 +180,43 @@ def test_a_corrupt_episode_names_its_file(point_mass_store, tmp_path):
     actions.write_bytes(bytes(data))
     with pytest.raises(ValueError, match="actions.npy"):
         idx.Store(copy).episode(0)
+
+
+def test_the_wheel_installs_into_a_fresh_venv(tmp_path):
+    import sys
+
+    (wheel,) = (ROOT / "target" / "wheels").glob("idx-*-abi3-*.whl")
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    pip = [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(wheel)]
+    done = subprocess.run(pip, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    script = "import idx; e = idx.make_vec('reach', 2); o, i = e.reset(seed=0); print(o['pixels'].shape)"
+    done = subprocess.run([str(python), "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(2, 84, 84, 3)"
+
+
+def test_the_sampler_gathers_stored_transitions_per_seed_and_step(point_mass_store):
+    store = idx.Store(point_mass_store)
+    sampler = store.sampler(8, nstep=2, seed=3, objective="id")
+    batch = sampler.batch(1)
+    assert batch["obs"].shape == (8, 48, 48, 3) and batch["action"].shape == (8, 2, 2)
+    episodes = [store.episode(i) for i in range(len(store))]
+    for row, (e, t) in enumerate(batch["picks"]):
+        episode = episodes[e]
+        last = len(episode["actions"])
+        np.testing.assert_array_equal(batch["obs"][row], episode["pixels"][t])
+        np.testing.assert_array_equal(batch["next_obs"][row], episode["pixels"][min(t + 2, last)])
+        np.testing.assert_array_equal(batch["target"][row], episode["targets"][t])
+        # Actions stacked along the last axis; past the episode's end they are zero.
+        for k in range(2):
+            expected = episode["actions"][t + k] if t + k < last else np.zeros(2, np.float32)
+            np.testing.assert_array_equal(batch["action"][row, :, k], expected)
+    again = store.sampler(8, nstep=2, seed=3, objective="id").batch(1)
+    np.testing.assert_array_equal(again["picks"], batch["picks"])
+    assert not np.array_equal(sampler.batch(2)["picks"], batch["picks"])
+    assert not np.array_equal(store.sampler(8, nstep=2, seed=4).batch(1)["picks"], batch["picks"])
+    with pytest.raises(ValueError, match="objective"):
+        store.sampler(8, objective="id2")
