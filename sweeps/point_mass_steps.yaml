@@ -1,8 +1,8 @@
 # When does ID pay off on the point mass? (docs/results/point_mass_steps.md) configs/point_mass_48.yaml
 # at 48 px and 1000 pretraining episodes: the peak lr for ID at 1000 steps, ID and BC encoders at
 # 1k, 4k and 16k pretraining steps, and three crop ablations of ID, beside Pixels+Aug and States on
-# the same five finetuning sets (5 seeds x 2 demos x 50 rollouts). Grids run in file order, the
-# longest first; on 2 CPU cores with --workers 2 the whole sweep takes about 3 hours.
+# the same five finetuning sets (5 seeds x 2 demos x 50 rollouts). Grids run in file order; on 2
+# CPU cores the whole sweep takes 4 to 5 hours (--workers 2), and a rerun resumes it.
 name: point_mass_steps
 grids:
   # The learning rate: ID at 1000 steps, three peaks (0.5e-3, 1e-3 and 2.5e-3 after batch scaling).
@@ -10,11 +10,6 @@ grids:
     representation: [id]
     pretrain_steps: [1000]
     pretrain_lr: [2.0e-3, 4.0e-3, 1.0e-2]
-    seed: [0, 1, 2, 3, 4]
-  # The curve: success and the state probe against pretraining steps (1000 is the lr grid's).
-  - base: [../configs/point_mass_48.yaml]
-    representation: [id]
-    pretrain_steps: [16000]
     seed: [0, 1, 2, 3, 4]
   # The scratch baselines, trained on the same finetuning sets.
   - base: [../configs/point_mass_48.yaml]
@@ -30,6 +25,11 @@ grids:
     representation: [id]
     pretrain_steps: [4000]
     crop: [{pad: 0}, {pad: 8, shared: true}]
+    seed: [0, 1, 2, 3, 4]
+  # The curve's longest point (1000 and 4000 steps are above).
+  - base: [../configs/point_mass_48.yaml]
+    representation: [id]
+    pretrain_steps: [16000]
     seed: [0, 1, 2, 3, 4]
   - base: [../configs/point_mass_48.yaml]
     representation: [bc]

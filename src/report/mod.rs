@@ -224,8 +224,11 @@ fn state_probe_against_steps(probes: &[ProbeRecord]) -> Chart {
         .map(|base| {
             let of_base: Vec<&ProbeRecord> = probes.iter().filter(|p| p.base == base).collect();
             let lrs: Vec<f64> = of_base.iter().map(|p| p.facts.pretrain_lr as f64).collect();
-            let lr = most_common(&lrs);
-            // The curve's encoders: the reference crop, at the lr most of them use.
+            let lr = match of_base.first().map(|p| p.facts.base_pretrain_lr) {
+                Some(lr) if lr > 0.0 => Some(lr as f64),
+                _ => most_common(&lrs),
+            };
+            // The curve's encoders: the reference crop, at the base config's lr.
             let rows: Vec<&ProbeRecord> = of_base
                 .into_iter()
                 .filter(|p| p.result.target == "state" && p.facts.crop.is_reference())
@@ -442,7 +445,7 @@ fn is_scratch(record: &Record) -> bool {
 
 /// Whether a record sits at its base's default point on every axis but `free`: the largest
 /// sizes and step count, the smallest horizon, out-of-distribution evaluation, the reference's
-/// crop and the learning rate most of the base's encoders use.
+/// crop and the base config's learning rate.
 fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
     AXES.iter().filter(|&&a| Some(a) != free).all(|&axis| {
         if pretraining_only(axis) && is_scratch(record) {
@@ -459,7 +462,11 @@ fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
             }
             Axis::Nstep | Axis::InDistribution => values.iter().copied().reduce(f64::min),
             Axis::Crop => Some((2 * crate::artifacts::DEFAULT_CROP_PAD) as f64),
-            Axis::PretrainLr => most_common(&values),
+            // The base config's lr; a sweep.json without it falls back to the commonest.
+            Axis::PretrainLr => match record.facts.base_pretrain_lr {
+                lr if lr > 0.0 => Some(lr as f64),
+                _ => most_common(&values),
+            },
         };
         Some(value(&record.facts, axis)) == default
     })
@@ -708,6 +715,14 @@ fn loss_panel(title: String, losses: &[Losses], scale: f64) -> Panel {
     }
 }
 
+/// Three decimals, or three significant digits for small losses.
+fn number(value: f64) -> String {
+    match value.abs() {
+        v if v > 0.0 && v < 0.01 => format!("{value:.2e}"),
+        _ => format!("{value:.3}"),
+    }
+}
+
 /// A figure's numbers as markdown: a table per panel, series as rows.
 fn table(chart: &Chart, stem: &str) -> String {
     let mut out = format!("\n## {} (`{stem}.png`)\n", chart.title);
@@ -723,7 +738,7 @@ fn table(chart: &Chart, stem: &str) -> String {
             let cells: Vec<String> = bars
                 .iter()
                 .map(|b| match b {
-                    Some(b) => format!("{:.3} ± {:.3} ({})", b.mean, b.stderr, b.count),
+                    Some(b) => format!("{} ± {} ({})", number(b.mean), number(b.stderr), b.count),
                     None => "–".into(),
                 })
                 .collect();

@@ -70,6 +70,10 @@ pub struct RunFacts {
     pub pretrain_lr: f32,
     #[serde(default)]
     pub crop: CropConfig,
+    /// The base config's pretraining lr, before the grid's axes: the point a report holds other
+    /// figures at (0 where the base pretrains nothing, or in an older sweep.json).
+    #[serde(default)]
+    pub base_pretrain_lr: f32,
 }
 
 pub struct PlannedRun {
@@ -410,6 +414,7 @@ impl Point {
                 .pretrain
                 .as_ref()
                 .map_or_else(CropConfig::default, |p| p.crop),
+            base_pretrain_lr: base.pretrain.as_ref().map_or(0.0, |p| p.lr),
         };
         Ok(PlannedRun { facts, config })
     }

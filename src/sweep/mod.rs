@@ -53,6 +53,8 @@ pub enum RunStatus {
     /// Finished by an earlier invocation.
     Skipped,
     Finished,
+    /// Stopped by Ctrl-C or SIGTERM; a rerun resumes it from its checkpoints.
+    Interrupted,
     Failed(String),
 }
 
@@ -162,11 +164,13 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
                     let done = run_dir(out, id).join("summary.json").exists();
                     let status = match &ended {
                         Ok(()) if done => RunStatus::Finished,
+                        _ if crate::interrupt::requested() => RunStatus::Interrupted,
                         Ok(()) => RunStatus::Failed("wrote no summary.json".into()),
                         Err(e) => RunStatus::Failed(format!("{e:#}")),
                     };
                     match &status {
                         RunStatus::Failed(why) => say(bar, format!("FAILED {id}: {why}")),
+                        RunStatus::Interrupted => say(bar, format!("stopped {id}")),
                         _ => say(bar, format!("done   {id}")),
                     }
                     bar.inc(1);
@@ -229,16 +233,26 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     if plan_path.exists() {
         let text = std::fs::read(&plan_path)
             .with_context(|| format!("reading {}", plan_path.display()))?;
-        let before: Vec<RunFacts> = serde_json::from_slice(&text)
+        // Compared as JSON, field by field, so facts that a newer idx records are not changes.
+        let before: Vec<serde_json::Value> = serde_json::from_slice(&text)
             .with_context(|| format!("{} is not a sweep plan", plan_path.display()))?;
-        let lost = before.iter().find(|old| !facts.contains(old));
+        // Through the text, as the old plan was: an f32 lr read back from JSON is an f64.
+        let now: Vec<serde_json::Value> = serde_json::from_slice(&serde_json::to_vec(&facts)?)?;
+        let kept = |old: &serde_json::Value| {
+            let Some(fields) = old.as_object() else {
+                return false;
+            };
+            now.iter()
+                .any(|new| fields.iter().all(|(k, v)| new.get(k) == Some(v)))
+        };
+        let lost = before.iter().find(|old| !kept(old));
         ensure!(
             lost.is_none(),
             "{} holds another sweep's grid ({}: this grid drops or changes its run {}); choose \
              another --out or delete it",
             out.display(),
             plan_path.display(),
-            lost.map_or("", |r| r.id.as_str())
+            lost.and_then(|r| r["id"].as_str()).unwrap_or("?")
         );
     }
     crate::atomic_file::write_atomic(&plan_path, &serde_json::to_vec_pretty(&facts)?)?;
@@ -354,6 +368,7 @@ fn print_statuses(out: &Path, statuses: &[(String, RunStatus)]) {
         let label = match status {
             RunStatus::Skipped => "skipped",
             RunStatus::Finished => "finished",
+            RunStatus::Interrupted => "stopped",
             RunStatus::Failed(_) => "FAILED",
         };
         let summary = std::fs::read(run_dir(out, id).join("summary.json"))
