@@ -266,9 +266,16 @@ pub struct Lines {
     pub lines: Vec<Line>,
 }
 
+const GREYS: [RGBColor; 4] = [
+    RGBColor(0, 0, 0),
+    RGBColor(90, 90, 90),
+    RGBColor(150, 150, 150),
+    RGBColor(200, 200, 200),
+];
+
 /// Writes `<stem>.png` and `<stem>.svg`.
 pub fn write_lines(lines: &Lines, stem: &Path) -> Result<()> {
-    let size = (760, 460);
+    let size = (900, 600);
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     draw_lines(BitMapBackend::new(&png, size).into_drawing_area(), lines)?;
@@ -284,7 +291,8 @@ where
     root.fill(&WHITE).map_err(err)?;
     let points = || spec.lines.iter().flat_map(|l| l.points.iter());
     let x_max = points().map(|p| p.0).fold(1.0, f64::max);
-    let y_max = points().map(|p| p.1).fold(1e-3, f64::max) * 1.1;
+    // Headroom above the curves for the legend.
+    let y_max = points().map(|p| p.1).fold(1e-3, f64::max) * 1.6;
     let mut chart = ChartBuilder::on(&root)
         .caption(&spec.title, ("sans-serif", 18))
         .margin(10)
@@ -298,8 +306,19 @@ where
         .y_desc(spec.y_label.as_str())
         .draw()
         .map_err(err)?;
-    for (i, line) in spec.lines.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
+    let (mut solid, mut dashed) = (0, 0);
+    for line in &spec.lines {
+        // Curves take the palette in turn; reference levels take greys, darkest first.
+        let color = match line.dashed {
+            false => {
+                solid += 1;
+                PALETTE[(solid - 1) % PALETTE.len()]
+            }
+            true => {
+                dashed += 1;
+                GREYS[(dashed - 1) % GREYS.len()]
+            }
+        };
         let style = ShapeStyle::from(&color).stroke_width(if line.dashed { 1 } else { 2 });
         let series = match line.dashed {
             true => chart.draw_series(DashedLineSeries::new(line.points.clone(), 6, 4, style)),

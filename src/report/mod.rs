@@ -85,7 +85,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     chart::write_heatmap(&heatmap, &out.join(cross_stem))?;
     markdown.push_str(&heatmap_table(&heatmap, cross_stem));
     let curves = pretraining::loss_curves(sweep_dir, &runs)?;
-    chart::write_lines(&curves, &out.join(curves_stem))?;
+    chart::write_lines(&pretraining::smoothed(&curves), &out.join(curves_stem))?;
     markdown.push_str(&pretraining::table(&curves, curves_stem));
     for stem in FIGURES {
         written.push(out.join(stem).with_extension("png"));

@@ -22,6 +22,23 @@ struct Floor {
     val_loss: f64,
 }
 
+/// Validation losses are one batch each: the curves show the mean of the last few logged values.
+const SMOOTHING: usize = 5;
+
+/// Each point's value replaced by the mean of it and the `window - 1` before it.
+fn moving_mean(points: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+    (0..points.len())
+        .map(|i| {
+            let from = (i + 1).saturating_sub(window);
+            let tail = &points[from..=i];
+            (
+                points[i].0,
+                tail.iter().map(|p| p.1).sum::<f64>() / tail.len() as f64,
+            )
+        })
+        .collect()
+}
+
 /// The action-prediction column each objective logs.
 fn action_column(objective: &str) -> Option<&'static str> {
     match objective {
@@ -104,7 +121,28 @@ pub fn loss_curves(sweep_dir: &Path, runs: &[RunFacts]) -> Result<Lines> {
     })
 }
 
-/// Each line's last value and the mean of its last fifth, as markdown.
+/// The curves as drawn: each encoder's line a moving mean of its last logged values.
+pub fn smoothed(curves: &Lines) -> Lines {
+    Lines {
+        title: format!("{} (mean of {SMOOTHING} batches)", curves.title),
+        x_label: curves.x_label.clone(),
+        y_label: curves.y_label.clone(),
+        lines: curves
+            .lines
+            .iter()
+            .map(|l| Line {
+                name: l.name.clone(),
+                points: match l.dashed {
+                    true => l.points.clone(),
+                    false => moving_mean(&l.points, SMOOTHING),
+                },
+                dashed: l.dashed,
+            })
+            .collect(),
+    }
+}
+
+/// Each line's last logged value and the mean of its last fifth, as markdown.
 pub fn table(curves: &Lines, stem: &str) -> String {
     let mut out = format!("\n## {} (`{stem}.png`)\n\n", curves.title);
     if curves.lines.is_empty() {
