@@ -20,6 +20,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Mutex;
 
+/// What `observe` returns: the obs dict, the info dict and the success flags behind `info`.
+type Observed<'py> = (Bound<'py, PyDict>, Bound<'py, PyDict>, Vec<bool>);
+
 #[pyclass(module = "idx")]
 pub struct VecEnv {
     envs: Mutex<Option<envs::VecEnv>>,
@@ -149,8 +152,8 @@ impl VecEnv {
         Python::attach(|py| py.detach(run)).map_err(value_error)
     }
 
-    /// The observation dict and the info dict of every environment.
-    fn observe<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    /// The observation dict and the info dict of every environment, and its success flags.
+    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Observed<'py>> {
         let (observations, experts): (Vec<(Observation, bool)>, Vec<Vec<f32>>) =
             self.with_envs(|envs| Ok((envs.observe()?, envs.expert_actions()?)))?;
         let n = self.num_envs;
@@ -177,7 +180,8 @@ impl VecEnv {
         obs.set_item("pixels", PyArray4::from_owned_array(py, pixels))?;
         obs.set_item("state", PyArray2::from_owned_array(py, states))?;
         obs.set_item("goal", PyArray2::from_owned_array(py, goals))?;
-        let success: Array1<bool> = observations.iter().map(|(_, s)| *s).collect();
+        let flags: Vec<bool> = observations.iter().map(|(_, s)| *s).collect();
+        let success = Array1::from(flags.clone());
         let expert = Array2::from_shape_vec(
             (n, self.action_dim),
             experts.into_iter().flatten().collect(),
@@ -188,7 +192,7 @@ impl VecEnv {
         info.set_item("expert_action", PyArray2::from_owned_array(py, expert))?;
         let seeds: Array1<u64> = self.episodes.iter().map(|e| e.seed).collect();
         info.set_item("episode_seed", PyArray1::from_owned_array(py, seeds))?;
-        Ok((obs, info))
+        Ok((obs, info, flags))
     }
 }
 
@@ -207,7 +211,8 @@ impl VecEnv {
             return Err(PyValueError::new_err("reset takes no options"));
         }
         self.start_all(seed)?;
-        self.observe(py)
+        let (obs, info, _) = self.observe(py)?;
+        Ok((obs, info))
     }
 
     /// Steps every environment with `actions` (shape (num_envs, action_dim), finite; Meta-World
@@ -254,11 +259,7 @@ impl VecEnv {
         }
         self.with_envs(|envs| envs.advance(&per_env))?;
         self.episodes = episodes;
-        let (obs, info) = self.observe(py)?;
-        let success: Vec<bool> = info
-            .get_item("success")?
-            .expect("set by observe")
-            .extract()?;
+        let (obs, info, success) = self.observe(py)?;
         let mut reward = Vec::with_capacity(self.num_envs);
         let mut terminated = Vec::with_capacity(self.num_envs);
         let mut truncated = Vec::with_capacity(self.num_envs);
