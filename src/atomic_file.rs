@@ -44,8 +44,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// As [`write_atomic`], for files that several processes or threads may replace at once (the
-/// compile cache's entries): the temporary is named after the process and a counter, so no two
-/// writers share one.
+/// compile cache's entries, a sweep's plan that every SLURM shard writes): the temporary is named
+/// after the process and a counter, so no two writers share one.
 pub fn write_atomic_shared(path: &Path, bytes: &[u8]) -> Result<()> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path.file_name().unwrap_or_default().to_string_lossy();

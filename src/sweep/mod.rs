@@ -255,13 +255,18 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
             lost.and_then(|r| r["id"].as_str()).unwrap_or("?")
         );
     }
-    crate::atomic_file::write_atomic(&plan_path, &serde_json::to_vec_pretty(&facts)?)?;
+    // Every shard of a SLURM array writes the plan at once: each through its own temporary file,
+    // and only when the plan changed.
+    let plan = serde_json::to_vec_pretty(&facts)?;
+    if std::fs::read(&plan_path).ok().as_deref() != Some(&plan[..]) {
+        crate::atomic_file::write_atomic_shared(&plan_path, &plan)?;
+    }
     for run in &sweep.runs {
         let dir = run_dir(out, &run.facts.id);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join("config.yaml");
         if !path.exists() {
-            crate::atomic_file::write_atomic(
+            crate::atomic_file::write_atomic_shared(
                 &path,
                 serde_yaml::to_string(&run.config)?.as_bytes(),
             )?;
