@@ -12,7 +12,7 @@
 //! with reward 0 and neither flag set.
 
 use crate::value_error;
-use idx::envs::{self, Advance, ContextOf, EnvSetup, Observation, RenderSettings};
+use idx::envs::{self, Advance, ContextOf, EnvSetup, RenderSettings};
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray4, PyArrayLike2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -20,8 +20,22 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Mutex;
 
-/// What `observe` returns: the obs dict, the info dict and the success flags behind `info`.
-type Observed<'py> = (Bound<'py, PyDict>, Bound<'py, PyDict>, Vec<bool>);
+/// Every environment's observation as Rust gathered it, before it becomes numpy arrays.
+struct Gathered {
+    /// Rendered frames, concatenated (empty without pixels).
+    pixels: Vec<u8>,
+    states: Vec<Vec<f32>>,
+    success: Vec<bool>,
+    experts: Vec<Vec<f32>>,
+}
+
+/// One step's outcome per environment, before it becomes numpy arrays.
+struct Stepped {
+    gathered: Gathered,
+    reward: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
 
 #[pyclass(module = "idx")]
 pub struct VecEnv {
@@ -33,6 +47,9 @@ pub struct VecEnv {
     num_envs: usize,
     #[pyo3(get)]
     image_size: usize,
+    /// Whether observations carry `pixels`; without, nothing is rendered.
+    #[pyo3(get)]
+    pixels: bool,
     #[pyo3(get)]
     action_dim: usize,
     #[pyo3(get)]
@@ -61,11 +78,13 @@ struct Episode {
 }
 
 impl VecEnv {
+    #[allow(clippy::too_many_arguments)]
     fn build(
         task: String,
         setup: EnvSetup,
         num_envs: usize,
         image_size: usize,
+        pixels: bool,
         threads: Option<usize>,
         seed: u64,
         context: Option<Vec<f64>>,
@@ -90,6 +109,7 @@ impl VecEnv {
             task,
             num_envs,
             image_size,
+            pixels,
             action_dim: probe_env.action_dim(),
             state_dim: probe_env.state().len(),
             context_dim: probe.len(),
@@ -152,47 +172,112 @@ impl VecEnv {
         Python::attach(|py| py.detach(run)).map_err(value_error)
     }
 
-    /// The observation dict and the info dict of every environment, and its success flags.
-    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Observed<'py>> {
-        let (observations, experts): (Vec<(Observation, bool)>, Vec<Vec<f32>>) =
-            self.with_envs(|envs| Ok((envs.observe()?, envs.expert_actions()?)))?;
-        let n = self.num_envs;
-        let size = self.image_size;
-        let mut pixels = Vec::with_capacity(n * size * size * 3);
-        let mut states = Vec::with_capacity(n * self.state_dim);
-        let mut goals = Vec::with_capacity(n * self.context_dim);
-        for ((observation, _), episode) in observations.iter().zip(&self.episodes) {
-            pixels.extend_from_slice(&observation.pixels);
-            states.extend_from_slice(&observation.state);
-            goals.extend(episode.context.iter().map(|&c| c as f32));
+    /// Every environment's observation (rendered only with `pixels`), success and expert action.
+    fn gather(&self) -> PyResult<Gathered> {
+        let pixels = self.pixels;
+        let size = self.image_size * self.image_size * 3;
+        self.with_envs(|envs| {
+            let mut frames = Vec::new();
+            let (states, success) = if pixels {
+                frames.reserve(envs.len * size);
+                let mut states = Vec::with_capacity(envs.len);
+                let mut success = Vec::with_capacity(envs.len);
+                for (observation, done) in envs.observe()? {
+                    frames.extend_from_slice(&observation.pixels);
+                    states.push(observation.state);
+                    success.push(done);
+                }
+                (states, success)
+            } else {
+                envs.states()?.into_iter().unzip()
+            };
+            Ok(Gathered {
+                pixels: frames,
+                states,
+                success,
+                experts: envs.expert_actions()?,
+            })
+        })
+    }
+
+    /// Steps every environment with its action, or resets the ones whose episode ended on the
+    /// last step (next-step autoreset), and gathers the result.
+    fn advance(&mut self, actions: Vec<Vec<f32>>) -> PyResult<Stepped> {
+        let mut per_env = Vec::with_capacity(self.num_envs);
+        let mut restarted = vec![false; self.num_envs];
+        let mut episodes = self.episodes.clone();
+        for (i, action) in actions.into_iter().enumerate() {
+            if episodes[i].ended {
+                let episode = self.new_episode();
+                per_env.push(Advance::Reset(episode.seed, episode.context.clone()));
+                episodes[i] = episode;
+                restarted[i] = true;
+            } else {
+                per_env.push(Advance::Step(action));
+                episodes[i].steps += 1;
+            }
         }
+        self.with_envs(|envs| envs.advance(&per_env))?;
+        self.episodes = episodes;
+        let gathered = self.gather()?;
+        let mut reward = Vec::with_capacity(self.num_envs);
+        let mut terminated = Vec::with_capacity(self.num_envs);
+        let mut truncated = Vec::with_capacity(self.num_envs);
+        for (i, episode) in self.episodes.iter_mut().enumerate() {
+            let live = !restarted[i];
+            let success = gathered.success[i];
+            let term = live && self.stop_on_success && success;
+            let trunc = live && !term && episode.steps >= self.max_episode_steps;
+            episode.ended = term || trunc;
+            reward.push(if live && success { 1.0 } else { 0.0 });
+            terminated.push(term);
+            truncated.push(trunc);
+        }
+        Ok(Stepped {
+            gathered,
+            reward,
+            terminated,
+            truncated,
+        })
+    }
+
+    /// The obs dict and the info dict of what [`Self::gather`] returned; the arrays move into
+    /// numpy without a copy.
+    fn to_python<'py>(
+        &self,
+        py: Python<'py>,
+        gathered: Gathered,
+    ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+        let n = self.num_envs;
         let shape_error = |what: &str, e: numpy::ndarray::ShapeError| {
             PyRuntimeError::new_err(format!("{} {what}: {e}", self.task))
         };
-        let pixels = Array4::from_shape_vec((n, size, size, 3), pixels)
-            .map_err(|e| shape_error("pixels", e))?;
-        let states = Array2::from_shape_vec((n, self.state_dim), states)
-            .map_err(|e| shape_error("state", e))?;
-        let goals = Array2::from_shape_vec((n, self.context_dim), goals)
-            .map_err(|e| shape_error("goal", e))?;
+        let rows = |what: &str, width: usize, rows: Vec<Vec<f32>>| {
+            Array2::from_shape_vec((n, width), rows.into_iter().flatten().collect())
+                .map_err(|e| shape_error(what, e))
+        };
         let obs = PyDict::new(py);
-        // The arrays move into numpy without a copy.
-        obs.set_item("pixels", PyArray4::from_owned_array(py, pixels))?;
+        if self.pixels {
+            let size = self.image_size;
+            let pixels = Array4::from_shape_vec((n, size, size, 3), gathered.pixels)
+                .map_err(|e| shape_error("pixels", e))?;
+            obs.set_item("pixels", PyArray4::from_owned_array(py, pixels))?;
+        }
+        let states = rows("state", self.state_dim, gathered.states)?;
         obs.set_item("state", PyArray2::from_owned_array(py, states))?;
+        let goals: Vec<Vec<f32>> = (self.episodes.iter())
+            .map(|e| e.context.iter().map(|&c| c as f32).collect())
+            .collect();
+        let goals = rows("goal", self.context_dim, goals)?;
         obs.set_item("goal", PyArray2::from_owned_array(py, goals))?;
-        let flags: Vec<bool> = observations.iter().map(|(_, s)| *s).collect();
-        let success = Array1::from(flags.clone());
-        let expert = Array2::from_shape_vec(
-            (n, self.action_dim),
-            experts.into_iter().flatten().collect(),
-        )
-        .map_err(|e| shape_error("expert actions", e))?;
         let info = PyDict::new(py);
+        let success = Array1::from(gathered.success);
         info.set_item("success", PyArray1::from_owned_array(py, success))?;
+        let expert = rows("expert actions", self.action_dim, gathered.experts)?;
         info.set_item("expert_action", PyArray2::from_owned_array(py, expert))?;
         let seeds: Array1<u64> = self.episodes.iter().map(|e| e.seed).collect();
         info.set_item("episode_seed", PyArray1::from_owned_array(py, seeds))?;
-        Ok((obs, info, flags))
+        Ok((obs, info))
     }
 }
 
@@ -211,8 +296,8 @@ impl VecEnv {
             return Err(PyValueError::new_err("reset takes no options"));
         }
         self.start_all(seed)?;
-        let (obs, info, _) = self.observe(py)?;
-        Ok((obs, info))
+        let gathered = self.gather()?;
+        self.to_python(py, gathered)
     }
 
     /// Steps every environment with `actions` (shape (num_envs, action_dim), finite; Meta-World
@@ -243,42 +328,29 @@ impl VecEnv {
                 "actions must be finite, got {bad}"
             )));
         }
-        let mut per_env = Vec::with_capacity(self.num_envs);
-        let mut restarted = vec![false; self.num_envs];
-        let mut episodes = self.episodes.clone();
-        for (i, row) in actions.outer_iter().enumerate() {
-            if episodes[i].ended {
-                let episode = self.new_episode();
-                per_env.push(Advance::Reset(episode.seed, episode.context.clone()));
-                episodes[i] = episode;
-                restarted[i] = true;
-            } else {
-                per_env.push(Advance::Step(row.to_vec()));
-                episodes[i].steps += 1;
-            }
-        }
-        self.with_envs(|envs| envs.advance(&per_env))?;
-        self.episodes = episodes;
-        let (obs, info, success) = self.observe(py)?;
-        let mut reward = Vec::with_capacity(self.num_envs);
-        let mut terminated = Vec::with_capacity(self.num_envs);
-        let mut truncated = Vec::with_capacity(self.num_envs);
-        for (i, episode) in self.episodes.iter_mut().enumerate() {
-            let live = !restarted[i];
-            let term = live && self.stop_on_success && success[i];
-            let trunc = live && !term && episode.steps >= self.max_episode_steps;
-            episode.ended = term || trunc;
-            reward.push(if live && success[i] { 1.0 } else { 0.0 });
-            terminated.push(term);
-            truncated.push(trunc);
-        }
+        let actions: Vec<Vec<f32>> = actions.outer_iter().map(|r| r.to_vec()).collect();
+        let stepped = self.advance(actions)?;
+        let (obs, info) = self.to_python(py, stepped.gathered)?;
         Ok((
             obs,
-            PyArray1::from_vec(py, reward),
-            PyArray1::from_vec(py, terminated),
-            PyArray1::from_vec(py, truncated),
+            PyArray1::from_vec(py, stepped.reward),
+            PyArray1::from_vec(py, stepped.terminated),
+            PyArray1::from_vec(py, stepped.truncated),
             info,
         ))
+    }
+
+    /// Runs `steps` steps of `step(info["expert_action"])` entirely in Rust, from the current
+    /// state, and returns the seconds they took: the same stepping, rendering, expert and
+    /// autoreset work, without building numpy arrays or crossing into Python. The benchmark's
+    /// baseline for the boundary's cost per step.
+    fn time_expert_loop(&mut self, steps: usize) -> PyResult<f64> {
+        let start = std::time::Instant::now();
+        let mut actions = self.gather()?.experts;
+        for _ in 0..steps {
+            actions = self.advance(actions)?.gathered.experts;
+        }
+        Ok(start.elapsed().as_secs_f64())
     }
 
     /// Stops the worker threads and frees the renderers; the env cannot be used afterwards.
@@ -299,25 +371,31 @@ impl VecEnv {
 
 /// `idx.make_vec(task, num_envs, ...)`: `task` is `point-mass`, `kitchen` or a Meta-World task
 /// (`idx.tasks()`). Without `context`, each episode's context (goal, layout, ordering) is drawn
-/// from its seed ([`context_id`]).
+/// from its seed ([`context_id`]). `pixels=False` renders nothing: observations hold `state` and
+/// `goal` only.
 #[pyfunction]
-#[pyo3(signature = (task, num_envs, *, image_size = 84, threads = None, seed = 0, context = None))]
+#[pyo3(signature = (
+    task, num_envs, *, image_size = 84, pixels = true, threads = None, seed = 0, context = None
+))]
+#[allow(clippy::too_many_arguments)]
 pub fn make_vec(
     task: &str,
     num_envs: usize,
     image_size: u32,
+    pixels: bool,
     threads: Option<usize>,
     seed: u64,
     context: Option<Vec<f64>>,
 ) -> PyResult<VecEnv> {
     check_image_size(image_size)?;
-    let setup =
-        envs::single_task(task, image_size, RenderSettings::default()).map_err(value_error)?;
+    let setup = envs::single_task(task, image_size, pixels.then(RenderSettings::default))
+        .map_err(value_error)?;
     VecEnv::build(
         task.to_string(),
         setup,
         num_envs,
         image_size as usize,
+        pixels,
         threads,
         seed,
         context,
@@ -328,11 +406,12 @@ pub fn make_vec(
 /// contexts of its pretraining or finetuning datasets (an episode of seed s takes the context of
 /// task id [`context_id`]`(s)` there).
 #[pyfunction]
-#[pyo3(signature = (path, num_envs, *, split = "pretrain", threads = None, seed = 0))]
+#[pyo3(signature = (path, num_envs, *, split = "pretrain", pixels = true, threads = None, seed = 0))]
 pub fn make_vec_from_config(
     path: std::path::PathBuf,
     num_envs: usize,
     split: &str,
+    pixels: bool,
     threads: Option<usize>,
     seed: u64,
 ) -> PyResult<VecEnv> {
@@ -352,6 +431,7 @@ pub fn make_vec_from_config(
         setup,
         num_envs,
         config.env.image_size as usize,
+        pixels,
         threads,
         seed,
         None,

@@ -93,7 +93,13 @@ fn point_mass_goal(task_id: u64) -> Vec<f64> {
 /// One task by name, for callers outside a config (the Python package): `point-mass`, `kitchen`
 /// (contexts over all 24 scripted orderings) or any Meta-World task (`metaworld::tasks()`), whose
 /// contexts are layouts drawn from the seed. Pick-place hides its goal, as `configs/pick_place.yaml`.
-pub fn single_task(name: &str, image_size: u32, settings: RenderSettings) -> Result<EnvSetup> {
+/// `settings: None` is for callers that never read frames: Meta-World's envs then build no renderer
+/// (the point mass and the kitchen still do).
+pub fn single_task(
+    name: &str,
+    image_size: u32,
+    settings: Option<RenderSettings>,
+) -> Result<EnvSetup> {
     let config = |name, action_dim, state_dim| EnvConfig {
         name,
         image_size,
@@ -104,8 +110,14 @@ pub fn single_task(name: &str, image_size: u32, settings: RenderSettings) -> Res
         ..EnvConfig::default()
     };
     match name {
-        "point-mass" => setup(&config(EnvName::PointMass, 2, 2), settings),
-        "kitchen" => setup(&config(EnvName::Kitchen, 9, 30), settings),
+        "point-mass" => setup(
+            &config(EnvName::PointMass, 2, 2),
+            settings.unwrap_or_default(),
+        ),
+        "kitchen" => setup(
+            &config(EnvName::Kitchen, 9, 30),
+            settings.unwrap_or_default(),
+        ),
         task => {
             let spec = metaworld::spec(task).map_err(|_| {
                 let known: Vec<&str> = metaworld::tasks().collect();
@@ -114,17 +126,17 @@ pub fn single_task(name: &str, image_size: u32, settings: RenderSettings) -> Res
                     known.join(", ")
                 )
             })?;
-            let pixels = Pixels {
+            let pixels = settings.map(|settings| Pixels {
                 settings,
                 image_size: image_size as usize,
                 hide_goal: task == "pick-place",
-            };
+            });
             let task = spec.name;
             let layout: ContextOf =
                 Arc::new(move |seed| metaworld::draw_layout(spec, &mut SplitMix64::new(seed)));
             Ok(metaworld_setup(
                 Arc::new(move || {
-                    let env = MetaWorld::new(task, Some(pixels), StateKeys::PositionGoalObject)?;
+                    let env = MetaWorld::new(task, pixels, StateKeys::PositionGoalObject)?;
                     Ok(Box::new(env) as Box<dyn Env>)
                 }),
                 layout.clone(),

@@ -18,6 +18,7 @@ enum Command {
     Step(Vec<Vec<f32>>),
     Advance(Vec<Advance>),
     Observe,
+    States,
     Expert,
 }
 
@@ -31,6 +32,7 @@ pub enum Advance {
 enum Reply {
     Done,
     Observations(Vec<(Observation, bool)>),
+    States(Vec<(Vec<f32>, bool)>),
     Actions(Vec<Vec<f32>>),
 }
 
@@ -146,6 +148,17 @@ impl VecEnv {
         Ok(all)
     }
 
+    /// Every environment's low-dimensional state and success flag, without rendering.
+    pub fn states(&self) -> Result<Vec<(Vec<f32>, bool)>> {
+        let mut all = Vec::with_capacity(self.len);
+        for reply in self.gather(|_| Command::States)? {
+            if let Reply::States(chunk) = reply {
+                all.extend(chunk);
+            }
+        }
+        Ok(all)
+    }
+
     pub fn expert_actions(&self) -> Result<Vec<Vec<f32>>> {
         let mut all = Vec::with_capacity(self.len);
         for reply in self.gather(|_| Command::Expert)? {
@@ -218,6 +231,11 @@ fn serve(
                 .map(|env| Ok((env.observe()?, env.success())))
                 .collect::<Result<Vec<_>>>()
                 .map(Reply::Observations),
+            Command::States => Ok(Reply::States(
+                envs.iter()
+                    .map(|env| (env.state(), env.success()))
+                    .collect(),
+            )),
             Command::Expert => Ok(Reply::Actions(
                 envs.iter().map(|env| env.expert_action()).collect(),
             )),

@@ -65,7 +65,7 @@ def test_pick_place_frames_equal_idx_generate(tmp_path):
 
 
 def test_expert_succeeds_and_episodes_autoreset():
-    envs = idx.make_vec("reach", 2, image_size=24, threads=2, seed=7)
+    envs = idx.make_vec("reach", 2, pixels=False, threads=2, seed=7)
     obs, info = envs.reset(seed=7)
     assert list(info["episode_seed"]) == [7, 8]
     ended_before = np.zeros(2, bool)
@@ -87,6 +87,44 @@ def test_expert_succeeds_and_episodes_autoreset():
         successes += int(terminated.sum())
         ended_before = terminated | truncated
     assert successes >= 4 and restarts >= 4, (successes, restarts)
+
+
+def documented_expert_rates():
+    """Each Meta-World task's expert success rate on idx's own 100 seeds, from the table in
+    docs/metaworld.md (its last column)."""
+    rates = {}
+    for line in (ROOT / "docs" / "metaworld.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0] in idx.tasks():
+            rates[cells[0]] = float(cells[4])
+    return rates
+
+
+def test_every_metaworld_expert_reaches_its_documented_rate():
+    """Episodes of seeds 0-19 per task through make_vec (state only: the experts read no pixels;
+    4 environments that autoreset through the seeds), against the documented rate within
+    sampling noise: 3 standard errors of the difference between a 20-episode and a 100-episode
+    rate, plus one episode."""
+    rates = documented_expert_rates()
+    assert len(rates) == 50, sorted(rates)
+    episodes, misses = 20, []
+    for task, documented in rates.items():
+        envs = idx.make_vec(task, 4, pixels=False, threads=2, seed=0)
+        obs, info = envs.reset(seed=0)
+        assert "pixels" not in obs
+        outcome = {}
+        while len([s for s in outcome if s < episodes]) < episodes:
+            seeds = info["episode_seed"].copy()
+            _, _, terminated, truncated, info = envs.step(info["expert_action"])
+            # Keyed by seed, so that short (successful) episodes are not counted first.
+            for i in np.flatnonzero(terminated | truncated):
+                outcome[int(seeds[i])] = bool(terminated[i])
+        envs.close()
+        rate = np.mean([outcome[s] for s in range(episodes)])
+        tolerance = 3 * np.sqrt(documented * (1 - documented) * (1 / episodes + 1 / 100)) + 1 / episodes
+        if abs(rate - documented) > tolerance:
+            misses.append(f"{task}: {rate:.2f} over {episodes} episodes, documented {documented:.2f}")
+    assert not misses, misses
 
 
 def test_reset_with_a_seed_repeats_the_episode():
@@ -220,3 +258,18 @@ def test_the_sampler_gathers_stored_transitions_per_seed_and_step(point_mass_sto
     assert not np.array_equal(store.sampler(8, nstep=2, seed=4).batch(1)["picks"], batch["picks"])
     with pytest.raises(ValueError, match="objective"):
         store.sampler(8, objective="id2")
+
+
+def test_the_python_bc_example_trains_and_evaluates(point_mass_store):
+    """examples/python_bc.py, shortened: JAX BC on a store, evaluated in make_vec."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("python_bc", ROOT / "examples" / "python_bc.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    result = example.main([str(point_mass_store), "--steps", "60", "--batch", "16", "--rollouts", "3"])
+    losses = result["losses"]
+    assert len(losses) == 60 and all(np.isfinite(losses))
+    # Cloning the expert's PD actions on a few frames: the loss must fall.
+    assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10]), losses
+    assert result["success"] in (0.0, 1 / 3, 2 / 3, 1.0)

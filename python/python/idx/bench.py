@@ -6,7 +6,9 @@ idx: `idx.make_vec("pick-place", 2, image_size=120, threads=2)`, stepped with th
 in turn by its scripted policy, each step rendered with `mujoco.Renderer` at 320x240 from corner2
 with idx's settings (shadows, reflections and multisampling off), in the oracle venv (`make
 oracle-venv`; MuJoCo 3.17.0, the library idx links). Rounds alternate the two sides; the medians
-and their ratio are printed, last `ratio <idx / metaworld>`.
+and their ratio are printed, last `ratio <idx / metaworld>`. The Python boundary's cost is the time
+per vector step over the same expert loop run in Rust (`VecEnv.time_expert_loop`, the same
+stepping, rendering and autoreset without numpy arrays or Python calls).
 """
 
 import argparse
@@ -51,15 +53,18 @@ print(json.dumps({"mujoco": mujoco.__version__, "fps": 2 * steps / (time.perf_co
 """
 
 
-def idx_fps(steps):
+def idx_seconds(steps):
+    """Seconds for `steps` vector steps from Python, then for the same loop run in Rust."""
     envs = make_vec("pick-place", 2, image_size=120, threads=2, seed=0)
     _, info = envs.reset(seed=0)
     start = time.perf_counter()
     for _ in range(steps):
         _, _, _, _, info = envs.step(info["expert_action"])
-    fps = 2 * steps / (time.perf_counter() - start)
+    python = time.perf_counter() - start
+    envs.reset(seed=0)
+    rust = envs.time_expert_loop(steps)
     envs.close()
-    return fps
+    return python, rust
 
 
 def baseline_fps(python, steps, oracle_dir):
@@ -82,17 +87,19 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if not pathlib.Path(args.oracle_python).exists():
         raise SystemExit(f"{args.oracle_python} is missing; `make oracle-venv` installs it (from the checkout {root})")
-    ours, theirs, version = [], [], None
+    ours, rust, theirs, version = [], [], [], None
     for _ in range(args.rounds):
-        ours.append(idx_fps(args.steps))
+        python_seconds, rust_seconds = idx_seconds(args.steps)
+        ours.append(2 * args.steps / python_seconds)
+        rust.append(1e6 * (python_seconds - rust_seconds) / args.steps)
         result = baseline_fps(args.oracle_python, args.steps, args.oracle_dir)
         theirs.append(result["fps"])
         version = result["mujoco"]
     a, b = statistics.median(ours), statistics.median(theirs)
     print(f"idx make_vec, 2 threads:       {a:8.1f} env-steps/s (median of {args.rounds})")
+    print(f"Python boundary:               {statistics.median(rust):8.1f} us per vector step over the same loop in Rust")
     print(f"metaworld + mujoco.Renderer:   {b:8.1f} env-steps/s (mujoco {version}, 1 thread)")
     print(f"ratio {a / b:.2f}")
-
 
 if __name__ == "__main__":
     main()

@@ -1,6 +1,6 @@
 """Gymnasium views of idx's environments: `IdxEnv` (one environment, `gymnasium.Env`) and
 `IdxVectorEnv` (`gymnasium.vector.VectorEnv`, next-step autoreset). Spaces: `pixels` uint8
-(H, W, 3); `state` and `goal` float32 within a loose ±1000 (positions in metres, orderings as
+(H, W, 3), unless made with `pixels=False`; `state` and `goal` float32 within a loose ±1000 (positions in metres, orderings as
 small integers); actions float32 in [-1, 1]."""
 
 import gymnasium
@@ -14,11 +14,10 @@ from . import make_vec
 def _observation_space(envs):
     size = envs.image_size
     loose = lambda width: spaces.Box(-1e3, 1e3, (width,), np.float32)  # noqa: E731
-    return spaces.Dict(
-        pixels=spaces.Box(0, 255, (size, size, 3), np.uint8),
-        state=loose(envs.state_dim),
-        goal=loose(envs.context_dim),
-    )
+    parts = dict(state=loose(envs.state_dim), goal=loose(envs.context_dim))
+    if envs.pixels:
+        parts["pixels"] = spaces.Box(0, 255, (size, size, 3), np.uint8)
+    return spaces.Dict(parts)
 
 
 def _action_space(envs):
