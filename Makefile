@@ -9,7 +9,8 @@ PY := $(VENV)/bin/python
 STAMPS := .stamps
 IDX := target/release/idx
 EXPORT_SOURCES := $(shell find jax_export -name '*.py' -not -path '*/__pycache__/*')
-CONFIGS := $(wildcard configs/*.yaml)
+# EXTRA_CONFIGS: configs of your own whose shape sets `make export` exports as well.
+CONFIGS := $(wildcard configs/*.yaml) $(EXTRA_CONFIGS)
 SWEEPS := $(wildcard sweeps/*.yaml)
 RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
@@ -92,8 +93,19 @@ setup-cuda: setup
 
 export: artifacts/manifest.json
 
-artifacts/manifest.json: $(EXPORT_SOURCES) $(CONFIGS) $(SWEEPS) $(STAMPS)/venv
-	$(PY) jax_export/export.py --configs 'configs/*.yaml' --sweeps 'sweeps/*.yaml' --out artifacts --jobs $(JOBS)
+# `idx shapes` derives the shape sets from the configs and sweeps (the one place that does); the file
+# is replaced only when its content changes, so a rebuilt idx re-exports nothing by itself.
+define shapes_json
+	@mkdir -p $(dir $(1))
+	$(IDX) shapes --configs $(2) $(if $(3),--sweeps $(3)) --out $(1).new
+	@if cmp -s $(1).new $(1); then rm $(1).new; else mv $(1).new $(1); fi
+endef
+
+artifacts/shapes.json: $(IDX) $(CONFIGS) $(SWEEPS)
+	$(call shapes_json,$@,$(CONFIGS),$(SWEEPS))
+
+artifacts/manifest.json: $(EXPORT_SOURCES) artifacts/shapes.json $(STAMPS)/venv
+	$(PY) jax_export/export.py --shapes artifacts/shapes.json --out artifacts --jobs $(JOBS)
 
 build: $(IDX)
 
@@ -114,8 +126,11 @@ $(STAMPS)/python: $(PYTHON_SOURCES) $(RUST_SOURCES) python/requirements.txt $(ST
 # The demo exports only the shape sets configs/demo.yaml needs, into a directory of its own, so a
 # first run does not wait for all of `make export`.
 DEMO_ARTIFACTS := artifacts-demo
-$(DEMO_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) configs/demo.yaml $(STAMPS)/venv
-	$(PY) jax_export/export.py --configs configs/demo.yaml --out $(DEMO_ARTIFACTS) --jobs $(JOBS)
+$(DEMO_ARTIFACTS)/shapes.json: $(IDX) configs/demo.yaml
+	$(call shapes_json,$@,configs/demo.yaml,)
+
+$(DEMO_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) $(DEMO_ARTIFACTS)/shapes.json $(STAMPS)/venv
+	$(PY) jax_export/export.py --shapes $(DEMO_ARTIFACTS)/shapes.json --out $(DEMO_ARTIFACTS) --jobs $(JOBS)
 
 demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	$(IDX) run configs/demo.yaml --out runs/demo --artifacts $(DEMO_ARTIFACTS)

@@ -1,6 +1,7 @@
 """`make export`: write artifacts/ with one StableHLO module per graph, and manifest.json.
 
-Usage: python jax_export/export.py --configs 'configs/*.yaml' --sweeps 'sweeps/*.yaml' --out artifacts
+Usage: idx shapes --configs configs/*.yaml --sweeps sweeps/*.yaml --out shapes.json
+       python jax_export/export.py --shapes shapes.json --out artifacts
 
 Every graph is written as `<shape key>/<graph>.<platform>.mlirbc` (the raw module that Rust compiles
 through PJRT) and, for the CPU, `<graph>.jaxexport` (the serialized jax.export.Exported, which the
@@ -9,7 +10,6 @@ parity test and `idx bench` run through jax). Each file is written atomically, t
 
 import argparse
 import concurrent.futures
-import glob
 import hashlib
 import json
 import os
@@ -24,7 +24,8 @@ import jaxlib
 import jaxlib.mlir.dialects.stablehlo as stablehlo
 
 from graphs import ShapeSet, export
-from shapes import shapes_for_configs, shapes_for_sweeps, source_hash
+import shapes as shape_plan
+from shapes import NOT_GRAPH_SOURCES, key_hash, source_hash
 
 PLATFORMS = ("cpu", "cuda")
 MANIFEST_FORMAT = 1
@@ -59,7 +60,7 @@ def spec_json(spec):
     return {"name": name, "shape": list(shape), "dtype": dtype}
 
 
-def export_shape_set(shape, out: pathlib.Path) -> dict:
+def export_shape_set(key: str, shape, out: pathlib.Path) -> dict:
     shape_set = ShapeSet(shape)
     graphs = {}
     for graph in shape_set.graphs():
@@ -67,13 +68,13 @@ def export_shape_set(shape, out: pathlib.Path) -> dict:
         for platform in PLATFORMS:
             exported = export(graph, platform)
             module = exported.mlir_module_serialized
-            name = f"{shape.key}/{graph.name}.{platform}.mlirbc"
+            name = f"{key}/{graph.name}.{platform}.mlirbc"
             write_atomic(out / name, module)
             files[platform] = {"file": name, "sha256": hashlib.sha256(module).hexdigest()}
             if platform == "cpu":
                 serialized = exported.serialize()
-                write_atomic(out / f"{shape.key}/{graph.name}.jaxexport", bytes(serialized))
-                files["jax"] = {"file": f"{shape.key}/{graph.name}.jaxexport"}
+                write_atomic(out / f"{key}/{graph.name}.jaxexport", bytes(serialized))
+                files["jax"] = {"file": f"{key}/{graph.name}.jaxexport"}
         graphs[graph.name] = {
             "files": files,
             "inputs": [spec_json(s) for s in graph.inputs],
@@ -83,7 +84,7 @@ def export_shape_set(shape, out: pathlib.Path) -> dict:
         }
     return {
         "shape": {k: getattr(shape, k) for k in shape.__dataclass_fields__},
-        "shape_hash": shape.hash,
+        "shape_hash": key_hash(key),
         "param_counts": shape_set.param_counts(),
         "num_params": len(shape_set.param_specs),
         "num_state": len(shape_set.state_specs),
@@ -94,25 +95,23 @@ def export_shape_set(shape, out: pathlib.Path) -> dict:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--configs", default="configs/*.yaml", help="glob of configs whose shapes to export")
-    parser.add_argument("--sweeps", default="", help="glob of sweeps whose runs' shapes to export too")
+    parser.add_argument("--shapes", required=True, type=pathlib.Path, help="what `idx shapes` wrote")
     parser.add_argument("--out", default="artifacts", type=pathlib.Path)
     parser.add_argument("--jobs", default=1, type=int, help="shape sets exported in parallel")
     args = parser.parse_args()
 
-    config_paths = sorted(glob.glob(args.configs))
-    if not config_paths:
-        sys.exit(f"export: no config matches {args.configs!r}")
-    sweep_paths = sorted(glob.glob(args.sweeps)) if args.sweeps else []
-    shapes = dict(sorted({**shapes_for_configs(config_paths), **shapes_for_sweeps(sweep_paths)}.items()))
+    shapes, plan = shape_plan.load(args.shapes)
+    if not shapes:
+        sys.exit(f"export: {args.shapes} names no shape sets")
     manifest = {
         "format": MANIFEST_FORMAT,
         "jax_version": jax.__version__,
         "jaxlib_version": jaxlib.__version__,
         "stablehlo_version": stablehlo.get_current_version(),
         "source_hash": source_hash(SOURCES),
-        "configs": config_paths,
-        "sweeps": sweep_paths,
+        "unhashed_sources": list(NOT_GRAPH_SOURCES),
+        "configs": plan["configs"],
+        "sweeps": plan["sweeps"],
         "compile_options": write_compile_options(args.out),
         "shape_sets": {},
     }
@@ -120,7 +119,7 @@ def main():
     # jax is not fork-safe: workers are spawned, each exporting whole shape sets.
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(max(args.jobs, 1), mp_context=context) as pool:
-        futures = {key: pool.submit(export_shape_set, shape, args.out) for key, shape in shapes.items()}
+        futures = {key: pool.submit(export_shape_set, key, shape, args.out) for key, shape in shapes.items()}
         for index, (key, future) in enumerate(futures.items()):
             manifest["shape_sets"][key] = future.result()
             print(f"[{index + 1}/{len(shapes)}] {key} ({time.time() - start:.0f} s)", flush=True)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 import optim
 from objectives import BY_NAME
-from shapes import GATHER, POLICY_OBJECTIVES, Shape
+from shapes import GATHER, Shape
 
 
 @dataclasses.dataclass
@@ -164,7 +164,7 @@ class ShapeSet:
                 self.eval_metrics,
             ),
         ]
-        if shape.objective in POLICY_OBJECTIVES:
+        if hasattr(objective, "act"):
             obs = objective.obs_spec(shape)
 
             def act(*args):

@@ -168,7 +168,6 @@ def test_resnet18_has_torchvisions_trunk():
 def test_gather_picks_rows_and_stacks_actions_dimension_major():
     shape = Shape("gather", 2, 3, 1, 0, 2, 4, 0, frames=6)
     (graph,) = ShapeSet(shape).graphs()
-    assert shape.key == "gather-px2-a3-t1-s0-n2-b4-k0-f6"
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 255, (6, 2, 2, 3), dtype=np.uint8)
     actions = rng.normal(size=(6, 3)).astype(np.float32)
@@ -221,10 +220,3 @@ def test_shared_crop_shifts_o_and_next_o_alike(shared):
     obs, next_obs = views(crop_obs, frames, True, shape), views(crop_next, frames, True, shape)
     same = np.array_equal(np.asarray(obs), np.asarray(next_obs))
     assert same == shared
-
-
-def test_crop_keys_name_only_non_reference_crops():
-    base = Shape("id", 48, 2, 2, 0, 1, 64, 10)
-    assert base.key == "id-px48-a2-t2-s0-n1-b64-k10"
-    assert Shape("id", 48, 2, 2, 0, 1, 64, 10, crop_pad=4).key.endswith("-c4")
-    assert Shape("id", 48, 2, 2, 0, 1, 64, 10, shared_crop=True).key.endswith("-c8s")

@@ -8,15 +8,15 @@ use crate::compile_cache::{CompileCache, Origin};
 pub use crate::runtime::TensorSpec;
 use crate::runtime::{Client, Executable};
 use anyhow::{bail, Context, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 pub const MANIFEST_FORMAT: u32 = 1;
-pub const EXPORT_HINT: &str = "run `make export` (it exports every shape that configs/*.yaml need; \
-     for another config: `.venv/bin/python jax_export/export.py --configs <config> --out artifacts`)";
+pub const EXPORT_HINT: &str = "run `make export` (it exports every shape that configs/*.yaml and \
+     sweeps/*.yaml need; for a config of your own as well: `make export EXTRA_CONFIGS=<config>`)";
 
 #[derive(Debug, Deserialize, Clone)]
 pub struct GraphFile {
@@ -34,7 +34,7 @@ pub struct GraphSpec {
     pub metrics: Vec<String>,
 }
 
-#[derive(Debug, Deserialize, Clone, PartialEq, Eq)]
+#[derive(Debug, Deserialize, Serialize, Clone, PartialEq, Eq)]
 pub struct ShapeKey {
     pub objective: String,
     pub image_size: u32,
@@ -70,7 +70,7 @@ fn default_crop_pad() -> u32 {
 }
 
 impl ShapeKey {
-    /// The canonical key string; jax_export/shapes.py builds the same one.
+    /// The canonical key string: the directory and manifest key of the exported set.
     pub fn key(&self) -> String {
         let heads = match self.heads {
             0 | 1 => String::new(),
@@ -139,6 +139,10 @@ pub struct Manifest {
     pub jaxlib_version: String,
     pub stablehlo_version: String,
     pub source_hash: String,
+    /// The exporter's files that run graphs rather than define them, left out of `source_hash`
+    /// (jax_export/shapes.py's `NOT_GRAPH_SOURCES`, recorded here so the list lives in one place).
+    #[serde(default)]
+    pub unhashed_sources: Vec<String>,
     /// Per device, jax's own serialized compile options, so PJRT compiles as jax.jit does.
     #[serde(default)]
     pub compile_options: BTreeMap<String, String>,
@@ -199,7 +203,7 @@ impl Artifacts {
         let Some(sources) = self.sources_dir() else {
             return Ok(());
         };
-        let current = source_hash(&sources)?;
+        let current = source_hash(&sources, &self.manifest.unhashed_sources)?;
         if current != self.manifest.source_hash {
             bail!(
                 "exported graphs in {} are stale: {} changed since they were exported \
@@ -320,14 +324,11 @@ impl Artifacts {
     }
 }
 
-/// Files that run graphs rather than define them (jax_export/shapes.py's NOT_GRAPH_SOURCES).
-const NOT_GRAPH_SOURCES: &[&str] = &["run_exported.py", "convert_weights.py", "state_floor.py"];
-
-/// sha256 over `*.py` under `root` (tests and runners excluded), in sorted relative-path order: the
-/// same bytes jax_export/shapes.py hashes.
-pub fn source_hash(root: &Path) -> Result<String> {
+/// sha256 over `*.py` under `root` (tests and the `unhashed` file names excluded), in sorted
+/// relative-path order: the same bytes jax_export/shapes.py hashes.
+pub fn source_hash(root: &Path, unhashed: &[String]) -> Result<String> {
     let mut files = Vec::new();
-    collect_py(root, root, &mut files)?;
+    collect_py(root, root, unhashed, &mut files)?;
     files.sort();
     let mut digest = Sha256::new();
     for relative in files {
@@ -341,7 +342,7 @@ pub fn source_hash(root: &Path) -> Result<String> {
     Ok(hex(&digest.finalize()))
 }
 
-fn collect_py(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
+fn collect_py(root: &Path, dir: &Path, unhashed: &[String], out: &mut Vec<String>) -> Result<()> {
     for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
         let path = entry?.path();
         let name = path
@@ -351,15 +352,49 @@ fn collect_py(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
             .to_string();
         if path.is_dir() {
             if name != "__pycache__" {
-                collect_py(root, &path, out)?;
+                collect_py(root, &path, unhashed, out)?;
             }
-        } else if name.ends_with(".py")
-            && !name.starts_with("test_")
-            && !NOT_GRAPH_SOURCES.contains(&name.as_str())
-        {
+        } else if name.ends_with(".py") && !name.starts_with("test_") && !unhashed.contains(&name) {
             let relative = path.strip_prefix(root).expect("under root");
             out.push(relative.to_string_lossy().replace('\\', "/"));
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_name_only_what_differs_from_the_defaults() {
+        let base = ShapeKey {
+            objective: "id".into(),
+            image_size: 48,
+            action_dim: 2,
+            target_dim: 2,
+            state_dim: 0,
+            nstep: 1,
+            batch: 64,
+            infer_batch: 10,
+            heads: 1,
+            frames: 0,
+            crop_pad: DEFAULT_CROP_PAD,
+            shared_crop: false,
+        };
+        assert_eq!(base.key(), "id-px48-a2-t2-s0-n1-b64-k10");
+        let with = |f: fn(&mut ShapeKey)| {
+            let mut key = base.clone();
+            f(&mut key);
+            key.key()
+        };
+        assert_eq!(with(|k| k.heads = 4), "id-px48-a2-t2-s0-n1-b64-k10-h4");
+        assert_eq!(with(|k| k.frames = 6), "id-px48-a2-t2-s0-n1-b64-k10-f6");
+        assert_eq!(with(|k| k.crop_pad = 4), "id-px48-a2-t2-s0-n1-b64-k10-c4");
+        assert_eq!(
+            with(|k| k.shared_crop = true),
+            "id-px48-a2-t2-s0-n1-b64-k10-c8s"
+        );
+        assert_eq!(base.hash().len(), 16);
+    }
 }

@@ -178,3 +178,49 @@ pub fn import_kitchen(from: &Path, out: &Path, image_size: usize) -> Result<()> 
     }
     Ok(())
 }
+
+/// Every shape set that `configs` and the runs of `sweeps` need, by key: what `idx shapes` writes
+/// for the exporter.
+pub fn shapes_of(
+    configs: &[std::path::PathBuf],
+    sweeps: &[std::path::PathBuf],
+) -> Result<std::collections::BTreeMap<String, crate::artifacts::ShapeKey>> {
+    let mut all: Vec<Config> = configs
+        .iter()
+        .map(|p| Config::load(p))
+        .collect::<Result<_>>()?;
+    for path in sweeps {
+        let sweep = crate::sweep::Sweep::load(path)?;
+        all.extend(sweep.runs.into_iter().map(|run| run.config));
+    }
+    Ok(all
+        .iter()
+        .flat_map(Config::shape_keys)
+        .map(|key| (key.key(), key))
+        .collect())
+}
+
+/// `idx shapes`: the JSON that `jax_export/export.py --shapes` reads.
+pub fn shapes(
+    configs: &[std::path::PathBuf],
+    sweeps: &[std::path::PathBuf],
+    out: Option<&Path>,
+) -> Result<()> {
+    anyhow::ensure!(
+        !configs.is_empty() || !sweeps.is_empty(),
+        "idx shapes: name --configs or --sweeps"
+    );
+    let plan = serde_json::json!({
+        "configs": configs,
+        "sweeps": sweeps,
+        "shape_sets": shapes_of(configs, sweeps)?,
+    });
+    let text = serde_json::to_string_pretty(&plan)? + "\n";
+    match out {
+        Some(path) => crate::atomic_file::write_atomic(path, text.as_bytes()),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
+    }
+}

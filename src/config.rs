@@ -4,6 +4,7 @@
 
 use crate::artifacts::{Artifacts, DEFAULT_CROP_PAD};
 use anyhow::{Context, Result};
+use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -41,6 +42,16 @@ pub enum Objective {
 }
 
 impl Objective {
+    /// Every objective, in the paper's order.
+    pub fn all() -> &'static [Objective] {
+        Objective::value_variants()
+    }
+
+    /// The objective a config names (`id`, `fd_i`, ...).
+    pub fn from_name(name: &str) -> Option<Objective> {
+        Objective::all().iter().copied().find(|o| o.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Objective::Id => "id",
@@ -75,14 +86,13 @@ impl Objective {
     }
 }
 
+/// What a policy head reads: a frozen encoder pretrained by one of the objectives, or a baseline.
+/// Configs name it as the objective does (`id`, `fd_i`, ...) or `pixels_aug`, `states`, `imagenet`,
+/// `r3m`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(try_from = "String", into = "String")]
 pub enum Representation {
-    Id,
-    Bc,
-    FdI,
-    FdE,
-    Cont,
+    Pretrained(Objective),
     PixelsAug,
     States,
     /// A frozen ImageNet ResNet-18 (timm's), on weights the user brings (`finetune.weights`).
@@ -91,32 +101,58 @@ pub enum Representation {
     R3m,
 }
 
+impl TryFrom<String> for Representation {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Representation, String> {
+        Representation::paper_order()
+            .into_iter()
+            .find(|r| r.name() == name)
+            .ok_or_else(|| {
+                let known: Vec<&str> = (Representation::paper_order().iter())
+                    .map(|r| r.name())
+                    .collect();
+                format!(
+                    "unknown representation {name:?}, expected one of {}",
+                    known.join(", ")
+                )
+            })
+    }
+}
+
+impl From<Representation> for String {
+    fn from(representation: Representation) -> String {
+        representation.name().to_string()
+    }
+}
+
 /// The width of the frozen encoders' features: the pretrained ones, and the brought ResNet-18.
 pub const FEATURES: u32 = 64;
 pub const RESNET_FEATURES: u32 = 512;
 
 impl Representation {
-    /// Every representation in the paper's order (its figures and tables).
-    pub const PAPER_ORDER: [Representation; 9] = [
-        Representation::Id,
-        Representation::Bc,
-        Representation::FdI,
-        Representation::FdE,
-        Representation::Cont,
-        Representation::Imagenet,
-        Representation::R3m,
-        Representation::PixelsAug,
-        Representation::States,
-    ];
+    /// Every representation in the paper's order (its figures and tables): the objectives, then
+    /// the brought encoders and the scratch baselines.
+    pub fn paper_order() -> Vec<Representation> {
+        let pretrained = Objective::all().iter().copied();
+        (pretrained.map(Representation::Pretrained))
+            .chain([
+                Representation::Imagenet,
+                Representation::R3m,
+                Representation::PixelsAug,
+                Representation::States,
+            ])
+            .collect()
+    }
 
     /// The config's (and the run directory's) name of the representation.
     pub fn name(self) -> &'static str {
         match self {
+            Representation::Pretrained(objective) => objective.name(),
             Representation::PixelsAug => "pixels_aug",
             Representation::States => "states",
             Representation::Imagenet => "imagenet",
             Representation::R3m => "r3m",
-            other => other.encoder().expect("pretrained").name(),
         }
     }
 
@@ -134,19 +170,12 @@ impl Representation {
         }
     }
 
-    /// The pretraining objective behind a representation; none for the scratch baselines.
+    /// The pretraining objective behind a representation; none for the baselines.
     pub fn encoder(self) -> Option<Objective> {
-        Some(match self {
-            Representation::Id => Objective::Id,
-            Representation::Bc => Objective::Bc,
-            Representation::FdI => Objective::FdI,
-            Representation::FdE => Objective::FdE,
-            Representation::Cont => Objective::Cont,
-            Representation::PixelsAug
-            | Representation::States
-            | Representation::Imagenet
-            | Representation::R3m => return None,
-        })
+        match self {
+            Representation::Pretrained(objective) => Some(objective),
+            _ => None,
+        }
     }
 }
 

@@ -114,6 +114,19 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The shape sets that configs and sweeps need, as the JSON `jax_export/export.py --shapes`
+    /// exports: the one derivation of shape keys.
+    Shapes {
+        /// Config files (configs/*.yaml).
+        #[arg(long, num_args = 0..)]
+        configs: Vec<PathBuf>,
+        /// Sweep files (sweeps/*.yaml): every run's config.
+        #[arg(long, num_args = 0..)]
+        sweeps: Vec<PathBuf>,
+        /// Write the JSON here (atomically) instead of to stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Check the installation for --device: plugin, MuJoCo, assets, EGL, fonts, artifacts,
     /// compile cache and free disk; each failure names its fix.
     Doctor,
@@ -351,6 +364,11 @@ fn main() -> Result<()> {
             out,
             threads,
         } => idx::commands::generate(&config, &overrides.set, out.as_deref(), threads),
+        Command::Shapes {
+            configs,
+            sweeps,
+            out,
+        } => idx::commands::shapes(&configs, &sweeps, out.as_deref()),
         Command::Doctor => {
             if !idx::doctor::doctor(cli.device, &artifacts_dir, std::path::Path::new("runs"))? {
                 std::process::exit(1);

@@ -1,45 +1,41 @@
-//! The manifest serves every shipped config and sweep: Rust derives the same shape keys from
-//! configs/*.yaml and the runs of sweeps/*.yaml as the exporter did, and every graph's module is on
-//! disk.
+//! The manifest serves every shipped config and sweep: exactly the shape sets that `idx shapes`
+//! derives from configs/*.yaml and the runs of sweeps/*.yaml, with every graph's module on disk.
 
 use idx::artifacts::Artifacts;
-use idx::config::Config;
 use std::collections::BTreeSet;
 use std::path::Path;
 
 #[test]
-fn rust_and_exporter_derive_the_same_shape_sets() {
+fn the_manifest_holds_every_shape_set_the_shipped_configs_and_sweeps_need() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let artifacts = Artifacts::open(&root.join("artifacts")).unwrap();
-    let mut configs = Vec::new();
-    for entry in std::fs::read_dir(root.join("configs")).unwrap() {
-        configs.push(Config::load(&entry.unwrap().path()).unwrap());
-    }
-    for entry in std::fs::read_dir(root.join("sweeps")).unwrap() {
-        let sweep = idx::sweep::Sweep::load(&entry.unwrap().path()).unwrap();
-        configs.extend(sweep.runs.into_iter().map(|run| run.config));
-    }
-    let mut needed = BTreeSet::new();
-    for config in configs {
-        for key in config.shape_keys() {
-            let set = artifacts.shape_set(&key).unwrap();
-            for (graph, spec) in &set.graphs {
-                for platform in ["cpu", "cuda"] {
-                    let file = &spec.files[platform].file;
-                    assert!(
-                        artifacts.dir.join(file).is_file(),
-                        "{} {graph}: {file} missing",
-                        key.key()
-                    );
-                }
+    let files = |dir: &str| -> Vec<std::path::PathBuf> {
+        let mut paths: Vec<_> = std::fs::read_dir(root.join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        paths.sort();
+        paths
+    };
+    let needed = idx::commands::shapes_of(&files("configs"), &files("sweeps")).unwrap();
+    for key in needed.values() {
+        let set = artifacts.shape_set(key).unwrap();
+        for (graph, spec) in &set.graphs {
+            for platform in ["cpu", "cuda"] {
+                let file = &spec.files[platform].file;
+                assert!(
+                    artifacts.dir.join(file).is_file(),
+                    "{} {graph}: {file} missing",
+                    key.key()
+                );
             }
-            needed.insert(key.key());
         }
     }
     let exported: BTreeSet<String> = artifacts.manifest.shape_sets.keys().cloned().collect();
+    let needed: BTreeSet<String> = needed.into_keys().collect();
     assert_eq!(
         needed, exported,
-        "Rust's and jax_export/shapes.py's shape sets differ"
+        "the manifest is not the shipped configs' (make export)"
     );
 }
 

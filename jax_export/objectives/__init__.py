@@ -6,19 +6,18 @@
 - `encode(params, pixels)` for pretraining objectives, or `obs_spec(shape)` and `act(params, obs, shape)`
   for policies;
 - or `FROZEN = True`, `init` and `encode` only, for an encoder whose weights the user brings.
+
+Each module names itself (`NAME`, as configs and shape keys spell it); adding an objective is adding
+its module here and its variant to Rust's `Objective`.
 """
 
-from . import behavior_cloning, contrastive, finetune_bc, forward_explicit, forward_implicit
-from . import inverse_dynamics, pixels_aug, resnet18, states
+import importlib
+import pkgutil
 
-BY_NAME = {
-    "id": inverse_dynamics,
-    "bc": behavior_cloning,
-    "fd_i": forward_implicit,
-    "fd_e": forward_explicit,
-    "cont": contrastive,
-    "finetune_bc": finetune_bc,
-    "pixels_aug": pixels_aug,
-    "states": states,
-    "resnet18": resnet18,
-}
+HELPERS = ("common",)
+
+BY_NAME = {}
+for _info in pkgutil.iter_modules(__path__):
+    if _info.name not in HELPERS:
+        _module = importlib.import_module(f".{_info.name}", __name__)
+        BY_NAME[_module.NAME] = _module

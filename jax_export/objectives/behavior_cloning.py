@@ -7,6 +7,9 @@ from networks import PolicyHead
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "bc"
+
 encode = common.encode
 
 

@@ -11,6 +11,9 @@ from networks import Projector
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "cont"
+
 encode = common.encode
 
 

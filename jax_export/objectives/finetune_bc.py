@@ -6,6 +6,9 @@ from networks import PolicyHead
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "finetune_bc"
+
 
 def batch_spec(shape):
     return [

@@ -8,6 +8,9 @@ from networks import ActionEncoder, Decoder
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "fd_e"
+
 batch_spec = common.pixel_batch
 encode = common.encode
 

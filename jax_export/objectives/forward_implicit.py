@@ -10,6 +10,9 @@ from networks import ActionEncoder, Projector
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "fd_i"
+
 
 batch_spec = common.pixel_batch
 encode = common.encode

@@ -8,6 +8,9 @@ from networks import ConvPolicy
 
 from . import common
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "pixels_aug"
+
 
 def batch_spec(shape):
     pixels = (shape.batch, shape.image_size, shape.image_size, 3)

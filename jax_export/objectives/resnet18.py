@@ -12,6 +12,9 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+# The name configs and shape keys give this objective (Rust's `Objective::name` or graph name).
+NAME = "resnet18"
+
 FROZEN = True
 FEATURES = 512
 MEAN = jnp.array([0.485, 0.456, 0.406], jnp.float32)

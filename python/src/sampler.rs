@@ -1,6 +1,7 @@
 //! `idx.Sampler`: the pretraining batches `idx run` draws from a store, from Python.
 
 use crate::value_error;
+use idx::config::Objective;
 use idx::data::{Episode, TransitionSampler};
 use idx::runtime::TensorSpec;
 use idx::seeded::SplitMix64;
@@ -56,13 +57,15 @@ impl Sampler {
         ];
         // The stream's objective doesn't change which transitions the sampler picks, only their
         // sequence; an unknown name would silently give a sequence no run uses.
-        if !["id", "bc", "fd_i", "fd_e", "cont"].contains(&objective) {
+        let Some(parsed) = Objective::from_name(objective) else {
+            let names: Vec<&str> = Objective::all().iter().map(|o| o.name()).collect();
             return Err(PyValueError::new_err(format!(
-                "objective must be one of id, bc, fd_i, fd_e, cont, got {objective:?}"
+                "objective must be one of {}, got {objective:?}",
+                names.join(", ")
             )));
-        }
+        };
         // Cont's one graph serves every horizon, as in idx run.
-        let n = if objective == "cont" { 1 } else { nstep };
+        let n = if parsed == Objective::Cont { 1 } else { nstep };
         Ok(Sampler {
             episodes,
             specs,

@@ -5,7 +5,8 @@ use crate::artifacts::{ShapeKey, DEFAULT_CROP_PAD};
 use anyhow::{Context, Result};
 
 impl Config {
-    /// The shape sets this config's stages need; jax_export/shapes.py derives the same list.
+    /// The shape sets this config's stages need: the one derivation (`idx shapes` writes it for
+    /// the exporter).
     pub fn shape_keys(&self) -> Vec<ShapeKey> {
         let env = &self.env;
         let infer = self.eval.num_envs;

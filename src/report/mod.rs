@@ -334,7 +334,7 @@ fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
 /// The distinct names, representations in the paper's order (others, such as `state`, first).
 fn in_paper_order(names: impl IntoIterator<Item = String>) -> Vec<String> {
     let mut names: Vec<String> = names.into_iter().collect();
-    let order = Representation::PAPER_ORDER;
+    let order = Representation::paper_order();
     names.sort_by_key(|n| (order.iter().position(|r| r.name() == n), n.clone()));
     names.dedup();
     names
