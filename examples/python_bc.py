@@ -1,8 +1,8 @@
 """Pixel behaviour cloning in JAX from an idx episode store, evaluated in idx's vector env.
 
     make python                                   # builds and installs the idx package
-    target/release/idx generate configs/demo.yaml --out runs/demo
-    .venv/bin/python examples/python_bc.py runs/demo/data/pretrain --task point-mass
+    target/release/idx generate configs/demo.yaml --out runs/demo-data
+    .venv/bin/python examples/python_bc.py runs/demo-data/pretrain --task point-mass
 
 The policy is jax_export's networks: the pixel encoder (conv, spatial softmax, 64-d) and the
 policy head, here given the episode's goal beside the pixels' features, since the point mass and

@@ -445,29 +445,55 @@ fn is_scratch(record: &Record) -> bool {
 
 /// Whether a record sits at its base's default point on every axis but `free`: the largest
 /// sizes and step count, the smallest horizon, out-of-distribution evaluation, the reference's
-/// crop and the base config's learning rate.
+/// crop and the base config's learning rate. Where the sweep varied `free` only at another value
+/// of an axis (crops at 4000 steps, learning rates at 1000), the figure is drawn there instead:
+/// at the value with the most values of `free`.
 fn at_default(records: &[Record], record: &Record, free: Option<Axis>) -> bool {
     AXES.iter().filter(|&&a| Some(a) != free).all(|&axis| {
         if pretraining_only(axis) && is_scratch(record) {
             return true;
         }
-        let of_base = records
+        let of_base: Vec<&Record> = records
             .iter()
             .filter(|r| r.facts.base == record.facts.base)
-            .filter(|r| !(pretraining_only(axis) && is_scratch(r)));
-        let values: Vec<f64> = of_base.map(|r| value(&r.facts, axis)).collect();
-        let default = match axis {
-            Axis::PretrainSize | Axis::FinetuneSize | Axis::PretrainSteps => {
-                values.iter().copied().reduce(f64::max)
-            }
+            .filter(|r| !(pretraining_only(axis) && is_scratch(r)))
+            .collect();
+        let values: Vec<f64> = of_base.iter().map(|r| value(&r.facts, axis)).collect();
+        let largest = |values: &[f64]| values.iter().copied().reduce(f64::max);
+        let preferred = |values: &[f64]| match axis {
+            Axis::PretrainSize | Axis::FinetuneSize | Axis::PretrainSteps => largest(values),
             Axis::Nstep | Axis::InDistribution => values.iter().copied().reduce(f64::min),
             Axis::Crop => Some((2 * crate::artifacts::DEFAULT_CROP_PAD) as f64),
             // The base config's lr; a sweep.json without it falls back to the commonest.
             Axis::PretrainLr => match record.facts.base_pretrain_lr {
                 lr if lr > 0.0 => Some(lr as f64),
-                _ => most_common(&values),
+                _ => most_common(values),
             },
         };
+        let mut default = preferred(&values);
+        if let Some(free) = free {
+            // How many values of `free` the sweep ran at each value of this axis.
+            let spread = |x: f64| {
+                let mut seen: Vec<f64> = (of_base.iter())
+                    .filter(|r| value(&r.facts, axis) == x)
+                    .map(|r| value(&r.facts, free))
+                    .collect();
+                seen.sort_by(f64::total_cmp);
+                seen.dedup();
+                seen.len()
+            };
+            let most = values.iter().map(|&x| spread(x)).max().unwrap_or(0);
+            if default.is_none_or(|d| spread(d) < most) {
+                let widest: Vec<f64> = values
+                    .iter()
+                    .copied()
+                    .filter(|&x| spread(x) == most)
+                    .collect();
+                default = preferred(&widest)
+                    .filter(|d| widest.contains(d))
+                    .or(largest(&widest));
+            }
+        }
         Some(value(&record.facts, axis)) == default
     })
 }
@@ -760,5 +786,47 @@ mod tests {
         assert!((bar.stderr - (0.5f64 / 3.0).sqrt() / 2.0).abs() < 1e-12);
         assert_eq!(mean_stderr(&[0.25]).unwrap().stderr, 0.0);
         assert!(mean_stderr(&[]).is_none());
+    }
+
+    fn id_run(steps: u64, pad: u32) -> Record {
+        let facts = serde_json::json!({
+            "id": format!("id-{steps}-{pad}"), "base": "b", "env": "point_mass",
+            "inferrable": false, "representations": ["id"], "pretrain_episodes": 1000,
+            "finetune_episodes": 2, "context": 0, "seeds": [0], "nstep": 1,
+            "in_distribution": false, "pretrain_steps": steps, "pretrain_lr": 4e-3,
+            "crop": {"pad": pad, "shared": false}, "base_pretrain_lr": 4e-3,
+        });
+        Record {
+            facts: serde_json::from_value(facts).unwrap(),
+            representation: "id".into(),
+            success: 0.5,
+            train_loss: None,
+            val_loss: None,
+        }
+    }
+
+    #[test]
+    fn a_figure_is_drawn_where_its_axis_was_varied() {
+        // Steps 1k, 4k and 16k with the reference's crop; the crops varied only at 4k.
+        let records: Vec<Record> = [(1000, 8), (4000, 8), (16000, 8), (4000, 0), (4000, 4)]
+            .into_iter()
+            .map(|(steps, pad)| id_run(steps, pad))
+            .collect();
+        let shown = |free: Option<Axis>| -> Vec<String> {
+            (records.iter())
+                .filter(|r| at_default(&records, r, free))
+                .map(|r| r.facts.id.clone())
+                .collect()
+        };
+        // Figure 1 holds the longest pretraining and the reference's crop.
+        assert_eq!(shown(None), ["id-16000-8"]);
+        assert_eq!(
+            shown(Some(Axis::Crop)),
+            ["id-4000-8", "id-4000-0", "id-4000-4"]
+        );
+        assert_eq!(
+            shown(Some(Axis::PretrainSteps)),
+            ["id-1000-8", "id-4000-8", "id-16000-8"]
+        );
     }
 }
