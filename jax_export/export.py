@@ -24,8 +24,7 @@ import jaxlib
 import jaxlib.mlir.dialects.stablehlo as stablehlo
 
 from graphs import ShapeSet, export
-import shapes as shape_plan
-from shapes import NOT_GRAPH_SOURCES, key_hash, source_hash
+from shapes import NOT_GRAPH_SOURCES, key_hash, load_shapes, source_hash
 
 PLATFORMS = ("cpu", "cuda")
 MANIFEST_FORMAT = 1
@@ -100,7 +99,7 @@ def main():
     parser.add_argument("--jobs", default=1, type=int, help="shape sets exported in parallel")
     args = parser.parse_args()
 
-    shapes, plan = shape_plan.load(args.shapes)
+    shapes, plan = load_shapes(args.shapes)
     if not shapes:
         sys.exit(f"export: {args.shapes} names no shape sets")
     manifest = {

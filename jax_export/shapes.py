@@ -2,8 +2,8 @@
 
 A shape set is one objective at fixed static shapes. Rust derives the list and each set's key from
 the configs (src/config/graph_plan.rs) and writes it as JSON (`idx shapes --configs ... --sweeps ...
---out FILE`); the exporter reads that file ([`load`]) rather than deriving it again, so a config key
-that changes a graph is interpreted in one place.
+--out FILE`); the exporter reads that file (`load_shapes`) rather than deriving it again, so a
+config key that changes a graph is interpreted in one place.
 """
 
 import dataclasses
@@ -33,7 +33,7 @@ class Shape:
     shared_crop: bool = False  # one crop for o and o' (the reference's `single_aug`)
 
 
-def load(path) -> tuple[dict[str, Shape], dict]:
+def load_shapes(path) -> tuple[dict[str, Shape], dict]:
     """The shape sets of an `idx shapes` file, by key in key order, and the whole file."""
     with open(path) as f:
         plan = json.load(f)

@@ -230,11 +230,14 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let facts: Vec<&RunFacts> = sweep.runs.iter().map(|r| &r.facts).collect();
     let plan_path = out.join("sweep.json");
-    if plan_path.exists() {
-        let text = std::fs::read(&plan_path)
-            .with_context(|| format!("reading {}", plan_path.display()))?;
+    let existing = match std::fs::read(&plan_path) {
+        Ok(text) => Some(text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("reading {}", plan_path.display())),
+    };
+    if let Some(text) = &existing {
         // Compared as JSON, field by field, so facts that a newer idx records are not changes.
-        let before: Vec<serde_json::Value> = serde_json::from_slice(&text)
+        let before: Vec<serde_json::Value> = serde_json::from_slice(text)
             .with_context(|| format!("{} is not a sweep plan", plan_path.display()))?;
         // Through the text, as the old plan was: an f32 lr read back from JSON is an f64.
         let now: Vec<serde_json::Value> = serde_json::from_slice(&serde_json::to_vec(&facts)?)?;
@@ -258,7 +261,7 @@ fn write_plan(out: &Path, sweep: &Sweep) -> Result<()> {
     // Every shard of a SLURM array writes the plan at once: each through its own temporary file,
     // and only when the plan changed.
     let plan = serde_json::to_vec_pretty(&facts)?;
-    if std::fs::read(&plan_path).ok().as_deref() != Some(&plan[..]) {
+    if existing.as_deref() != Some(&plan[..]) {
         crate::atomic_file::write_atomic_shared(&plan_path, &plan)?;
     }
     for run in &sweep.runs {
