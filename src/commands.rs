@@ -110,7 +110,7 @@ pub fn generate(
             config.path.display()
         )
     })?;
-    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+    let setup = crate::envs::setup(&config.env, (&config.render).into())?;
     let threads = threads.unwrap_or_else(crate::envs::default_threads);
     for plan in crate::data::plans(
         data,

@@ -438,8 +438,38 @@ pub struct Config {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub probe: Option<ProbeConfig>,
     pub eval: EvalConfig,
+    #[serde(default, skip_serializing_if = "RenderConfig::is_default")]
+    pub render: RenderConfig,
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// How frames are drawn, where a faster way gives other pixels (docs/metaworld.md, "Rendering
+/// only what is kept"). The default draws exactly the reference's frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderConfig {
+    /// Meta-World: draw only the kept 120×120 window of the 320×240 frame, through a shifted
+    /// viewport. Faster, but a few pixels per frame differ from the full frame's (mostly by one
+    /// level), so it changes the data; for throughput studies, not the paper's configs.
+    #[serde(default)]
+    pub crop_viewport: bool,
+}
+
+impl RenderConfig {
+    fn is_default(&self) -> bool {
+        *self == RenderConfig::default()
+    }
+}
+
+impl EnvName {
+    /// The Meta-World envs (one task or a split), which render a crop of a larger frame.
+    pub fn is_metaworld(self) -> bool {
+        matches!(
+            self,
+            EnvName::PickPlace | EnvName::Door | EnvName::MetaworldMl45 | EnvName::MetaworldR3m
+        )
+    }
 }
 
 /// The representation probes of docs/reference.md §6: BC heads (MLP 256-256, dropout 0.1, tanh output)
@@ -689,6 +719,26 @@ eval:
         assert!(err.contains("`env.image_size` is not a section"), "{err}");
         let err = format!("{:#}", with_sets(&["seed=1", "seed=2"]).unwrap_err());
         assert!(err.contains("set twice"), "{err}");
+    }
+
+    #[test]
+    fn the_cropped_viewport_is_for_metaworld_and_is_recorded() {
+        let err = format!(
+            "{:#}",
+            with_sets(&["render.crop_viewport=true"]).unwrap_err()
+        );
+        assert!(
+            err.contains("--set render.crop_viewport=true") && err.contains("Meta-World"),
+            "{err}"
+        );
+        let text = SMOKE.replace("synthetic", "pick_place");
+        let plain = parse(&text).unwrap();
+        assert!(!serde_yaml::to_string(&plain).unwrap().contains("render"));
+        let overrides = ["render.crop_viewport=true".parse().unwrap()];
+        let config = Config::parse_with(&text, Path::new("test.yaml"), &overrides).unwrap();
+        assert!(config.render.crop_viewport);
+        let resolved = serde_yaml::to_string(&config).unwrap();
+        assert!(resolved.contains("crop_viewport: true"), "{resolved}");
     }
 
     #[test]

@@ -103,27 +103,59 @@ fn bad_input_gets_a_clear_error() {
     env.step(&[0.1, 0.0, 0.0, 1.0]).unwrap();
 }
 
+/// A task's example frame (docs/frames/README.md): 30 expert steps from seed 3.
+fn example_frame(task: &str) -> Vec<u8> {
+    let hide = task == "pick-place";
+    let mut env = MetaWorld::new(task, pixels(hide), StateKeys::PositionGoalObject).unwrap();
+    let layout = env.draw_layout(&mut SplitMix64::new(3));
+    env.reset(3, &layout).unwrap();
+    for _ in 0..30 {
+        let action = env.expert_action();
+        env.step(&action).unwrap();
+    }
+    env.observe().unwrap().pixels
+}
+
+fn frames_dir() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames")
+}
+
 /// With IDX_SAVE_FRAMES=1, writes one seeded frame per ported task to docs/frames/ as PPM.
 #[test]
 fn example_frames() {
     let Ok(_) = std::env::var("IDX_SAVE_FRAMES") else {
         return;
     };
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames");
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(frames_dir()).unwrap();
     for task in tasks() {
-        let hide = task == "pick-place";
-        let mut env = MetaWorld::new(task, pixels(hide), StateKeys::PositionGoalObject).unwrap();
-        let layout = env.draw_layout(&mut SplitMix64::new(3));
-        env.reset(3, &layout).unwrap();
-        for _ in 0..30 {
-            let action = env.expert_action();
-            env.step(&action).unwrap();
-        }
-        let pixels = env.observe().unwrap().pixels;
         let mut ppm = b"P6\n120 120\n255\n".to_vec();
-        ppm.extend_from_slice(&pixels);
-        std::fs::write(dir.join(format!("{task}.ppm")), ppm).unwrap();
+        ppm.extend_from_slice(&example_frame(task));
+        std::fs::write(frames_dir().join(format!("{task}.ppm")), ppm).unwrap();
+    }
+}
+
+/// The default rendering path draws every task's example frame exactly as committed: reading
+/// back only the kept window changes no pixel of the full-frame render it was cropped from.
+#[test]
+fn every_example_frame_is_drawn_exactly() {
+    for task in tasks() {
+        let file = std::fs::File::open(frames_dir().join(format!("{task}.png"))).unwrap();
+        let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+            .read_info()
+            .unwrap();
+        let mut expected = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut expected).unwrap();
+        assert_eq!(
+            (info.width, info.height, info.color_type),
+            (120, 120, png::ColorType::Rgb),
+            "{task}.png"
+        );
+        let drawn = example_frame(task);
+        assert_eq!(
+            differing(&drawn, &expected[..info.buffer_size()]),
+            0,
+            "{task}: the frame differs from docs/frames/{task}.png"
+        );
     }
 }
 

@@ -416,7 +416,7 @@ pub fn make_vec_from_config(
     seed: u64,
 ) -> PyResult<VecEnv> {
     let config = idx::config::Config::load(&path).map_err(value_error)?;
-    let mut setup = envs::setup(&config.env, RenderSettings::default()).map_err(value_error)?;
+    let mut setup = envs::setup(&config.env, (&config.render).into()).map_err(value_error)?;
     setup.context_of = match split {
         "pretrain" => setup.context_of,
         "finetune" => setup.finetune_context_of.clone(),

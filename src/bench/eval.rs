@@ -16,6 +16,7 @@ use std::time::Instant;
 pub fn eval(
     config: &Path,
     single_config: &Path,
+    overrides: &[crate::config::Override],
     artifacts_dir: &Path,
     device: Device,
     pairs: usize,
@@ -23,14 +24,14 @@ pub fn eval(
 ) -> Result<()> {
     use crate::run::{evaluate, Policy, PolicyInput};
     use crate::train::Inference;
-    let (config, artifacts) = crate::config::Config::open(config, &[], artifacts_dir)?;
-    let (single, _) = crate::config::Config::open(single_config, &[], artifacts_dir)?;
+    let (config, artifacts) = crate::config::Config::open(config, overrides, artifacts_dir)?;
+    let (single, _) = crate::config::Config::open(single_config, overrides, artifacts_dir)?;
     anyhow::ensure!(
         single.eval.num_envs == 1 && single.env.image_size == config.env.image_size,
         "{} must have the same shapes with eval.num_envs: 1",
         single.path.display()
     );
-    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+    let setup = crate::envs::setup(&config.env, (&config.render).into())?;
     let k = config.eval.num_envs as usize;
     let envs = crate::envs::VecEnv::new(setup.factory.clone(), k, crate::envs::default_threads())?;
     let client = Client::open(device)?;

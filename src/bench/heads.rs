@@ -30,7 +30,7 @@ pub struct HeadsBench<'a> {
 /// encoded once by the frozen encoder (randomly initialized: speed does not depend on training).
 pub fn heads(bench: &HeadsBench, artifacts_dir: &Path, device: Device) -> Result<()> {
     let (config, artifacts) = crate::config::Config::open(bench.config, &[], artifacts_dir)?;
-    let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+    let setup = crate::envs::setup(&config.env, (&config.render).into())?;
     let client = Client::open(device)?;
     let k = config.eval.num_envs as usize;
     anyhow::ensure!(

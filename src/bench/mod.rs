@@ -120,6 +120,7 @@ pub fn point_mass(pairs: usize, frames: usize) -> Result<()> {
         shadows: true,
         reflections: true,
         multisampling: true,
+        ..RenderSettings::default()
     };
     let mut envs = [
         PointMass::new(reference)?,

@@ -17,9 +17,13 @@ const SCRIPT: &str = "tests/oracle/render_bench.py";
 const KITCHEN_SCRIPT: &str = "tests/oracle/kitchen_render_bench.py";
 const KITCHEN: &str = "kitchen";
 
-fn pixels(task: &str) -> Pixels {
+/// `crop_viewport`: draw only the kept window (`render.crop_viewport`, not pixel-identical).
+fn pixels(task: &str, crop_viewport: bool) -> Pixels {
     Pixels {
-        settings: RenderSettings::default(),
+        settings: RenderSettings {
+            crop_viewport,
+            ..RenderSettings::default()
+        },
         image_size: metaworld::IMAGE_SIZE,
         hide_goal: task == "pick-place",
     }
@@ -29,7 +33,12 @@ fn pixels(task: &str) -> Pixels {
 type Starts = Vec<(u64, Vec<f64>)>;
 
 /// The scene's env factory, its action width and `envs` episode starts.
-fn scene(task: &str, envs: usize, rng: &mut SplitMix64) -> Result<(EnvFactory, usize, Starts)> {
+fn scene(
+    task: &str,
+    envs: usize,
+    crop_viewport: bool,
+    rng: &mut SplitMix64,
+) -> Result<(EnvFactory, usize, Starts)> {
     if task == KITCHEN {
         let factory: EnvFactory = Arc::new(|| {
             let pixels = Some((RenderSettings::default(), kitchen::IMAGE_SIZE));
@@ -41,7 +50,8 @@ fn scene(task: &str, envs: usize, rng: &mut SplitMix64) -> Result<(EnvFactory, u
     }
     let name = task.to_string();
     let factory: EnvFactory = Arc::new(move || {
-        let env = MetaWorld::new(&name, Some(pixels(&name)), StateKeys::PositionGoalObject)?;
+        let pixels = Some(pixels(&name, crop_viewport));
+        let env = MetaWorld::new(&name, pixels, StateKeys::PositionGoalObject)?;
         Ok(Box::new(env) as Box<dyn Env>)
     });
     let spec = metaworld::spec(task)?;
@@ -52,9 +62,15 @@ fn scene(task: &str, envs: usize, rng: &mut SplitMix64) -> Result<(EnvFactory, u
 }
 
 /// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each.
-fn lockstep_fps(task: &str, envs: usize, threads: usize, steps: usize) -> Result<f64> {
+fn lockstep_fps(
+    task: &str,
+    envs: usize,
+    threads: usize,
+    steps: usize,
+    crop_viewport: bool,
+) -> Result<f64> {
     let mut rng = SplitMix64::new(0);
-    let (factory, action_dim, starts) = scene(task, envs, &mut rng)?;
+    let (factory, action_dim, starts) = scene(task, envs, crop_viewport, &mut rng)?;
     let pool = VecEnv::new(factory, envs, threads)?;
     pool.reset(&starts)?;
     pool.observe()?;
@@ -97,7 +113,7 @@ fn python_fps(task: &str, frames: usize, repeats: usize) -> Result<(String, Vec<
         "--repeats",
         &repeats.to_string(),
     ]);
-    if task != KITCHEN && pixels(task).hide_goal {
+    if task != KITCHEN && pixels(task, false).hide_goal {
         command.arg("--hide-goal");
     }
     let output = command.output().context("running the Python renderer")?;
@@ -133,11 +149,16 @@ pub fn render(task: &str, repeats: usize, steps: usize, threads: usize) -> Resul
         "EGL: {displays} display(s) with GL renderer {renderer}, taken by worker threads in turn"
     );
     // Interleave the sides so that machine noise hits each.
-    let (mut one, mut all, mut python) = (Vec::new(), Vec::new(), Vec::new());
+    let cropping = task != KITCHEN;
+    let (mut one, mut cropped, mut all, mut python) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut version = String::new();
     for _ in 0..repeats {
-        one.push(lockstep_fps(task, 1, 1, steps)?);
-        all.push(lockstep_fps(task, 2 * threads, threads, steps)?);
+        one.push(lockstep_fps(task, 1, 1, steps, false)?);
+        if cropping {
+            cropped.push(lockstep_fps(task, 1, 1, steps, true)?);
+        }
+        all.push(lockstep_fps(task, 2 * threads, threads, steps, false)?);
         let (v, fps) = python_fps(task, steps, 1)?;
         version = v;
         python.extend(fps);
@@ -150,5 +171,14 @@ pub fn render(task: &str, repeats: usize, steps: usize, threads: usize) -> Resul
     );
     println!("python mujoco {version}: {python:8.1} env-steps/s (mujoco.Renderer, 1 thread)");
     println!("ratio {:.2}", one / python);
+    if cropping {
+        let cropped = median(&cropped);
+        println!(
+            "idx, 1 thread, render.crop_viewport: {cropped:8.1} env-steps/s ({:.2}x the \
+             default; not pixel-identical)",
+            cropped / one
+        );
+        println!("ratio with render.crop_viewport {:.2}", cropped / python);
+    }
     Ok(())
 }

@@ -26,6 +26,15 @@ impl Config {
                 ),
             )?;
         }
+        if self.render.crop_viewport && !env.name.is_metaworld() {
+            fail(
+                "render.crop_viewport",
+                format!(
+                    "is on, but only Meta-World envs crop their frames, and {:?} does not",
+                    env.name
+                ),
+            )?;
+        }
         let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
         let tasks = match env.name {
             _ if splits.contains(&env.name) => 5,

@@ -23,6 +23,10 @@ pub struct RenderSettings {
     pub reflections: bool,
     /// MSAA in the offscreen buffer (the model's `offsamples`, 4 by default in MuJoCo).
     pub multisampling: bool,
+    /// Where a camera keeps only a window of its frame (Meta-World's crop), draw only that window
+    /// through a shifted full-frame viewport. Faster, but llvmpipe's rasterizer does not give
+    /// exactly the pixels of the full frame (docs/metaworld.md), so it is off by default.
+    pub crop_viewport: bool,
 }
 
 impl RenderSettings {
@@ -61,6 +65,33 @@ pub struct FreeView {
     pub elevation: f64,
 }
 
+/// The part of a `full_width` x `full_height` frame that a camera keeps: `width` x `height`
+/// pixels whose bottom-left corner is (`left`, `bottom`) in OpenGL's window coordinates (origin
+/// at the bottom-left). The projection is always the full frame's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Window {
+    pub full_width: usize,
+    pub full_height: usize,
+    pub left: usize,
+    pub bottom: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Window {
+    /// The whole frame.
+    pub fn full(width: usize, height: usize) -> Window {
+        Window {
+            full_width: width,
+            full_height: height,
+            left: 0,
+            bottom: 0,
+            width,
+            height,
+        }
+    }
+}
+
 /// MuJoCo's offscreen rendering of one view, in an EGL context of its own.
 struct Renderer {
     scene: MjvScene,
@@ -69,12 +100,19 @@ struct Renderer {
     gl: GlContext,
     camera: MjvCamera,
     option: MjvOption,
-    width: usize,
-    height: usize,
+    window: Window,
+    /// Draws into a buffer of the window's size through a full-frame viewport shifted by the
+    /// window's corner, instead of drawing the full frame and reading the window back.
+    shifted: bool,
 }
 
 impl Renderer {
-    fn new(model: &MjModel, camera: MjvCamera, width: usize, height: usize) -> Result<Renderer> {
+    fn new(model: &MjModel, camera: MjvCamera, window: Window, shifted: bool) -> Result<Renderer> {
+        let (width, height) = if shifted {
+            (window.width, window.height)
+        } else {
+            (window.full_width, window.full_height)
+        };
         let gl = GlContext::new(width, height).context("creating the offscreen renderer")?;
         gl.make_current()?;
         // SAFETY: `gl` is current on this thread, and is current again whenever the context is
@@ -88,12 +126,12 @@ impl Renderer {
             gl,
             camera,
             option: MjvOption::default(),
-            width,
-            height,
+            window,
+            shifted,
         })
     }
 
-    /// The data's current state as uint8 HWC, top row first.
+    /// The window of the data's current state as uint8 HWC, bottom row first (OpenGL's order).
     fn render<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
         &mut self,
         data: &mut MjData<M>,
@@ -101,14 +139,33 @@ impl Renderer {
         self.gl.make_current()?;
         self.scene
             .update(data, &self.option, &MjvPerturb::default(), &mut self.camera);
-        let viewport = MjrRectangle::new(0, 0, self.width as i32, self.height as i32);
-        self.scene.render(&viewport, &self.context);
-        let mut rgb = vec![0; self.width * self.height * 3];
+        let w = self.window;
+        let (full, kept) = if self.shifted {
+            let full = MjrRectangle::new(
+                -(w.left as i32),
+                -(w.bottom as i32),
+                w.full_width as i32,
+                w.full_height as i32,
+            );
+            (
+                full,
+                MjrRectangle::new(0, 0, w.width as i32, w.height as i32),
+            )
+        } else {
+            let full = MjrRectangle::new(0, 0, w.full_width as i32, w.full_height as i32);
+            let kept = MjrRectangle::new(
+                w.left as i32,
+                w.bottom as i32,
+                w.width as i32,
+                w.height as i32,
+            );
+            (full, kept)
+        };
+        self.scene.render(&full, &self.context);
+        let mut rgb = vec![0; w.width * w.height * 3];
         self.context
-            .read_pixels(Some(&mut rgb), None, &viewport)
+            .read_pixels(Some(&mut rgb), None, &kept)
             .map_err(|e| anyhow::anyhow!("reading the rendered frame: {e:?}"))?;
-        // OpenGL reads rows bottom-up.
-        flip_image_vertically(&mut rgb, self.height, self.width * 3);
         Ok(rgb)
     }
 }
@@ -136,11 +193,12 @@ struct RendererKey {
     buffer: [i32; 3],
     /// Fixed camera id, or a free camera's lookat, distance, azimuth and elevation (as bits).
     view: (i32, [u64; 6]),
-    size: (usize, usize),
+    window: Window,
+    shifted: bool,
 }
 
 impl RendererKey {
-    fn of(model: &MjModel, camera: &MjvCamera, width: usize, height: usize) -> RendererKey {
+    fn of(model: &MjModel, camera: &MjvCamera, window: Window, shifted: bool) -> RendererKey {
         let global = &model.ffi().vis.global;
         let quality = &model.ffi().vis.quality;
         let [x, y, z] = camera.lookat.map(f64::to_bits);
@@ -156,7 +214,8 @@ impl RendererKey {
             layout: model.layout().clone(),
             buffer: [global.offwidth, global.offheight, quality.offsamples],
             view: (camera.fixedcamid, free),
-            size: (width, height),
+            window,
+            shifted,
         }
     }
 }
@@ -179,7 +238,20 @@ pub fn thread_renderers() -> usize {
 
 impl Camera {
     pub fn fixed(model: &MjModel, camera_id: usize, width: usize, height: usize) -> Result<Camera> {
-        Camera::new(model, MjvCamera::new_fixed(camera_id), width, height)
+        let window = Window::full(width, height);
+        Camera::new(model, MjvCamera::new_fixed(camera_id), window, false)
+    }
+
+    /// A model camera keeping `window` of its frame. `shifted` draws only the window (see
+    /// `Renderer::shifted`); the model's offscreen buffer must then be the window's size, else the
+    /// full frame's.
+    pub fn fixed_window(
+        model: &MjModel,
+        camera_id: usize,
+        window: Window,
+        shifted: bool,
+    ) -> Result<Camera> {
+        Camera::new(model, MjvCamera::new_fixed(camera_id), window, shifted)
     }
 
     /// A free camera looking at `lookat` from `distance`, at `azimuth` and `elevation` degrees
@@ -190,11 +262,11 @@ impl Camera {
         camera.distance = view.distance;
         camera.azimuth = view.azimuth;
         camera.elevation = view.elevation;
-        Camera::new(model, camera, width, height)
+        Camera::new(model, camera, Window::full(width, height), false)
     }
 
-    fn new(model: &MjModel, camera: MjvCamera, width: usize, height: usize) -> Result<Camera> {
-        let key = RendererKey::of(model, &camera, width, height);
+    fn new(model: &MjModel, camera: MjvCamera, window: Window, shifted: bool) -> Result<Camera> {
+        let key = RendererKey::of(model, &camera, window, shifted);
         let shared = RENDERERS.with(|pool| {
             let mut pool = pool.borrow_mut();
             pool.retain(|(_, renderer)| renderer.strong_count() > 0);
@@ -205,20 +277,31 @@ impl Camera {
         let renderer = match shared {
             Some(renderer) => renderer,
             None => {
-                let renderer = Rc::new(RefCell::new(Renderer::new(model, camera, width, height)?));
+                let renderer = Renderer::new(model, camera, window, shifted)?;
+                let renderer = Rc::new(RefCell::new(renderer));
                 RENDERERS.with(|pool| pool.borrow_mut().push((key, Rc::downgrade(&renderer))));
                 renderer
             }
         };
         Ok(Camera {
             renderer,
-            width,
-            height,
+            width: window.width,
+            height: window.height,
         })
     }
 
     /// Renders the data's current state as uint8 HWC, top row first.
     pub fn render<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
+        &mut self,
+        data: &mut MjData<M>,
+    ) -> Result<Vec<u8>> {
+        let mut rgb = self.render_bottom_up(data)?;
+        flip_image_vertically(&mut rgb, self.height, self.width * 3);
+        Ok(rgb)
+    }
+
+    /// Renders the data's current state as uint8 HWC, bottom row first (OpenGL's order).
+    pub fn render_bottom_up<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
         &mut self,
         data: &mut MjData<M>,
     ) -> Result<Vec<u8>> {

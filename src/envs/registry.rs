@@ -3,7 +3,7 @@
 use super::kitchen::{self, Kitchen, KitchenOptions};
 use super::metaworld::{self, MetaWorld, MultiTask, Pixels, StateKeys};
 use super::{Env, EnvFactory, PointMass, RenderSettings};
-use crate::config::{EnvConfig, EnvName};
+use crate::config::{EnvConfig, EnvName, RenderConfig};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Result};
 use std::sync::Arc;
@@ -143,6 +143,15 @@ pub fn single_task(
                 layout,
                 false,
             ))
+        }
+    }
+}
+
+impl From<&RenderConfig> for RenderSettings {
+    fn from(config: &RenderConfig) -> RenderSettings {
+        RenderSettings {
+            crop_viewport: config.crop_viewport,
+            ..RenderSettings::default()
         }
     }
 }

@@ -36,7 +36,7 @@ pub use multitask::MultiTask;
 pub use pick_place::SPEC as PICK_PLACE;
 pub use task::{Obs, TaskSpec};
 
-use super::{asset_dir, Camera, Env, Observation, RenderSettings};
+use super::{asset_dir, Camera, Env, Observation, RenderSettings, Window};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Context, Result};
 use sawyer::{Sawyer, FRAME_SKIP};
@@ -159,8 +159,6 @@ pub struct Pixels {
 
 struct Crop {
     camera: Camera,
-    size: usize,
-    offset: usize,
 }
 
 pub struct MetaWorld {
@@ -459,17 +457,9 @@ impl MetaWorld {
         let Some(crop) = self.crop.as_mut() else {
             return Ok(Vec::new());
         };
-        let full = crop.camera.render(&mut self.sawyer.data)?;
-        let (width, height) = (crop.camera.width, crop.camera.height);
-        let (size, offset) = (crop.size, crop.offset);
-        let mut out = Vec::with_capacity(size * size * 3);
-        // The reference read mujoco-py's buffer, bottom row first, and cropped that: row r of
-        // its image is row height-1-r of an upright render. `corner2` looks upright that way.
-        for r in offset..offset + size {
-            let start = ((height - 1 - r) * width + offset) * 3;
-            out.extend_from_slice(&full[start..start + size * 3]);
-        }
-        Ok(out)
+        // The reference read mujoco-py's buffer, bottom row first, and cropped that; the camera's
+        // window is that crop, read in the same order.
+        crop.camera.render_bottom_up(&mut self.sawyer.data)
     }
 }
 
@@ -518,16 +508,26 @@ fn corner2_crop(sawyer: &mut Sawyer, pixels: Pixels) -> Result<Crop> {
     }
     // SAFETY: the renderer only reads the model; apply() writes visual options and colours.
     let model = unsafe { sawyer.data.model_mut() };
-    pixels.settings.apply(model, width, height);
+    let window = Window {
+        full_width: width,
+        full_height: height,
+        left: offset,
+        bottom: offset,
+        width: size,
+        height: size,
+    };
+    let shifted = pixels.settings.crop_viewport;
+    let (buffer_width, buffer_height) = if shifted {
+        (size, size)
+    } else {
+        (width, height)
+    };
+    pixels.settings.apply(model, buffer_width, buffer_height);
     let camera_id = model
         .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_CAMERA, "corner2")
         .context("the Meta-World model has no `corner2` camera")?;
-    let camera = Camera::fixed(model, camera_id, width, height)?;
-    Ok(Crop {
-        camera,
-        size,
-        offset,
-    })
+    let camera = Camera::fixed_window(model, camera_id, window, shifted)?;
+    Ok(Crop { camera })
 }
 
 impl Env for MetaWorld {
