@@ -16,6 +16,7 @@ pub mod envs;
 pub mod interrupt;
 pub mod jax_reference;
 pub mod npy;
+pub mod plan;
 pub mod progress;
 pub mod project_files;
 pub mod report;

@@ -114,6 +114,17 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// What a run or sweep will do (datasets, train steps, heads, rollouts) and its estimated
+    /// time on --device, from rates measured there once and cached.
+    Plan {
+        /// A config, or a sweep file (with `grids:`).
+        path: PathBuf,
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Print every part (dataset, stage, head set, rollouts), not only the totals.
+        #[arg(long)]
+        details: bool,
+    },
     /// The shape sets that configs and sweeps need, as the JSON `jax_export/export.py --shapes`
     /// exports: the one derivation of shape keys.
     Shapes {
@@ -211,6 +222,9 @@ enum Bench {
         /// Groups of num_envs episodes per side in each pair.
         #[arg(long, default_value_t = 1)]
         groups: usize,
+        /// Applied to both configs, e.g. `--set render.crop_viewport=true`.
+        #[command(flatten)]
+        overrides: Overrides,
     },
     /// Finetuning plus evaluating S BC heads on one frozen encoder: one vmapped learner and one
     /// rollout loop over S x K environments, against the S heads one after another.
@@ -245,7 +259,7 @@ enum Bench {
         /// A ported Meta-World task, e.g. pick-place or door-open, or `kitchen`.
         #[arg(long, default_value = "pick-place")]
         env: String,
-        /// Interleaved repeats of (1 thread, all threads, Python).
+        /// Interleaved repeats of (1 thread, 1 thread with `render.crop_viewport`, all threads, Python).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
         /// Env-steps per environment in each repeat.
@@ -364,6 +378,11 @@ fn main() -> Result<()> {
             out,
             threads,
         } => idx::commands::generate(&config, &overrides.set, out.as_deref(), threads),
+        Command::Plan {
+            path,
+            overrides,
+            details,
+        } => idx::plan::plan(&path, &overrides.set, &artifacts_dir, cli.device, details),
         Command::Shapes {
             configs,
             sweeps,
@@ -402,10 +421,12 @@ fn main() -> Result<()> {
                     single_config,
                     pairs,
                     groups,
+                    overrides,
                 },
         } => idx::bench::eval(
             &config,
             &single_config,
+            &overrides.set,
             &artifacts_dir,
             cli.device,
             pairs,

@@ -142,12 +142,65 @@ fn smoke_config_runs_every_stage_and_representation() {
         }
     }
     assert!(table.contains("pixels_aug") && table.contains("states"));
+    plan_counts_what_the_run_did(&config, &out);
 
     // A rerun finds every stage done and changes nothing.
     let before = std::fs::read(out.join("summary.json")).unwrap();
     let output = succeed(idx_run(&config_path, &out, &[]));
     assert!(String::from_utf8_lossy(&output.stderr).contains("done, skipped"));
     assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
+}
+
+/// `idx plan`'s work for the config is what the run wrote: each dataset's env-steps, each
+/// stage's train steps and each representation's rollouts.
+fn plan_counts_what_the_run_did(config: &Config, out: &Path) {
+    use idx::plan::Work;
+    let last_step = |csv: &Path| column(csv, "loss").last().map_or(0, |(step, _)| *step);
+    let parts = idx::plan::parts_of(config).unwrap();
+    let mut stages = std::collections::BTreeSet::new();
+    for part in &parts {
+        let name = part.name.as_str();
+        stages.insert(part.stage);
+        match (&part.work, part.stage) {
+            (Work::Generate { env_steps, .. }, _) => {
+                let index = std::fs::read(out.join("data").join(name).join("index.json")).unwrap();
+                let index: serde_json::Value = serde_json::from_slice(&index).unwrap();
+                let lengths: u64 = index["episodes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|e| e["length"].as_u64().unwrap())
+                    .sum();
+                assert_eq!(*env_steps, lengths, "{name}: env-steps generated");
+            }
+            (Work::Train { steps, .. }, "pretrain") => {
+                let csv = out.join("pretrain").join(name).join("train.csv");
+                assert_eq!(*steps, last_step(&csv), "{name}: pretraining steps");
+            }
+            (Work::Train { steps, .. }, "finetune") => {
+                let done: u64 = (0..2)
+                    .map(|seed| {
+                        let dir = out.join("finetune").join(name).join(format!("seed-{seed}"));
+                        last_step(&dir.join("train.csv"))
+                    })
+                    .sum();
+                assert_eq!(*steps, done, "{name}: finetuning steps over both heads");
+            }
+            (Work::Rollout { episodes, .. }, _) => {
+                let rows: u64 = (0..2)
+                    .map(|seed| {
+                        let dir = out.join("finetune").join(name).join(format!("seed-{seed}"));
+                        let eval = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+                        eval.lines().count() as u64 - 1
+                    })
+                    .sum();
+                assert_eq!(*episodes, rows, "{name}: evaluation rollouts");
+            }
+            _ => {}
+        }
+    }
+    let expected = ["generate", "pretrain", "finetune", "evaluate"];
+    assert!(expected.iter().all(|s| stages.contains(s)), "{stages:?}");
 }
 
 /// Pretraining ID alone, 120 steps with a checkpoint every 20, streaming its data from disk

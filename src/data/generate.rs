@@ -12,7 +12,8 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 /// Environments per worker thread: two, so a thread renders one while the other's result is read.
-const ENVS_PER_THREAD: usize = 2;
+/// Environments per worker thread while generating (rendering overlaps physics).
+pub const ENVS_PER_THREAD: usize = 2;
 
 /// Generates (or finishes) the dataset `plan` in `dir`, returning its index.
 pub fn generate(

@@ -15,7 +15,7 @@ mod store;
 pub use collect::{collect_expert, Recording};
 pub use device_sampler::{DeviceDataset, Gather, RowIndex};
 pub use episode::Episode;
-pub use generate::generate;
+pub use generate::{generate, ENVS_PER_THREAD};
 pub use host_batch::{HostArray, HostBatch};
 pub use kitchen_import::{import_kitchen, ImportSummary};
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};

@@ -36,7 +36,7 @@ pub use train_loop::{train, train_fed, Done, Stage};
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
 use crate::config::{Config, Representation};
 use crate::data::{
-    DeviceDataset, Episode, EpisodeEntry, EpisodeSource, Gather, Store, StreamedStore,
+    DatasetPlan, DeviceDataset, Episode, EpisodeEntry, EpisodeSource, Gather, Store, StreamedStore,
     TransitionSampler,
 };
 use crate::envs::EnvSetup;
@@ -157,9 +157,9 @@ impl Run {
             resolved_path.display()
         );
         crate::interrupt::install();
-        let setup = crate::envs::setup(&config.env, crate::envs::RenderSettings::default())?;
+        let setup = crate::envs::setup(&config.env, (&config.render).into())?;
         let threads = options.threads.unwrap_or_else(crate::envs::default_threads);
-        let env_json = serde_json::to_string(&config.env)?;
+        let env_json = env_key(&config)?;
         let mut datasets = BTreeMap::new();
         match &data.import {
             Some(import) => {
@@ -179,11 +179,7 @@ impl Run {
                         continue;
                     }
                     let path = match &options.shared {
-                        Some(root) => root.join("data").join(format!(
-                            "{}-{}",
-                            plan.name,
-                            short_key(&[&env_json, &plan.hash()])
-                        )),
+                        Some(root) => root.join("data").join(shared_dataset(&env_json, &plan)),
                         None => dir.join("data").join(&plan.name),
                     };
                     let _lock = StageLock::acquire(&path)?;
@@ -192,30 +188,18 @@ impl Run {
                 }
             }
         }
-        // A pretraining stage's result depends on the env, its two datasets, the schedule, the
-        // batch, the crop and the seed (the objective and n-step name its directory).
         let shared = options.shared.as_ref().map(|root| {
-            let pretrain = config
-                .pretrain
-                .as_ref()
-                .map(|p| (p.steps, p.lr, p.batch_size, &p.batch_overrides, p.crop));
-            let parts = [
-                env_json.clone(),
-                // The datasets' directory names (their plan hashes), not their paths: the same
-                // sweep reached by a relative or an absolute --out shares its encoders.
-                format!("{:?}", datasets.get("pretrain").and_then(|p| p.file_name())),
-                format!(
-                    "{:?}",
-                    datasets.get("pretrain-eval").and_then(|p| p.file_name())
-                ),
-                format!("{pretrain:?} {} {}", config.seed, data.success_only),
-                // Absent, the key is the one runs had before the cap existed.
-                data.max_episodes
-                    .map_or(String::new(), |n| format!("max_episodes {n}")),
-            ];
+            // The datasets' directory names (their plan hashes), not their paths: the same
+            // sweep reached by a relative or an absolute --out shares its encoders.
+            let name = |set: &str| datasets.get(set).and_then(|p| p.file_name());
             SharedStages {
                 root: root.clone(),
-                key: short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>()),
+                key: shared_pretrain_key(
+                    &config,
+                    &env_json,
+                    name("pretrain"),
+                    name("pretrain-eval"),
+                ),
             }
         });
         Ok(Run {
@@ -295,6 +279,51 @@ fn train_on_rows(
             val_rows.sample(&specs, &mut rng)
         },
     )
+}
+
+/// The env's identity in the keys of shared stages: its config, and how it renders where that is
+/// not the default (frames drawn another way are other data; default keys stay as they were).
+pub fn env_key(config: &Config) -> Result<String> {
+    let mut key = serde_json::to_string(&config.env)?;
+    if config.render != crate::config::RenderConfig::default() {
+        key.push_str(&serde_json::to_string(&config.render)?);
+    }
+    Ok(key)
+}
+
+/// A sweep's shared dataset directory: its plan's name and a digest of the env and the plan.
+pub fn shared_dataset(env_key: &str, plan: &DatasetPlan) -> String {
+    format!("{}-{}", plan.name, short_key(&[env_key, &plan.hash()]))
+}
+
+/// The key of a sweep's shared pretraining stages: a stage's result depends on the env, its two
+/// datasets (by directory name), the schedule, the batch, the crop and the seed (the objective
+/// and n-step name its directory).
+pub fn shared_pretrain_key(
+    config: &Config,
+    env_key: &str,
+    pretrain_set: Option<&std::ffi::OsStr>,
+    eval_set: Option<&std::ffi::OsStr>,
+) -> String {
+    let pretrain = config
+        .pretrain
+        .as_ref()
+        .map(|p| (p.steps, p.lr, p.batch_size, &p.batch_overrides, p.crop));
+    let data = config.data.as_ref();
+    let parts = [
+        env_key.to_string(),
+        format!("{pretrain_set:?}"),
+        format!("{eval_set:?}"),
+        format!(
+            "{pretrain:?} {} {}",
+            config.seed,
+            data.is_some_and(|d| d.success_only)
+        ),
+        // Absent, the key is the one runs had before the cap existed.
+        data.and_then(|d| d.max_episodes)
+            .map_or(String::new(), |n| format!("max_episodes {n}")),
+    ];
+    short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 /// A short hex digest of `parts`, naming a shared stage.

@@ -51,6 +51,11 @@ impl Inference {
         self.input.shape[..self.batch_axes].iter().product::<i64>() as usize
     }
 
+    /// Bytes of one input batch.
+    pub fn input_bytes(&self) -> Result<usize> {
+        Ok(self.input.num_elements() * self.input.element_type()?.size())
+    }
+
     /// Values per row of the output.
     pub fn output_width(&self) -> usize {
         self.output.shape[self.batch_axes..].iter().product::<i64>() as usize

@@ -1,0 +1,451 @@
+//! `idx plan CONFIG|SWEEP`: what a run or a sweep will do, and how long it should take on a device.
+//!
+//! The work is counted from the config exactly as `idx run` lays it out: the datasets to generate
+//! (episodes, env-steps, frames), each training stage's steps and batch (pretraining, finetuning
+//! heads, probes), the frames encoded into frozen features, and the evaluation rollouts. A sweep's
+//! shared datasets, encoders and probes are counted once, by the keys its runs share them under.
+//! Each part's time comes from a rate measured on the device (`rates`), so an estimate is counts
+//! divided by rates; start-up, compilation (cached) and writing files are not in it.
+
+mod rates;
+
+use crate::artifacts::{Artifacts, ShapeKey};
+use crate::config::{Config, Objective, Override, Representation};
+use crate::runtime::Device;
+use anyhow::{Context, Result};
+use std::collections::BTreeSet;
+use std::path::Path;
+
+pub use rates::{EnvLoad, Rates};
+
+/// One piece of work of a run, in the units its rate is measured in.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Work {
+    /// Expert episodes stepped and rendered into a dataset.
+    Generate { load: EnvLoad, env_steps: u64 },
+    /// Train steps of one exported shape set.
+    Train { shape: ShapeKey, steps: u64 },
+    /// Frames through a frozen encoder's `encode` graph, in calls of its inference batch.
+    Encode { shape: ShapeKey, calls: u64 },
+    /// Policy rollouts: env-steps of lockstep environments, and one policy call per step of the
+    /// lockstep group through each of `policy`'s graphs.
+    Rollout {
+        load: EnvLoad,
+        episodes: u64,
+        env_steps: u64,
+        calls: u64,
+        policy: Vec<(ShapeKey, &'static str)>,
+    },
+}
+
+/// A named piece of work, with the key under which a sweep's runs would share it.
+#[derive(Clone, Debug)]
+pub struct Part {
+    pub stage: &'static str,
+    /// The dataset, objective or representation it belongs to.
+    pub name: String,
+    pub what: String,
+    pub work: Work,
+    pub shared_as: Option<String>,
+}
+
+/// Everything one run does, in order.
+pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
+    let setup = crate::envs::setup(&config.env, (&config.render).into())?;
+    let env_key = crate::run::env_key(config)?;
+    let data = config
+        .data
+        .as_ref()
+        .with_context(|| format!("{}: a run needs a `data` section", config.path.display()))?;
+    let threads = crate::envs::default_threads();
+    let steps = setup.max_steps as u64;
+    let mut parts = Vec::new();
+    let mut dataset_names = std::collections::BTreeMap::new();
+    if data.import.is_none() {
+        for plan in crate::data::plans(
+            data,
+            config.seed,
+            &*setup.context_of,
+            &*setup.finetune_context_of,
+        ) {
+            if config.pretrain.is_none() && plan.name.starts_with("pretrain") {
+                continue;
+            }
+            let shared = crate::run::shared_dataset(&env_key, &plan);
+            dataset_names.insert(plan.name.clone(), shared.clone());
+            parts.push(Part {
+                stage: "generate",
+                name: plan.name.clone(),
+                what: format!("{}: {} episodes", plan.name, plan.episodes.len()),
+                work: Work::Generate {
+                    load: EnvLoad::generation(config, threads),
+                    env_steps: plan.episodes.len() as u64 * steps,
+                },
+                shared_as: Some(format!("data {shared}")),
+            });
+        }
+    }
+    let frames = |episodes: usize| episodes as u64 * (steps + 1);
+    let calls = |rows: u64, batch: u32| rows.div_ceil(batch.max(1) as u64);
+    let infer = config.eval.num_envs;
+    let keys = config.shape_keys();
+    if let Some(pretrain) = &config.pretrain {
+        let name = |set: &str| dataset_names.get(set).map(std::ffi::OsStr::new);
+        let stage_key = crate::run::shared_pretrain_key(
+            config,
+            &env_key,
+            name("pretrain"),
+            name("pretrain-eval"),
+        );
+        for key in keys
+            .iter()
+            .filter(|k| Objective::from_name(&k.objective).is_some())
+        {
+            parts.push(Part {
+                stage: "pretrain",
+                name: format!("{}-n{}", key.objective, key.nstep),
+                what: format!("{} n={}: batch {}", key.objective, key.nstep, key.batch),
+                work: Work::Train {
+                    shape: key.clone(),
+                    steps: pretrain.steps,
+                },
+                shared_as: Some(format!("pretrain {stage_key} {}", key.key())),
+            });
+        }
+        if let Some(probe) = &config.probe {
+            let mut objectives = pretrain.objectives.clone();
+            objectives.dedup();
+            let sides = objectives.len() + 1;
+            let state = config.env.state_dim;
+            for objective in &objectives {
+                let encoder = config.pretrain_key(*objective)?;
+                let episodes = probe.episodes + validation_episodes(config);
+                parts.push(Part {
+                    stage: "probe",
+                    name: objective.name().to_string(),
+                    what: format!("{} features of {episodes} episodes", objective.name()),
+                    work: Work::Encode {
+                        calls: calls(frames(episodes), encoder.infer_batch),
+                        shape: encoder,
+                    },
+                    shared_as: Some(format!(
+                        "probe {stage_key} {:?} encode {}",
+                        probe,
+                        objective.name()
+                    )),
+                });
+            }
+            // Every ordered pair of sides (the state and each encoder): feature → feature,
+            // feature → state, state → feature, state → state.
+            let head = |input: u32, output: u32, objective: &str| {
+                keys.iter()
+                    .find(|k| {
+                        k.objective == objective
+                            && k.state_dim == input
+                            && k.action_dim == output
+                            && k.batch == probe.batch_size
+                            && k.heads == 1
+                    })
+                    .cloned()
+                    .with_context(|| format!("no probe shape set {objective} {input}→{output}"))
+            };
+            let r = (sides - 1) as u64;
+            for (count, shape, what) in [
+                (
+                    r * r,
+                    head(64, 64, "finetune_bc")?,
+                    "representation → representation",
+                ),
+                (r, head(64, state, "finetune_bc")?, "representation → state"),
+                (r, head(state, 64, "states")?, "state → representation"),
+                (1, head(state, state, "states")?, "state → state"),
+            ] {
+                if count == 0 {
+                    continue;
+                }
+                parts.push(Part {
+                    stage: "probe",
+                    name: what.to_string(),
+                    what: format!("{count} × {what}: batch {}", probe.batch_size),
+                    work: Work::Train {
+                        shape,
+                        steps: count * probe.steps,
+                    },
+                    shared_as: Some(format!("probe {stage_key} {:?} {what}", probe)),
+                });
+            }
+        }
+    }
+    if let Some(finetune) = &config.finetune {
+        let heads = config.finetune_seed_indices().len() as u64;
+        let eval_load = EnvLoad::evaluation(config, threads);
+        for &representation in &finetune.representations {
+            let shape = head_shape(config, &keys, representation)?;
+            let encoder = match representation.encoder() {
+                Some(objective) => Some(config.pretrain_key(objective)?),
+                None if representation.brings_weights() => Some(config.resnet_key()),
+                None => None,
+            };
+            let name = representation.name();
+            if let Some(encoder) = &encoder {
+                let episodes = finetune.episodes as u64 * heads;
+                parts.push(Part {
+                    stage: "finetune",
+                    name: name.to_string(),
+                    what: format!("{name}: features of {episodes} demos"),
+                    work: Work::Encode {
+                        shape: encoder.clone(),
+                        calls: calls(episodes * (steps + 1), encoder.infer_batch),
+                    },
+                    shared_as: None,
+                });
+            }
+            parts.push(Part {
+                stage: "finetune",
+                name: name.to_string(),
+                what: format!("{name}: {heads} heads, batch {}", finetune.batch_size),
+                work: Work::Train {
+                    shape: shape.clone(),
+                    steps: heads * finetune.steps_for(representation),
+                },
+                shared_as: None,
+            });
+            let episodes = heads * config.eval.episodes as u64;
+            let mut policy: Vec<(ShapeKey, &'static str)> = encoder
+                .map(|e| {
+                    (
+                        ShapeKey {
+                            infer_batch: infer,
+                            ..e
+                        },
+                        "encode",
+                    )
+                })
+                .into_iter()
+                .collect();
+            policy.push((shape, "act"));
+            parts.push(Part {
+                stage: "evaluate",
+                name: name.to_string(),
+                what: format!("{name}: {episodes} rollouts of ≤{steps} steps on {infer} envs"),
+                work: Work::Rollout {
+                    load: eval_load.clone(),
+                    episodes,
+                    env_steps: episodes * steps,
+                    calls: episodes.div_ceil(infer.max(1) as u64) * steps,
+                    policy,
+                },
+                shared_as: None,
+            });
+        }
+    }
+    Ok(parts)
+}
+
+/// Episodes of the pretraining validation split (`data::split`'s).
+fn validation_episodes(config: &Config) -> usize {
+    let Some(data) = &config.data else { return 0 };
+    let contexts = data.pretrain_episodes / data.episodes_per_context.max(1);
+    contexts.min(data.eval_contexts) * (data.episodes_per_context / 2).max(1)
+}
+
+/// The shape set a representation's policy head trains and acts with (one head, unbatched).
+fn head_shape(
+    config: &Config,
+    keys: &[ShapeKey],
+    representation: Representation,
+) -> Result<ShapeKey> {
+    let batch = config.finetune.as_ref().map_or(0, |f| f.batch_size);
+    let objective = match representation {
+        Representation::PixelsAug => "pixels_aug",
+        Representation::States => "states",
+        _ => "finetune_bc",
+    };
+    let width = representation.feature_width();
+    keys.iter()
+        .find(|k| {
+            k.objective == objective
+                && k.batch == batch
+                && k.heads == 1
+                && k.action_dim == config.env.action_dim
+                && width.is_none_or(|w| k.state_dim == w)
+        })
+        .cloned()
+        .with_context(|| format!("no finetuning shape set for {}", representation.name()))
+}
+
+/// A plan's parts with their estimated seconds, shared parts counted once.
+pub struct Estimate {
+    pub runs: usize,
+    pub rows: Vec<(Part, f64)>,
+    pub shared_skipped: usize,
+}
+
+impl Estimate {
+    pub fn total(&self) -> f64 {
+        self.rows.iter().map(|(_, s)| s).sum()
+    }
+
+    pub fn by_stage(&self) -> Vec<(&'static str, f64)> {
+        let mut stages: Vec<(&'static str, f64)> = Vec::new();
+        for (part, seconds) in &self.rows {
+            match stages.iter_mut().find(|(s, _)| *s == part.stage) {
+                Some((_, total)) => *total += seconds,
+                None => stages.push((part.stage, *seconds)),
+            }
+        }
+        stages
+    }
+}
+
+/// Estimates every run's parts from `rates`, counting shared parts once.
+pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
+    let mut seen = BTreeSet::new();
+    let mut rows = Vec::new();
+    let mut shared_skipped = 0;
+    for config in configs {
+        for part in parts_of(config)? {
+            if let Some(key) = &part.shared_as {
+                if !seen.insert(key.clone()) {
+                    shared_skipped += 1;
+                    continue;
+                }
+            }
+            let seconds = rates.seconds(config, &part.work)?;
+            rows.push((part, seconds));
+        }
+    }
+    Ok(Estimate {
+        runs: configs.len(),
+        rows,
+        shared_skipped,
+    })
+}
+
+/// The configs of a run (one) or a sweep (every run), with `--set` applied.
+fn configs_of(path: &Path, overrides: &[Override]) -> Result<Vec<Config>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let is_sweep = serde_yaml::from_str::<serde_yaml::Value>(&text)
+        .ok()
+        .and_then(|v| v.get("grids").cloned())
+        .is_some();
+    if is_sweep {
+        let sweep = crate::sweep::Sweep::load_with(path, overrides)?;
+        Ok(sweep.runs.into_iter().map(|r| r.config).collect())
+    } else {
+        Ok(vec![Config::load_with(path, overrides)?])
+    }
+}
+
+/// `idx plan`: prints the work of a config or sweep and its estimated time on `device`.
+pub fn plan(
+    path: &Path,
+    overrides: &[Override],
+    artifacts_dir: &Path,
+    device: Device,
+    details: bool,
+) -> Result<()> {
+    let configs = configs_of(path, overrides)?;
+    let artifacts = Artifacts::open(artifacts_dir)?;
+    for config in &configs {
+        config.check_exported(&artifacts).with_context(|| {
+            format!(
+                "{} needs a graph that is not exported",
+                config.path.display()
+            )
+        })?;
+    }
+    let mut rates = Rates::open(&artifacts, device)?;
+    let estimate = estimate(&configs, &mut rates)?;
+    rates.save()?;
+    println!(
+        "plan: {} ({} run{}) on {}; rates from {}",
+        path.display(),
+        estimate.runs,
+        if estimate.runs == 1 { "" } else { "s" },
+        rates.device_name(),
+        rates.path().display()
+    );
+    if details {
+        for (part, seconds) in &estimate.rows {
+            println!(
+                "  {:<9} {:<58} {}  {}",
+                part.stage,
+                part.what,
+                describe(&part.work),
+                hms(*seconds)
+            );
+        }
+    }
+    let mut totals = Totals::default();
+    for (part, _) in &estimate.rows {
+        totals.add(&part.work);
+    }
+    println!(
+        "work: {} env-steps rendered for data, {} train steps, {} encoder calls, {} rollout env-steps",
+        totals.generate, totals.train, totals.encode, totals.rollout
+    );
+    if estimate.shared_skipped > 0 {
+        println!(
+            "shared parts counted once: {} repeats left out",
+            estimate.shared_skipped
+        );
+    }
+    for (stage, seconds) in estimate.by_stage() {
+        println!("  {stage:<9} {}", hms(seconds));
+    }
+    println!(
+        "total     {} (one process at a time on this device)",
+        hms(estimate.total())
+    );
+    Ok(())
+}
+
+#[derive(Default)]
+struct Totals {
+    generate: u64,
+    train: u64,
+    encode: u64,
+    rollout: u64,
+}
+
+impl Totals {
+    fn add(&mut self, work: &Work) {
+        match work {
+            Work::Generate { env_steps, .. } => self.generate += env_steps,
+            Work::Train { steps, .. } => self.train += steps,
+            Work::Encode { calls, .. } => self.encode += calls,
+            Work::Rollout { env_steps, .. } => self.rollout += env_steps,
+        }
+    }
+}
+
+fn describe(work: &Work) -> String {
+    match work {
+        Work::Generate { env_steps, load } => {
+            format!("{env_steps} env-steps on {} envs", load.envs)
+        }
+        Work::Train { shape, steps } => format!("{steps} steps of {}", shape.key()),
+        Work::Encode { shape, calls } => format!("{calls} calls of {}", shape.key()),
+        Work::Rollout {
+            env_steps, calls, ..
+        } => format!("{env_steps} env-steps, {calls} policy calls"),
+    }
+}
+
+/// Seconds as `1h02m`, `3m05s` or `12.3s`.
+pub fn hms(seconds: f64) -> String {
+    let s = seconds.max(0.0);
+    if s >= 3600.0 {
+        format!(
+            "{}h{:02}m",
+            (s / 3600.0) as u64,
+            ((s % 3600.0) / 60.0) as u64
+        )
+    } else if s >= 60.0 {
+        format!("{}m{:02}s", (s / 60.0) as u64, (s % 60.0) as u64)
+    } else {
+        format!("{s:.1}s")
+    }
+}

@@ -1,0 +1,234 @@
+//! Measured rates for `idx plan`: seconds per train step of a shape set, per call of an inference
+//! graph, and per env-step of lockstep environments (physics and rendering). Each is measured once
+//! per device and kept in `rates.json` (under `$IDX_CACHE`, else beside the artifacts), so a
+//! second plan of the same shapes measures nothing. A measurement runs the real graphs on
+//! synthetic batches, and the real environments on random actions, for about a second each.
+
+use super::Work;
+use crate::artifacts::{Artifacts, ShapeKey};
+use crate::config::Config;
+use crate::envs::VecEnv;
+use crate::runtime::{Client, Device};
+use crate::seeded::SplitMix64;
+use crate::train::{synthetic_batch, Inference, Learner, Schedule};
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How long each measurement runs, at least (after one untimed warm-up).
+const MEASURE: Duration = Duration::from_millis(1500);
+
+/// Lockstep environments stepped together: a dataset's generation or a policy's evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvLoad {
+    pub envs: usize,
+    pub threads: usize,
+}
+
+impl EnvLoad {
+    /// `data::generate`'s environments: two per worker thread.
+    pub fn generation(_config: &Config, threads: usize) -> EnvLoad {
+        EnvLoad {
+            envs: threads * crate::data::ENVS_PER_THREAD,
+            threads,
+        }
+    }
+
+    /// Evaluation's `eval.num_envs` environments.
+    pub fn evaluation(config: &Config, threads: usize) -> EnvLoad {
+        EnvLoad {
+            envs: config.eval.num_envs as usize,
+            threads,
+        }
+    }
+}
+
+/// The rates measured on one device, and where they are kept.
+pub struct Rates<'a> {
+    artifacts: &'a Artifacts,
+    client: Option<Client>,
+    identity: String,
+    path: PathBuf,
+    /// Every device's table (so saving keeps the others'), by identity, then item.
+    all: BTreeMap<String, BTreeMap<String, f64>>,
+}
+
+impl<'a> Rates<'a> {
+    /// The rates of `device`, read from `rates.json` if it holds any.
+    pub fn open(artifacts: &'a Artifacts, device: Device) -> Result<Rates<'a>> {
+        let dir = crate::compile_cache::CompileCache::from_env()
+            .dir()
+            .map_or_else(|| artifacts.dir.clone(), Path::to_path_buf);
+        let path = dir.join("rates.json");
+        let all = match std::fs::read(&path) {
+            Ok(bytes) => serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+                eprintln!(
+                    "plan: {} is unreadable ({e}); measuring again",
+                    path.display()
+                );
+                BTreeMap::new()
+            }),
+            Err(_) => BTreeMap::new(),
+        };
+        let client = Client::open(device)?;
+        let (platform, version) = client.platform()?;
+        let threads = crate::envs::default_threads();
+        // The plugin's platform and version, and the env worker threads (rendering on CPU).
+        let identity = if version.is_empty() || version == platform {
+            format!("{platform}, {threads} threads")
+        } else {
+            format!("{platform} {version}, {threads} threads")
+        };
+        Ok(Rates {
+            artifacts,
+            client: Some(client),
+            identity,
+            path,
+            all,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn device_name(&self) -> &str {
+        &self.identity
+    }
+
+    pub fn save(&self) -> Result<()> {
+        if let Some(dir) = self.path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        crate::atomic_file::write_atomic_shared(&self.path, &serde_json::to_vec_pretty(&self.all)?)
+    }
+
+    /// Estimated seconds of one piece of `config`'s work.
+    pub fn seconds(&mut self, config: &Config, work: &Work) -> Result<f64> {
+        Ok(match work {
+            Work::Generate { load, env_steps } => {
+                *env_steps as f64 * self.env_step(config, load)?
+            }
+            Work::Train { shape, steps } => *steps as f64 * self.train_step(shape)?,
+            Work::Encode { shape, calls } => *calls as f64 * self.call(shape, "encode")?,
+            Work::Rollout {
+                load,
+                env_steps,
+                calls,
+                policy,
+                ..
+            } => {
+                let mut per_call = 0.0;
+                for (shape, graph) in policy {
+                    per_call += self.call(shape, graph)?;
+                }
+                *env_steps as f64 * self.env_step(config, load)? + *calls as f64 * per_call
+            }
+        })
+    }
+
+    /// A cached value, or `measure`'s (then cached).
+    fn cached(&mut self, item: String, measure: impl FnOnce(&Self) -> Result<f64>) -> Result<f64> {
+        if let Some(&value) = self.all.get(&self.identity).and_then(|t| t.get(&item)) {
+            return Ok(value);
+        }
+        eprintln!("plan: measuring {item}");
+        let value = measure(self).with_context(|| format!("measuring {item}"))?;
+        self.all
+            .entry(self.identity.clone())
+            .or_default()
+            .insert(item, value);
+        Ok(value)
+    }
+
+    fn client(&self) -> &Client {
+        self.client.as_ref().expect("opened with the rates")
+    }
+
+    /// Seconds per train step of a shape set.
+    fn train_step(&mut self, shape: &ShapeKey) -> Result<f64> {
+        self.cached(format!("train {}", shape.key()), |rates| {
+            let set = rates.artifacts.shape_set(shape)?;
+            let schedule = Schedule {
+                lr: 1e-4,
+                total_steps: 1_000_000,
+            };
+            let mut learner = Learner::new(rates.artifacts, rates.client(), set, 0, schedule)?;
+            let batch = synthetic_batch(&set.batch, 1)?.upload(rates.client())?;
+            learner.step(&batch)?;
+            per_repeat(|| learner.step(&batch).map(|_| ()))
+        })
+    }
+
+    /// Seconds per call of one inference graph (`encode` or `act`) at the set's inference batch.
+    fn call(&mut self, shape: &ShapeKey, graph: &'static str) -> Result<f64> {
+        self.cached(format!("call {} {graph}", shape.key()), |rates| {
+            let set = rates.artifacts.shape_set(shape)?;
+            let schedule = Schedule {
+                lr: 1e-4,
+                total_steps: 1,
+            };
+            let learner = Learner::new(rates.artifacts, rates.client(), set, 0, schedule)?;
+            let inference = Inference::new(rates.artifacts, rates.client(), set, graph)?;
+            let input = vec![0u8; inference.input_bytes()?];
+            inference.run(learner.params(), &input)?;
+            per_repeat(|| inference.run(learner.params(), &input).map(|_| ()))
+        })
+    }
+
+    /// Seconds per env-step of `load`'s lockstep environments (rendering included).
+    fn env_step(&mut self, config: &Config, load: &EnvLoad) -> Result<f64> {
+        let item = format!(
+            "env {:?} {}px{} {} envs {} threads",
+            config.env.name,
+            config.env.image_size,
+            if config.render.crop_viewport {
+                " crop_viewport"
+            } else {
+                ""
+            },
+            load.envs,
+            load.threads
+        );
+        self.cached(item, |_| {
+            let setup = crate::envs::setup(&config.env, (&config.render).into())?;
+            let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
+            let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
+                .map(|i| (i, (setup.context_of)(i)))
+                .collect();
+            envs.reset(&starts)?;
+            envs.observe()?;
+            let action_dim = config.env.action_dim as usize;
+            let mut rng = SplitMix64::new(0);
+            let mut step = || -> Result<()> {
+                let actions: Vec<Vec<f32>> = (0..load.envs)
+                    .map(|_| (0..action_dim).map(|_| rng.range(-1.0, 1.0)).collect())
+                    .collect();
+                envs.step(&actions)?;
+                envs.observe()?;
+                Ok(())
+            };
+            // Stay within one episode: an env refuses steps past its end.
+            let start = Instant::now();
+            let mut steps = 0;
+            while steps + 1 < setup.max_steps && (steps < 2 || start.elapsed() < MEASURE) {
+                step()?;
+                steps += 1;
+            }
+            Ok(start.elapsed().as_secs_f64() / (steps * load.envs) as f64)
+        })
+    }
+}
+
+/// The median seconds of `run`, repeated for about `MEASURE` (at least three times).
+fn per_repeat(mut run: impl FnMut() -> Result<()>) -> Result<f64> {
+    let start = Instant::now();
+    let mut times = Vec::new();
+    while times.len() < 3 || (start.elapsed() < MEASURE && times.len() < 50) {
+        let t = Instant::now();
+        run()?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    Ok(crate::bench::median(&times))
+}
