@@ -78,9 +78,23 @@ oracle: setup $(STAMPS)/oracle build
 	IDX_ORACLE_EPISODES=100 cargo test --release --locked --test metaworld_oracle -- --nocapture
 
 # Every paper config end to end at its shapes, shortened (scripts/paper-smoke): one line per config
-# with its wall time and peak RSS.
-paper-smoke: setup export build
-	scripts/paper-smoke
+# with its wall time and peak RSS. Its runs add the ImageNet and R3M baselines (on random weights of
+# the real layout), so their shape sets are exported, with the configs' own, into a directory of
+# their own.
+PAPER_CONFIGS := $(addprefix configs/,point_mass.yaml pick_place.yaml door.yaml metaworld_ml45.yaml \
+  metaworld_r3m.yaml kitchen.yaml kitchen_relay.yaml)
+PAPER_ARTIFACTS := artifacts-paper
+# (The weights' path does not change a shape; scripts/paper-smoke gives the real one.)
+PAPER_SETS := --set 'finetune.representations=[id, bc, fd_i, fd_e, cont, pixels_aug, states, imagenet, r3m]' \
+  --set 'finetune.weights={imagenet: weights.safetensors, r3m: weights.safetensors}'
+$(PAPER_ARTIFACTS)/shapes.json: $(IDX) $(PAPER_CONFIGS)
+	$(call shapes_json,$@,$(PAPER_CONFIGS),,$(PAPER_SETS))
+
+$(PAPER_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) $(PAPER_ARTIFACTS)/shapes.json $(STAMPS)/venv
+	$(PY) jax_export/export.py --shapes $(PAPER_ARTIFACTS)/shapes.json --out $(PAPER_ARTIFACTS) --jobs $(JOBS)
+
+paper-smoke: setup $(PAPER_ARTIFACTS)/manifest.json build
+	ARTIFACTS=$(PAPER_ARTIFACTS) scripts/paper-smoke
 
 # The kitchen demonstrator's table (docs/kitchen.md): 20 seeded episodes on each of the 24 contexts;
 # fails below 470 of 480 with all four subtasks done.
@@ -97,7 +111,7 @@ export: artifacts/manifest.json
 # is replaced only when its content changes, so a rebuilt idx re-exports nothing by itself.
 define shapes_json
 	@mkdir -p $(dir $(1))
-	$(IDX) shapes --configs $(2) $(if $(3),--sweeps $(3)) --out $(1).new
+	$(IDX) shapes --configs $(2) $(if $(3),--sweeps $(3)) $(4) --out $(1).new
 	@if cmp -s $(1).new $(1); then rm $(1).new; else mv $(1).new $(1); fi
 endef
 

@@ -184,13 +184,14 @@ pub fn import_kitchen(from: &Path, out: &Path, image_size: usize) -> Result<()> 
 pub fn shapes_of(
     configs: &[std::path::PathBuf],
     sweeps: &[std::path::PathBuf],
+    overrides: &[Override],
 ) -> Result<std::collections::BTreeMap<String, crate::artifacts::ShapeKey>> {
     let mut all: Vec<Config> = configs
         .iter()
-        .map(|p| Config::load(p))
+        .map(|p| Config::load_with(p, overrides))
         .collect::<Result<_>>()?;
     for path in sweeps {
-        let sweep = crate::sweep::Sweep::load(path)?;
+        let sweep = crate::sweep::Sweep::load_with(path, overrides)?;
         all.extend(sweep.runs.into_iter().map(|run| run.config));
     }
     Ok(all
@@ -200,10 +201,12 @@ pub fn shapes_of(
         .collect())
 }
 
-/// `idx shapes`: the JSON that `jax_export/export.py --shapes` reads.
+/// `idx shapes`: the JSON that `jax_export/export.py --shapes` reads; `overrides` apply to every
+/// config (and every sweep's base configs).
 pub fn shapes(
     configs: &[std::path::PathBuf],
     sweeps: &[std::path::PathBuf],
+    overrides: &[Override],
     out: Option<&Path>,
 ) -> Result<()> {
     anyhow::ensure!(
@@ -213,7 +216,7 @@ pub fn shapes(
     let plan = serde_json::json!({
         "configs": configs,
         "sweeps": sweeps,
-        "shape_sets": shapes_of(configs, sweeps)?,
+        "shape_sets": shapes_of(configs, sweeps, overrides)?,
     });
     let text = serde_json::to_string_pretty(&plan)? + "\n";
     match out {

@@ -137,6 +137,9 @@ enum Command {
         /// Write the JSON here (atomically) instead of to stdout.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Applied to every config, e.g. to export the shapes of a variant.
+        #[command(flatten)]
+        overrides: Overrides,
     },
     /// Check the installation for --device: plugin, MuJoCo, assets, EGL, fonts, artifacts,
     /// compile cache and free disk; each failure names its fix.
@@ -387,7 +390,8 @@ fn main() -> Result<()> {
             configs,
             sweeps,
             out,
-        } => idx::commands::shapes(&configs, &sweeps, out.as_deref()),
+            overrides,
+        } => idx::commands::shapes(&configs, &sweeps, &overrides.set, out.as_deref()),
         Command::Doctor => {
             if !idx::doctor::doctor(cli.device, &artifacts_dir, std::path::Path::new("runs"))? {
                 std::process::exit(1);

@@ -17,7 +17,7 @@ fn the_manifest_holds_every_shape_set_the_shipped_configs_and_sweeps_need() {
         paths.sort();
         paths
     };
-    let needed = idx::commands::shapes_of(&files("configs"), &files("sweeps")).unwrap();
+    let needed = idx::commands::shapes_of(&files("configs"), &files("sweeps"), &[]).unwrap();
     for key in needed.values() {
         let set = artifacts.shape_set(key).unwrap();
         for (graph, spec) in &set.graphs {
