@@ -52,7 +52,6 @@ pub struct Part {
 /// Everything one run does, in order.
 pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
     let setup = crate::envs::setup(&config.env, (&config.render).into())?;
-    let env_key = crate::run::env_key(config)?;
     let data = config
         .data
         .as_ref()
@@ -71,7 +70,7 @@ pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
             if config.pretrain.is_none() && plan.name.starts_with("pretrain") {
                 continue;
             }
-            let shared = crate::run::shared_dataset(&env_key, &plan);
+            let shared = crate::run::shared_dataset(config, &plan)?;
             dataset_names.insert(plan.name.clone(), shared.clone());
             parts.push(Part {
                 stage: "generate",
@@ -91,12 +90,8 @@ pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
     let keys = config.shape_keys();
     if let Some(pretrain) = &config.pretrain {
         let name = |set: &str| dataset_names.get(set).map(std::ffi::OsStr::new);
-        let stage_key = crate::run::shared_pretrain_key(
-            config,
-            &env_key,
-            name("pretrain"),
-            name("pretrain-eval"),
-        );
+        let stage_key =
+            crate::run::shared_pretrain_key(config, name("pretrain"), name("pretrain-eval"))?;
         for key in keys
             .iter()
             .filter(|k| Objective::from_name(&k.objective).is_some())

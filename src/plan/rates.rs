@@ -221,11 +221,12 @@ impl<'a> Rates<'a> {
     }
 }
 
-/// The median seconds of `run`, repeated for about `MEASURE` (at least three times).
+/// The median seconds of `run`, repeated for about `MEASURE` (once, for a call slower than that:
+/// the paper's shapes on a CPU take seconds per step).
 fn per_repeat(mut run: impl FnMut() -> Result<()>) -> Result<f64> {
     let start = Instant::now();
     let mut times = Vec::new();
-    while times.len() < 3 || (start.elapsed() < MEASURE && times.len() < 50) {
+    while times.is_empty() || (start.elapsed() < MEASURE && times.len() < 50) {
         let t = Instant::now();
         run()?;
         times.push(t.elapsed().as_secs_f64());

@@ -159,7 +159,6 @@ impl Run {
         crate::interrupt::install();
         let setup = crate::envs::setup(&config.env, (&config.render).into())?;
         let threads = options.threads.unwrap_or_else(crate::envs::default_threads);
-        let env_json = env_key(&config)?;
         let mut datasets = BTreeMap::new();
         match &data.import {
             Some(import) => {
@@ -179,7 +178,7 @@ impl Run {
                         continue;
                     }
                     let path = match &options.shared {
-                        Some(root) => root.join("data").join(shared_dataset(&env_json, &plan)),
+                        Some(root) => root.join("data").join(shared_dataset(&config, &plan)?),
                         None => dir.join("data").join(&plan.name),
                     };
                     let _lock = StageLock::acquire(&path)?;
@@ -188,20 +187,16 @@ impl Run {
                 }
             }
         }
-        let shared = options.shared.as_ref().map(|root| {
-            // The datasets' directory names (their plan hashes), not their paths: the same
-            // sweep reached by a relative or an absolute --out shares its encoders.
-            let name = |set: &str| datasets.get(set).and_then(|p| p.file_name());
-            SharedStages {
+        // The datasets' directory names (their plan hashes), not their paths: the same sweep
+        // reached by a relative or an absolute --out shares its encoders.
+        let name = |set: &str| datasets.get(set).and_then(|p| p.file_name());
+        let shared = match &options.shared {
+            Some(root) => Some(SharedStages {
                 root: root.clone(),
-                key: shared_pretrain_key(
-                    &config,
-                    &env_json,
-                    name("pretrain"),
-                    name("pretrain-eval"),
-                ),
-            }
-        });
+                key: shared_pretrain_key(&config, name("pretrain"), name("pretrain-eval"))?,
+            }),
+            None => None,
+        };
         Ok(Run {
             client: client.clone(),
             config,
@@ -283,8 +278,15 @@ fn train_on_rows(
 
 /// The env's identity in the keys of shared stages: its config, and how it renders where that is
 /// not the default (frames drawn another way are other data; default keys stay as they were).
-pub fn env_key(config: &Config) -> Result<String> {
-    let mut key = serde_json::to_string(&config.env)?;
+/// The pretraining data and encoders leave out `env.finetune_task`: which task a run finetunes on
+/// does not change them (their plans carry every episode's context), so the five evaluation tasks
+/// of a Meta-World split share one encoder per objective.
+fn env_key(config: &Config, pretraining: bool) -> Result<String> {
+    let mut env = config.env.clone();
+    if pretraining {
+        env.finetune_task = 0;
+    }
+    let mut key = serde_json::to_string(&env)?;
     if config.render != crate::config::RenderConfig::default() {
         key.push_str(&serde_json::to_string(&config.render)?);
     }
@@ -292,8 +294,13 @@ pub fn env_key(config: &Config) -> Result<String> {
 }
 
 /// A sweep's shared dataset directory: its plan's name and a digest of the env and the plan.
-pub fn shared_dataset(env_key: &str, plan: &DatasetPlan) -> String {
-    format!("{}-{}", plan.name, short_key(&[env_key, &plan.hash()]))
+pub fn shared_dataset(config: &Config, plan: &DatasetPlan) -> Result<String> {
+    let env = env_key(config, plan.name.starts_with("pretrain"))?;
+    Ok(format!(
+        "{}-{}",
+        plan.name,
+        short_key(&[&env, &plan.hash()])
+    ))
 }
 
 /// The key of a sweep's shared pretraining stages: a stage's result depends on the env, its two
@@ -301,17 +308,16 @@ pub fn shared_dataset(env_key: &str, plan: &DatasetPlan) -> String {
 /// and n-step name its directory).
 pub fn shared_pretrain_key(
     config: &Config,
-    env_key: &str,
     pretrain_set: Option<&std::ffi::OsStr>,
     eval_set: Option<&std::ffi::OsStr>,
-) -> String {
+) -> Result<String> {
     let pretrain = config
         .pretrain
         .as_ref()
         .map(|p| (p.steps, p.lr, p.batch_size, &p.batch_overrides, p.crop));
     let data = config.data.as_ref();
     let parts = [
-        env_key.to_string(),
+        env_key(config, true)?,
         format!("{pretrain_set:?}"),
         format!("{eval_set:?}"),
         format!(
@@ -322,8 +328,13 @@ pub fn shared_pretrain_key(
         // Absent, the key is the one runs had before the cap existed.
         data.and_then(|d| d.max_episodes)
             .map_or(String::new(), |n| format!("max_episodes {n}")),
+        // An imported store's datasets are named alike whatever the store; absent, as before.
+        data.and_then(|d| d.import.as_ref())
+            .map_or(String::new(), |p| format!("import {}", p.display())),
     ];
-    short_key(&parts.iter().map(String::as_str).collect::<Vec<_>>())
+    Ok(short_key(
+        &parts.iter().map(String::as_str).collect::<Vec<_>>(),
+    ))
 }
 
 /// A short hex digest of `parts`, naming a shared stage.
@@ -743,5 +754,40 @@ mod tests {
         assert_ne!(small, ids(&capped(entries(100), 10, 1)));
         assert_ne!(small, (0..10).collect::<Vec<_>>(), "not simply the first");
         assert_eq!(ids(&capped(entries(5), 10, 0)), vec![0, 1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn the_evaluation_tasks_of_a_split_share_pretraining_and_not_finetuning() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/metaworld_ml45.yaml");
+        let task = |t: u32| {
+            let set = format!("env.finetune_task={t}").parse().unwrap();
+            Config::load_with(&path, &[set]).unwrap()
+        };
+        let (first, last) = (task(0), task(4));
+        let plan = |name: &str| DatasetPlan {
+            name: name.into(),
+            episodes: Vec::new(),
+        };
+        let name = |config: &Config, set: &str| shared_dataset(config, &plan(set)).unwrap();
+        for set in ["pretrain", "pretrain-eval"] {
+            assert_eq!(name(&first, set), name(&last, set), "{set}");
+        }
+        assert_ne!(name(&first, "finetune-0"), name(&last, "finetune-0"));
+        let key = |config: &Config| {
+            let set = std::ffi::OsString::from(name(config, "pretrain"));
+            shared_pretrain_key(config, Some(&set), None).unwrap()
+        };
+        assert_eq!(key(&first), key(&last));
+        let relay = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/kitchen_relay.yaml");
+        let imported = |store: &str| {
+            let set = format!("data.import={store}").parse().unwrap();
+            let config = Config::load_with(&relay, &[set]).unwrap();
+            shared_pretrain_key(&config, None, None).unwrap()
+        };
+        assert_ne!(
+            imported("a"),
+            imported("b"),
+            "another import, another encoder"
+        );
     }
 }
