@@ -84,9 +84,6 @@ pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
             });
         }
     }
-    let frames = |episodes: usize| episodes as u64 * (steps + 1);
-    let calls = |rows: u64, batch: u32| rows.div_ceil(batch.max(1) as u64);
-    let infer = config.eval.num_envs;
     let keys = config.shape_keys();
     if let Some(pretrain) = &config.pretrain {
         let name = |set: &str| dataset_names.get(set).map(std::ffi::OsStr::new);
@@ -108,133 +105,171 @@ pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
             });
         }
         if let Some(probe) = &config.probe {
-            let mut objectives = pretrain.objectives.clone();
-            objectives.dedup();
-            let sides = objectives.len() + 1;
-            let state = config.env.state_dim;
-            for objective in &objectives {
-                let encoder = config.pretrain_key(*objective)?;
-                let episodes = probe.episodes + validation_episodes(config);
-                parts.push(Part {
-                    stage: "probe",
-                    name: objective.name().to_string(),
-                    what: format!("{} features of {episodes} episodes", objective.name()),
-                    work: Work::Encode {
-                        calls: calls(frames(episodes), encoder.infer_batch),
-                        shape: encoder,
-                    },
-                    shared_as: Some(format!(
-                        "probe {stage_key} {:?} encode {}",
-                        probe,
-                        objective.name()
-                    )),
-                });
-            }
-            // Every ordered pair of sides (the state and each encoder): feature → feature,
-            // feature → state, state → feature, state → state.
-            let head = |input: u32, output: u32, objective: &str| {
-                keys.iter()
-                    .find(|k| {
-                        k.objective == objective
-                            && k.state_dim == input
-                            && k.action_dim == output
-                            && k.batch == probe.batch_size
-                            && k.heads == 1
-                    })
-                    .cloned()
-                    .with_context(|| format!("no probe shape set {objective} {input}→{output}"))
-            };
-            let r = (sides - 1) as u64;
-            for (count, shape, what) in [
-                (
-                    r * r,
-                    head(64, 64, "finetune_bc")?,
-                    "representation → representation",
-                ),
-                (r, head(64, state, "finetune_bc")?, "representation → state"),
-                (r, head(state, 64, "states")?, "state → representation"),
-                (1, head(state, state, "states")?, "state → state"),
-            ] {
-                if count == 0 {
-                    continue;
-                }
-                parts.push(Part {
-                    stage: "probe",
-                    name: what.to_string(),
-                    what: format!("{count} × {what}: batch {}", probe.batch_size),
-                    work: Work::Train {
-                        shape,
-                        steps: count * probe.steps,
-                    },
-                    shared_as: Some(format!("probe {stage_key} {:?} {what}", probe)),
-                });
-            }
+            let objectives = &pretrain.objectives;
+            parts.extend(probe_parts(
+                config, probe, objectives, &keys, &stage_key, steps,
+            )?);
         }
     }
     if let Some(finetune) = &config.finetune {
-        let heads = config.finetune_seed_indices().len() as u64;
-        let eval_load = EnvLoad::evaluation(config, threads);
-        for &representation in &finetune.representations {
-            let shape = head_shape(config, &keys, representation)?;
-            let encoder = match representation.encoder() {
-                Some(objective) => Some(config.pretrain_key(objective)?),
-                None if representation.brings_weights() => Some(config.resnet_key()),
-                None => None,
-            };
-            let name = representation.name();
-            if let Some(encoder) = &encoder {
-                let episodes = finetune.episodes as u64 * heads;
-                parts.push(Part {
-                    stage: "finetune",
-                    name: name.to_string(),
-                    what: format!("{name}: features of {episodes} demos"),
-                    work: Work::Encode {
-                        shape: encoder.clone(),
-                        calls: calls(episodes * (steps + 1), encoder.infer_batch),
-                    },
-                    shared_as: None,
-                });
-            }
+        parts.extend(finetune_parts(config, finetune, &keys, steps, threads)?);
+    }
+    Ok(parts)
+}
+
+/// The probes (run/probe.rs): each encoder's features of the probe and validation episodes, and
+/// a head for every ordered pair of sides (the state and each encoder).
+fn probe_parts(
+    config: &Config,
+    probe: &crate::config::ProbeConfig,
+    objectives: &[Objective],
+    keys: &[ShapeKey],
+    stage_key: &str,
+    steps: u64,
+) -> Result<Vec<Part>> {
+    let mut objectives = objectives.to_vec();
+    objectives.dedup();
+    let mut parts = Vec::new();
+    let sides = objectives.len() + 1;
+    let state = config.env.state_dim;
+    for objective in &objectives {
+        let encoder = config.pretrain_key(*objective)?;
+        let episodes = probe.episodes + validation_episodes(config);
+        parts.push(Part {
+            stage: "probe",
+            name: objective.name().to_string(),
+            what: format!("{} features of {episodes} episodes", objective.name()),
+            work: Work::Encode {
+                calls: calls(episodes as u64 * (steps + 1), encoder.infer_batch),
+                shape: encoder,
+            },
+            shared_as: Some(format!(
+                "probe {stage_key} {:?} encode {}",
+                probe,
+                objective.name()
+            )),
+        });
+    }
+    // Every ordered pair of sides (the state and each encoder): feature → feature,
+    // feature → state, state → feature, state → state.
+    let head = |input: u32, output: u32, objective: &str| {
+        keys.iter()
+            .find(|k| {
+                k.objective == objective
+                    && k.state_dim == input
+                    && k.action_dim == output
+                    && k.batch == probe.batch_size
+                    && k.heads == 1
+            })
+            .cloned()
+            .with_context(|| format!("no probe shape set {objective} {input}→{output}"))
+    };
+    let r = (sides - 1) as u64;
+    for (count, shape, what) in [
+        (
+            r * r,
+            head(64, 64, "finetune_bc")?,
+            "representation → representation",
+        ),
+        (r, head(64, state, "finetune_bc")?, "representation → state"),
+        (r, head(state, 64, "states")?, "state → representation"),
+        (1, head(state, state, "states")?, "state → state"),
+    ] {
+        if count == 0 {
+            continue;
+        }
+        parts.push(Part {
+            stage: "probe",
+            name: what.to_string(),
+            what: format!("{count} × {what}: batch {}", probe.batch_size),
+            work: Work::Train {
+                shape,
+                steps: count * probe.steps,
+            },
+            shared_as: Some(format!("probe {stage_key} {:?} {what}", probe)),
+        });
+    }
+    Ok(parts)
+}
+
+/// Each representation's heads (one per finetuning seed): the features of their demos, their
+/// train steps, and their evaluation rollouts.
+fn finetune_parts(
+    config: &Config,
+    finetune: &crate::config::FinetuneConfig,
+    keys: &[ShapeKey],
+    steps: u64,
+    threads: usize,
+) -> Result<Vec<Part>> {
+    let mut parts = Vec::new();
+    let infer = config.eval.num_envs;
+    let heads = config.finetune_seed_indices().len() as u64;
+    let eval_load = EnvLoad::evaluation(config, threads);
+    for &representation in &finetune.representations {
+        let shape = head_shape(config, keys, representation)?;
+        let encoder = match representation.encoder() {
+            Some(objective) => Some(config.pretrain_key(objective)?),
+            None if representation.brings_weights() => Some(config.resnet_key()),
+            None => None,
+        };
+        let name = representation.name();
+        if let Some(encoder) = &encoder {
+            let episodes = finetune.episodes as u64 * heads;
             parts.push(Part {
                 stage: "finetune",
                 name: name.to_string(),
-                what: format!("{name}: {heads} heads, batch {}", finetune.batch_size),
-                work: Work::Train {
-                    shape: shape.clone(),
-                    steps: heads * finetune.steps_for(representation),
-                },
-                shared_as: None,
-            });
-            let episodes = heads * config.eval.episodes as u64;
-            let mut policy: Vec<(ShapeKey, &'static str)> = encoder
-                .map(|e| {
-                    (
-                        ShapeKey {
-                            infer_batch: infer,
-                            ..e
-                        },
-                        "encode",
-                    )
-                })
-                .into_iter()
-                .collect();
-            policy.push((shape, "act"));
-            parts.push(Part {
-                stage: "evaluate",
-                name: name.to_string(),
-                what: format!("{name}: {episodes} rollouts of ≤{steps} steps on {infer} envs"),
-                work: Work::Rollout {
-                    load: eval_load.clone(),
-                    episodes,
-                    env_steps: episodes * steps,
-                    calls: episodes.div_ceil(infer.max(1) as u64) * steps,
-                    policy,
+                what: format!("{name}: features of {episodes} demos"),
+                work: Work::Encode {
+                    shape: encoder.clone(),
+                    calls: calls(episodes * (steps + 1), encoder.infer_batch),
                 },
                 shared_as: None,
             });
         }
+        parts.push(Part {
+            stage: "finetune",
+            name: name.to_string(),
+            what: format!("{name}: {heads} heads, batch {}", finetune.batch_size),
+            work: Work::Train {
+                shape: shape.clone(),
+                steps: heads * finetune.steps_for(representation),
+            },
+            shared_as: None,
+        });
+        let episodes = heads * config.eval.episodes as u64;
+        let mut policy: Vec<(ShapeKey, &'static str)> = encoder
+            .map(|e| {
+                (
+                    ShapeKey {
+                        infer_batch: infer,
+                        ..e
+                    },
+                    "encode",
+                )
+            })
+            .into_iter()
+            .collect();
+        policy.push((shape, "act"));
+        parts.push(Part {
+            stage: "evaluate",
+            name: name.to_string(),
+            what: format!("{name}: {episodes} rollouts of ≤{steps} steps on {infer} envs"),
+            work: Work::Rollout {
+                load: eval_load.clone(),
+                episodes,
+                env_steps: episodes * steps,
+                calls: episodes.div_ceil(infer.max(1) as u64) * steps,
+                policy,
+            },
+            shared_as: None,
+        });
     }
     Ok(parts)
+}
+
+/// Calls of an inference graph of batch `batch` for `rows` rows.
+fn calls(rows: u64, batch: u32) -> u64 {
+    rows.div_ceil(batch.max(1) as u64)
 }
 
 /// Episodes of the pretraining validation split (`data::split`'s).
