@@ -64,3 +64,38 @@ fn reference_parameter_counts_reach_the_manifest() {
         570_628
     );
 }
+
+/// `idx shapes --set` derives a variant's shape sets: `make paper-smoke`'s paper configs with the
+/// ImageNet and R3M baselines add the ResNet-18 and its 512-wide heads, and nothing else changes.
+#[test]
+fn overrides_give_the_shape_sets_of_a_variant() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let configs = [root.join("configs/point_mass.yaml")];
+    let sets: Vec<idx::config::Override> = [
+        "finetune.representations=[id, states, imagenet, r3m]",
+        "finetune.weights={imagenet: w.safetensors, r3m: w.safetensors}",
+    ]
+    .iter()
+    .map(|s| s.parse().unwrap())
+    .collect();
+    let plain: BTreeSet<String> = idx::commands::shapes_of(&configs, &[], &[])
+        .unwrap()
+        .into_keys()
+        .collect();
+    let variant: BTreeSet<String> = idx::commands::shapes_of(&configs, &[], &sets)
+        .unwrap()
+        .into_keys()
+        .collect();
+    let added: Vec<&String> = variant.difference(&plain).collect();
+    assert_eq!(
+        added,
+        [
+            "finetune_bc-px0-a2-t0-s512-n1-b256-k20",
+            "resnet18-px84-a0-t0-s0-n1-b0-k20"
+        ],
+        "{variant:?}"
+    );
+    // The variant finetunes fewer of the paper's representations, but pretrains the same.
+    assert!(variant.iter().any(|k| k.starts_with("fd_e-px84")));
+    assert!(!variant.iter().any(|k| k.starts_with("pixels_aug")));
+}
