@@ -90,6 +90,16 @@ impl Window {
             height,
         }
     }
+
+    /// The offscreen buffer a renderer of this window needs: the window's size when `shifted`
+    /// (see `Renderer::shifted`), else the full frame's.
+    pub fn buffer(&self, shifted: bool) -> (usize, usize) {
+        if shifted {
+            (self.width, self.height)
+        } else {
+            (self.full_width, self.full_height)
+        }
+    }
 }
 
 /// MuJoCo's offscreen rendering of one view, in an EGL context of its own.
@@ -108,11 +118,7 @@ struct Renderer {
 
 impl Renderer {
     fn new(model: &MjModel, camera: MjvCamera, window: Window, shifted: bool) -> Result<Renderer> {
-        let (width, height) = if shifted {
-            (window.width, window.height)
-        } else {
-            (window.full_width, window.full_height)
-        };
+        let (width, height) = window.buffer(shifted);
         let gl = GlContext::new(width, height).context("creating the offscreen renderer")?;
         gl.make_current()?;
         // SAFETY: `gl` is current on this thread, and is current again whenever the context is

@@ -517,11 +517,7 @@ fn corner2_crop(sawyer: &mut Sawyer, pixels: Pixels) -> Result<Crop> {
         height: size,
     };
     let shifted = pixels.settings.crop_viewport;
-    let (buffer_width, buffer_height) = if shifted {
-        (size, size)
-    } else {
-        (width, height)
-    };
+    let (buffer_width, buffer_height) = window.buffer(shifted);
     pixels.settings.apply(model, buffer_width, buffer_height);
     let camera_id = model
         .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_CAMERA, "corner2")
