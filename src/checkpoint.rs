@@ -108,12 +108,17 @@ pub fn save(
     Ok(())
 }
 
+/// The sidecar of the checkpoint in `dir`.
+pub fn read_layout(dir: &Path) -> Result<Layout> {
+    let sidecar = paths(dir).1;
+    let text = std::fs::read(&sidecar).with_context(|| format!("reading {}", sidecar.display()))?;
+    serde_json::from_slice(&text).with_context(|| format!("parsing {}", sidecar.display()))
+}
+
 /// Loads the checkpoint in `dir`, checking it against the sidecar and against `expected_key`.
 pub fn load(dir: &Path, expected_key: &str) -> Result<Checkpoint> {
     let (tensors, sidecar) = paths(dir);
-    let text = std::fs::read(&sidecar).with_context(|| format!("reading {}", sidecar.display()))?;
-    let layout: Layout =
-        serde_json::from_slice(&text).with_context(|| format!("parsing {}", sidecar.display()))?;
+    let layout = read_layout(dir)?;
     ensure!(
         layout.shape_key == expected_key,
         "{} holds a {} checkpoint, not {expected_key}",

@@ -227,3 +227,52 @@ pub fn shapes(
         }
     }
 }
+
+/// `idx import-checkpoint`: a reference checkpoint into an idx checkpoint of the config's
+/// pretraining shape set for `objective` (or of the manifest's `shape_key`).
+pub fn import_checkpoint(
+    reference: &Path,
+    objective: Objective,
+    config: Option<&Path>,
+    overrides: &[Override],
+    shape_key: Option<&str>,
+    out: &Path,
+    artifacts_dir: &Path,
+) -> Result<()> {
+    let artifacts = crate::artifacts::Artifacts::open(artifacts_dir)?;
+    let set = match (config, shape_key) {
+        (Some(config), _) => {
+            let config = Config::load_with(config, overrides)?;
+            artifacts.shape_set(&config.pretrain_key(objective)?)?
+        }
+        (None, Some(key)) => {
+            let set =
+                artifacts.manifest.shape_sets.get(key).with_context(|| {
+                    format!("no shape set {key} in {}", artifacts.dir.display())
+                })?;
+            anyhow::ensure!(
+                set.shape.objective == objective.name() || objective == Objective::Bc,
+                "shape set {key} is not {}'s",
+                objective.name()
+            );
+            set
+        }
+        (None, None) => anyhow::bail!("give --config or --shape-key"),
+    };
+    let imported = crate::reference::flax_checkpoint::import(reference, set, out)?;
+    println!(
+        "imported {} ({} arrays, step {}) into {} as {}",
+        imported.source.display(),
+        imported.arrays,
+        imported.step,
+        out.display(),
+        set.shape.key()
+    );
+    if !imported.ignored_fields.is_empty() {
+        println!(
+            "  left out the reference-only fields {} (see docs/compare-reference.md)",
+            imported.ignored_fields.join(", ")
+        );
+    }
+    Ok(())
+}

@@ -19,6 +19,7 @@ pub mod npy;
 pub mod plan;
 pub mod progress;
 pub mod project_files;
+pub mod reference;
 pub mod report;
 pub mod run;
 pub mod runtime;

@@ -125,6 +125,65 @@ enum Command {
         #[arg(long)]
         details: bool,
     },
+    /// Put idx next to the reference implementation (a checkout of
+    /// davidbrandfonbrener/imitation_pretraining): every network's output, every objective's
+    /// loss, metrics and gradients, 20 optimizer steps, the crop and the point-mass env, as a
+    /// table of errors against tolerances (non-zero exit above them). Needs `make reference-venv`.
+    CompareReference {
+        /// The reference checkout.
+        #[arg(long)]
+        reference: PathBuf,
+        /// The config whose shapes (action, target and state widths) the comparison takes.
+        #[arg(long, default_value = "configs/point_mass.yaml")]
+        config: PathBuf,
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Where the table (compare.json) and the training curves go.
+        #[arg(long, default_value = "runs/compare-reference")]
+        out: PathBuf,
+        /// Train the reference's ID learner and idx's ID train_step side by side for this many
+        /// steps on an idx point-mass store, instead of the table.
+        #[arg(long)]
+        train: Option<u64>,
+        /// Seeds per side for --train.
+        #[arg(long, default_value_t = 3)]
+        seeds: u32,
+    },
+    /// Read a reference checkpoint (its learner's save_checkpoint: PATH/state/checkpoint_<step>)
+    /// into an idx checkpoint that `pretrain.from_checkpoint` can use.
+    ImportCheckpoint {
+        /// The reference learner's checkpoint path, its state/ directory or one checkpoint file.
+        #[arg(long)]
+        reference: PathBuf,
+        /// The objective whose learner saved it (id, bc, fd_i, fd_e, cont).
+        #[arg(long)]
+        objective: Objective,
+        /// The config whose pretraining shape set the checkpoint is for.
+        #[arg(long, required_unless_present = "shape_key")]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        overrides: Overrides,
+        /// A shape set of the manifest instead of a config's (any objective with a reference
+        /// learner: also pixels_aug, states, finetune_bc).
+        #[arg(long, conflicts_with = "config")]
+        shape_key: Option<String>,
+        /// The idx checkpoint directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write an idx checkpoint (a pretraining stage's directory, e.g. RUN/pretrain/id-n1) as the
+    /// reference learner state its restore_checkpoint(OUT) loads.
+    ExportCheckpoint {
+        dir: PathBuf,
+        #[arg(long)]
+        to_reference: PathBuf,
+    },
+    /// The reference names of the idx state arrays named on stdin (for compare-reference).
+    #[command(hide = true)]
+    ReferenceNames {
+        #[arg(long)]
+        objective: String,
+    },
     /// The shape sets that configs and sweeps need, as the JSON `jax_export/export.py --shapes`
     /// exports: the one derivation of shape keys.
     Shapes {
@@ -392,6 +451,51 @@ fn main() -> Result<()> {
             out,
             overrides,
         } => idx::commands::shapes(&configs, &sweeps, &overrides.set, out.as_deref()),
+        Command::CompareReference {
+            reference,
+            config,
+            overrides,
+            out,
+            train,
+            seeds,
+        } => idx::reference::compare::compare(&idx::reference::compare::CompareOptions {
+            reference: &reference,
+            config: &config,
+            overrides: &overrides.set,
+            out: &out,
+            train,
+            seeds,
+            artifacts: &artifacts_dir,
+        }),
+        Command::ImportCheckpoint {
+            reference,
+            objective,
+            config,
+            overrides,
+            shape_key,
+            out,
+        } => idx::commands::import_checkpoint(
+            &reference,
+            objective,
+            config.as_deref(),
+            &overrides.set,
+            shape_key.as_deref(),
+            &out,
+            &artifacts_dir,
+        ),
+        Command::ExportCheckpoint { dir, to_reference } => {
+            let path = idx::reference::flax_checkpoint::export(&dir, &to_reference)?;
+            println!("wrote {}", path.display());
+            Ok(())
+        }
+        Command::ReferenceNames { objective } => {
+            let names = std::io::read_to_string(std::io::stdin())?;
+            println!(
+                "{}",
+                idx::reference::compare::reference_names(&objective, &names)?
+            );
+            Ok(())
+        }
         Command::Doctor => {
             if !idx::doctor::doctor(cli.device, &artifacts_dir, std::path::Path::new("runs"))? {
                 std::process::exit(1);
