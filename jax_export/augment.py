@@ -16,9 +16,14 @@ def random_crop(key, images, pad=CROP_PAD):
     [-pad, pad]^2 drawn per sample. The same key draws the same shifts; pad 0 is no crop."""
     if pad == 0:
         return images
+    offsets = jax.random.randint(key, (images.shape[0], 2), 0, 2 * pad + 1)
+    return crop_at(images, offsets, pad)
+
+
+def crop_at(images, offsets, pad=CROP_PAD):
+    """The crops of `random_crop` at given (row, column) offsets into the padded images."""
     batch, height, width, channels = images.shape
     padded = jnp.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
-    offsets = jax.random.randint(key, (batch, 2), 0, 2 * pad + 1)
 
     def crop_one(image, offset):
         return jax.lax.dynamic_slice(image, (offset[0], offset[1], 0), (height, width, channels))

@@ -42,10 +42,15 @@ def to_struct(spec):
 
 
 class ShapeSet:
-    """The graphs of one objective at one shape."""
+    """The graphs of one objective at one shape.
 
-    def __init__(self, shape: Shape):
+    `deterministic` trains with dropout and crops off (the loss's `train=False`): only
+    `idx compare-reference` builds it, to step idx and the reference from one start in lockstep.
+    """
+
+    def __init__(self, shape: Shape, deterministic: bool = False):
         self.shape = shape
+        self.deterministic = deterministic
         if shape.objective == GATHER:
             self.objective, self.params_template = None, {}
             self.param_specs = self.state_specs = self.batch_specs = []
@@ -129,7 +134,7 @@ class ShapeSet:
             # A fresh key per step from the run key: dropout and crops never repeat.
             key = jax.random.fold_in(jax.random.wrap_key_data(rng), state["step"])
             grad_fn = jax.value_and_grad(objective.loss, has_aux=True)
-            (_, metrics), grads = grad_fn(state["params"], batch, key, True, shape)
+            (_, metrics), grads = grad_fn(state["params"], batch, key, not self.deterministic, shape)
             metrics["grad_norm"] = optim.grad_norm(grads)
             # hparams = (base lr, schedule length); the reference scales lr by batch / 256.
             peak = hparams[0] * shape.batch / 256.0

@@ -54,7 +54,15 @@ def key_hash(key: str) -> str:
 
 # Files that run graphs rather than define them: editing them does not make artifacts stale. The
 # manifest records the list (`unhashed_sources`) for Rust's staleness check.
-NOT_GRAPH_SOURCES = ("run_exported.py", "convert_weights.py", "state_floor.py")
+NOT_GRAPH_SOURCES = (
+    "run_exported.py",
+    "convert_weights.py",
+    "state_floor.py",
+    "compare_reference.py",
+    "reference_learners.py",
+    "reference_env.py",
+    "reference_training.py",
+)
 
 
 def source_hash(root: pathlib.Path) -> str:

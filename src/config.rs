@@ -454,6 +454,11 @@ pub struct RenderConfig {
     /// level), so it changes the data; for throughput studies, not the paper's configs.
     #[serde(default)]
     pub crop_viewport: bool,
+    /// Draw with MuJoCo's own defaults (shadows, reflections, 4x multisampling), as dm_control
+    /// and the reference do. Off, idx draws without them, which is faster and changes the
+    /// pixels: the point mass's frames are about a third darker (docs/compare-reference.md).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mujoco_defaults: bool,
 }
 
 impl RenderConfig {

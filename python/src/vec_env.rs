@@ -372,10 +372,12 @@ impl VecEnv {
 /// `idx.make_vec(task, num_envs, ...)`: `task` is `point-mass`, `kitchen` or a Meta-World task
 /// (`idx.tasks()`). Without `context`, each episode's context (goal, layout, ordering) is drawn
 /// from its seed ([`context_id`]). `pixels=False` renders nothing: observations hold `state` and
-/// `goal` only.
+/// `goal` only. `mujoco_defaults=True` draws with shadows, reflections and multisampling, as
+/// dm_control does (the CLI's `render.mujoco_defaults`).
 #[pyfunction]
 #[pyo3(signature = (
-    task, num_envs, *, image_size = 84, pixels = true, threads = None, seed = 0, context = None
+    task, num_envs, *, image_size = 84, pixels = true, threads = None, seed = 0, context = None,
+    mujoco_defaults = false
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn make_vec(
@@ -386,9 +388,15 @@ pub fn make_vec(
     threads: Option<usize>,
     seed: u64,
     context: Option<Vec<f64>>,
+    mujoco_defaults: bool,
 ) -> PyResult<VecEnv> {
     check_image_size(image_size)?;
-    let setup = envs::single_task(task, image_size, pixels.then(RenderSettings::default))
+    let settings = if mujoco_defaults {
+        RenderSettings::mujoco_defaults()
+    } else {
+        RenderSettings::default()
+    };
+    let setup = envs::single_task(task, image_size, pixels.then_some(settings))
         .map_err(value_error)?;
     VecEnv::build(
         task.to_string(),

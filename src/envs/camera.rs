@@ -30,6 +30,16 @@ pub struct RenderSettings {
 }
 
 impl RenderSettings {
+    /// MuJoCo's own rendering defaults, which dm_control and the reference draw with.
+    pub fn mujoco_defaults() -> RenderSettings {
+        RenderSettings {
+            shadows: true,
+            reflections: true,
+            multisampling: true,
+            crop_viewport: false,
+        }
+    }
+
     /// Applies the settings to a model before its renderer is made (the renderer's scene flags are
     /// not exposed, so lights and materials carry them), with an offscreen buffer of exactly
     /// `width` x `height`.

@@ -149,9 +149,14 @@ pub fn single_task(
 
 impl From<&RenderConfig> for RenderSettings {
     fn from(config: &RenderConfig) -> RenderSettings {
+        let base = if config.mujoco_defaults {
+            RenderSettings::mujoco_defaults()
+        } else {
+            RenderSettings::default()
+        };
         RenderSettings {
             crop_viewport: config.crop_viewport,
-            ..RenderSettings::default()
+            ..base
         }
     }
 }

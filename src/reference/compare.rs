@@ -52,6 +52,15 @@ fn base_shape(config: &Config) -> Result<ShapeKey> {
     config.pretrain_key(Objective::Id)
 }
 
+/// The States baseline's input width, where the config finetunes it (else its target's).
+fn state_dim(config: &Config) -> u32 {
+    config
+        .shape_keys()
+        .iter()
+        .find(|k| k.objective == "states")
+        .map_or(0, |k| k.state_dim)
+}
+
 pub fn compare(options: &CompareOptions) -> Result<()> {
     check_checkout(options.reference)?;
     let config = Config::load_with(options.config, options.overrides)?;
@@ -69,6 +78,8 @@ pub fn compare(options: &CompareOptions) -> Result<()> {
         .arg(options.reference)
         .arg("--shape")
         .arg(serde_json::to_string(&shape)?)
+        .arg("--state-dim")
+        .arg(state_dim(&config).to_string())
         .arg("--config")
         .arg(options.config)
         .arg("--out")

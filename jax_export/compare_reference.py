@@ -1,0 +1,358 @@
+"""`idx compare-reference`: idx next to the reference implementation's own code, on the same inputs
+(docs/compare-reference.md). Run by the idx binary in the reference venv (`make reference-venv`).
+
+The reference side is the user's checkout: its network registry builds every network and its
+learners initialize them, compute every loss with its `evaluate_loss` and step with its own
+`TrainState.apply_gradients` (optax adamw, cosine schedule). The idx side is jax_export's
+objectives and the graphs `make export` serializes, deserialized from StableHLO as Rust loads them.
+idx's parameters are the reference's, moved by idx's own name table (`idx reference-names`).
+
+Prints a table of max absolute and relative errors per item, writes it to OUT/compare.json and
+exits 1 when an item is outside its tolerance.
+"""
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+import augment  # noqa: E402
+import graphs  # noqa: E402
+import networks  # noqa: E402
+import reference_learners as rl  # noqa: E402
+from shapes import Shape  # noqa: E402
+
+BATCH = 8
+STEPS = 20
+# The schedule the lockstep run decays over (both sides take lr * batch / 256 as the peak).
+SCHEDULE_STEPS = 100
+
+# Tolerances, as |idx - reference| <= atol + rtol * max|reference| (docs/compare-reference.md).
+FORWARD = {"rtol": 1e-5, "atol": 1e-6}
+GRADIENT = {"rtol": 1e-4, "atol": 1e-7}
+# After 20 AdamW steps: the loss on a fresh batch, and the parameters' RMS difference relative to
+# the RMS of the reference's own movement from the start (docs/compare-reference.md says why).
+STEPPED_LOSS = {"rtol": 1e-4, "atol": 1e-6}
+STEPPED_RMS = 1e-2
+# Parameters that cannot change any output: a bias added before the spatial softmax is constant
+# over the positions the softmax normalizes over. Their true gradient is 0; both sides compute
+# rounding noise there, which AdamW then scales to full-size steps.
+OUTPUT_INVARIANT = ("SpatialSoftmax_0/Conv_0/bias",)
+# An output-invariant gradient counts as rounding noise below this fraction of the largest
+# gradient of the same network.
+NOISE_FRACTION = 1e-5
+
+
+def invariant(name):
+    return name.endswith(OUTPUT_INVARIANT)
+
+
+class Table:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, section, item, idx_value, reference_value, tolerance, scale=None):
+        a = np.asarray(idx_value, np.float64)
+        b = np.asarray(reference_value, np.float64)
+        if a.shape != b.shape:
+            raise SystemExit(f"{item}: idx shape {a.shape} against the reference's {b.shape}")
+        max_abs = float(np.max(np.abs(a - b))) if a.size else 0.0
+        scale = float(np.max(np.abs(b))) if scale is None else scale
+        bound = tolerance["atol"] + tolerance["rtol"] * scale
+        self.rows.append(
+            {
+                "section": section,
+                "item": item,
+                "max_abs": max_abs,
+                "max_rel": max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else math.inf),
+                "scale": scale,
+                "bound": bound,
+                "ok": bool(max_abs <= bound and np.all(np.isfinite(a))),
+            }
+        )
+
+    def add_row(self, section, item, ok, **values):
+        """A row with its own test; `ok=None` marks a row that only informs."""
+        self.rows.append({"section": section, "item": item, "ok": None if ok is None else bool(ok), **values})
+
+    def print(self):
+        print(f"{'section':<10} {'item':<44} {'max abs':>10} {'max rel':>10} {'bound':>10}  ok")
+        for row in self.rows:
+            if "max_abs" in row:
+                numbers = f"{row['max_abs']:>10.2e} {row['max_rel']:>10.2e} {row['bound']:>10.2e}"
+            else:
+                numbers = f"{row.get('summary', ''):>32}"
+            verdict = "info" if row["ok"] is None else ("ok" if row["ok"] else "FAIL")
+            print(f"{row['section']:<10} {row['item']:<44} {numbers}  {verdict}")
+
+
+def make_shape(objective, base, image_size=84, nstep=1, state_dim=0, batch=BATCH):
+    pixels = objective not in ("states", "finetune_bc")
+    return Shape(
+        objective=objective,
+        image_size=image_size if pixels else 0,
+        action_dim=base["action_dim"],
+        target_dim=base["target_dim"] if objective in ("id", "bc", "fd_i", "fd_e", "cont") else 0,
+        state_dim=state_dim,
+        nstep=nstep,
+        batch=batch,
+        infer_batch=batch,
+    )
+
+
+def pairs_to_compare(reference, idx_binary, base, state_dim):
+    """Every objective at the shapes the table covers: ID at n = 1 and 2 and at 84 and 120 px."""
+    specs = [
+        ("id n=1", "id", {"nstep": 1}),
+        ("id n=2", "id", {"nstep": 2}),
+        ("id 120px", "id", {"image_size": 120}),
+        ("bc", "bc", {}),
+        ("fd_i n=2", "fd_i", {"nstep": 2}),
+        ("fd_e n=2", "fd_e", {"nstep": 2}),
+        ("fd_e 120px", "fd_e", {"image_size": 120}),
+        ("cont", "cont", {}),
+        ("pixels_aug", "pixels_aug", {}),
+        ("states", "states", {"state_dim": state_dim}),
+        ("finetune_bc", "finetune_bc", {"state_dim": networks.EMBED_DIM}),
+    ]
+    return {
+        label: rl.Pair(reference, idx_binary, objective, make_shape(objective, base, **kw), SCHEDULE_STEPS)
+        for label, objective, kw in specs
+    }
+
+
+def apply(train_state, *args):
+    return train_state.apply_fn({"params": train_state.params}, *args, train=False)
+
+
+def compare_networks(table, pairs):
+    """Every network's forward pass: the reference module's apply against idx's, same inputs."""
+    for label in ("id n=1", "id 120px"):
+        pair = pairs[label]
+        state, batch = pair.learner.state, pair.reference_batch()
+        expected = apply(state.phi, batch.observation)
+        encode = rl.exported(rl.find_graph(pair.set, "encode"))
+        flat = jax.tree_util.tree_leaves(pair.params)
+        got = encode.call(*flat, pair.batch["obs"])
+        table.add("forward", f"encoder {pair.shape.image_size}px (exported encode)", got, expected, FORWARD)
+
+    pair = pairs["id n=1"]
+    state, batch = pair.learner.state, pair.reference_batch()
+    phi = apply(state.phi, batch.observation)
+    phi_next = apply(state.phi, batch.next_observation)
+    both = jnp.concatenate([phi, phi_next], -1)
+    head = networks.PolicyHead(pair.shape.action_dim).apply(pair.params["head"], both, False)
+    table.add("forward", "ID policy head (128 -> A)", head, apply(state.policy, {"state": both}), FORWARD)
+    target = networks.TargetHead(pair.shape.target_dim).apply(pair.params["target"], phi)
+    table.add("forward", "target head", target, apply(state.target_predictor, phi), FORWARD)
+
+    for label in ("finetune_bc", "states", "pixels_aug"):
+        pair = pairs[label]
+        act = rl.exported(rl.find_graph(pair.set, "act"))
+        got = act.call(*jax.tree_util.tree_leaves(pair.params), pair.batch["obs"])
+        expected = apply(pair.learner.state.policy, pair.reference_batch().observation)
+        table.add("forward", f"{label} policy (exported act)", got, expected, FORWARD)
+
+    pair = pairs["bc"]
+    state, batch = pair.learner.state, pair.reference_batch()
+    phi = networks.PixelEncoder().apply(pair.params["encoder"], batch.observation["pixels"])
+    got = networks.PolicyHead(pair.shape.action_dim).apply(pair.params["policy"], phi, False)
+    table.add("forward", "BC conv policy", got, apply(state.policy, batch.observation), FORWARD)
+
+    pair = pairs["fd_i n=2"]
+    state, batch = pair.learner.state, pair.reference_batch()
+    action = jnp.asarray(pair.batch["action"])
+    a_embed = networks.ActionEncoder().apply(pair.params["action_encoder"], action, False)
+    table.add("forward", "action encoder (A x n = 2)", a_embed, apply(state.action_encoder, action), FORWARD)
+    phi = apply(state.phi, batch.observation)
+    joint = jnp.concatenate([phi, a_embed], -1)
+    got = networks.Projector().apply(pair.params["projector_sa"], joint, False)
+    table.add("forward", "projector (128 -> sphere)", got, apply(state.phi_projector, joint), FORWARD)
+    got = networks.Projector().apply(pair.params["projector_next"], phi, False)
+    table.add("forward", "projector (64 -> sphere)", got, apply(state.psi_projector, phi), FORWARD)
+
+    for label in ("fd_e n=2", "fd_e 120px"):
+        pair = pairs[label]
+        state, batch = pair.learner.state, pair.reference_batch()
+        phi = apply(state.encoder, batch.observation)
+        joint = jnp.concatenate([phi, apply(state.action_encoder, jnp.asarray(pair.batch["action"]))], -1)
+        got = networks.Decoder(pair.shape.image_size).apply(pair.params["decoder"], joint)
+        table.add("forward", f"FD-e decoder {pair.shape.image_size}px", got, apply(state.decoder, joint), FORWARD)
+
+
+def compare_objectives(table, pairs):
+    """Every objective's loss, metrics and gradients with dropout and crops off."""
+    for label, pair in pairs.items():
+        ref_grads, ref_metrics = pair.reference_loss()
+        idx_grads, idx_metrics = pair.idx_loss()
+        for name in sorted(set(idx_metrics) & set(ref_metrics)):
+            table.add("loss", f"{label}: {name}", idx_metrics[name], ref_metrics[name], FORWARD)
+        missing = sorted(set(idx_metrics) - set(ref_metrics))
+        if missing:
+            table.add_row("loss", f"{label}: metrics only idx logs", False, summary=",".join(missing))
+        expected = pair.to_idx_names(ref_grads)
+        checked = [n for n in idx_grads if not invariant(n)]
+        worst = max(checked, key=lambda n: _excess(idx_grads[n], expected[n], GRADIENT))
+        table.add("gradient", f"{label}: worst of {len(checked)} ({_short(worst)})", idx_grads[worst], expected[worst], GRADIENT)
+        noise = [n for n in idx_grads if invariant(n)]
+        if noise:
+            largest = max(float(np.max(np.abs(expected[n]))) for n in checked)
+            level = max(float(np.max(np.abs(g[n]))) for g in (idx_grads, expected) for n in noise)
+            table.add_row(
+                "gradient",
+                f"{label}: output-invariant bias is rounding noise",
+                level <= NOISE_FRACTION * largest,
+                summary=f"{level:.1e} <= {NOISE_FRACTION:.0e} x {largest:.1e}",
+            )
+
+
+def _excess(a, b, tolerance):
+    bound = tolerance["atol"] + tolerance["rtol"] * float(np.max(np.abs(b)))
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / max(bound, 1e-30)
+
+
+def _short(name):
+    return name.replace("params/", "").replace("/params", "")
+
+
+def compare_steps(table, pairs):
+    """K = 20 optimizer steps from one start: the reference's update with train=False against
+    idx's train_step exported with dropout and crops off."""
+    for label, pair in pairs.items():
+        batches = [rl.random_batch(pair.objective, pair.shape, 100 + k) for k in range(STEPS)]
+        deterministic = graphs.ShapeSet(pair.shape, deterministic=True)
+        step_graph = rl.exported(rl.find_graph(deterministic, "train_step"))
+        flat = jax.tree_util.tree_leaves(pair.params)
+        zeros = [np.zeros_like(p) for p in flat]
+        state = flat + zeros + zeros + [np.zeros((), np.int32)]
+        rng = np.array([0, 0], np.uint32)
+        hparams = np.array([rl.LEARNING_RATE, SCHEDULE_STEPS], np.float32)
+        names = [n for n, _, _ in deterministic.batch_specs]
+        loss_index = deterministic.train_metrics.index("loss")
+        ref_state = pair.learner.state
+        idx_losses, ref_losses = [], []
+        for batch in batches:
+            outputs = step_graph.call(*state, *[batch[n] for n in names], rng, hparams)
+            state, metrics = list(outputs[:-1]), np.asarray(outputs[-1])
+            idx_losses.append(float(metrics[loss_index]))
+            ref_state, info = pair.reference_step(ref_state, batch)
+            ref_losses.append(info["loss"])
+        table.add("20 steps", f"{label}: loss at every step", idx_losses, ref_losses, FORWARD)
+        fresh = rl.random_batch(pair.objective, pair.shape, 1000)
+        got = dict(zip(pair.param_names, state[: len(pair.param_names)]))
+        _, idx_after = pair.idx_loss(deterministic._params([got[n] for n in pair.param_names]), fresh)
+        _, ref_after = pair.reference_loss(ref_state, fresh)
+        table.add("20 steps", f"{label}: loss on a fresh batch after", idx_after["loss"], ref_after["loss"], STEPPED_LOSS)
+        start = pair.to_idx_names(pair.reference_params(pair.learner.state))
+        end = pair.to_idx_names(pair.reference_params(ref_state))
+        names = [n for n in pair.param_names if not invariant(n)]
+        diff = np.concatenate([(np.asarray(got[n]) - end[n]).ravel() for n in names])
+        moved = np.concatenate([(end[n] - start[n]).ravel() for n in names])
+        ratio = float(np.sqrt(np.mean(diff**2)) / np.sqrt(np.mean(moved**2)))
+        table.add_row(
+            "20 steps",
+            f"{label}: parameters, RMS diff / RMS movement",
+            ratio <= STEPPED_RMS,
+            summary=f"{ratio:.1e} <= {STEPPED_RMS:.0e} (max {float(np.max(np.abs(diff))):.1e})",
+            rms_ratio=ratio,
+            max_abs=float(np.max(np.abs(diff))),
+            max_movement=float(np.max(np.abs(moved))),
+        )
+
+
+def compare_crop(table, reference, draws=4096, pad=8, size=32):
+    """The random crop: the reference's dm_pix crop after edge padding against idx's in-graph
+    crop. Every pixel of a test image is distinct, so a crop's centre names its shift."""
+    rows, cols = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+    image = np.stack([rows, cols, np.zeros_like(rows)], -1).astype(np.float32) / 255.0
+    images = jnp.asarray(np.broadcast_to(image, (draws, size, size, 3)))
+    ref = np.asarray(reference.augmentations.random_crop(images, jax.random.PRNGKey(1), pad))
+    ours = np.asarray(augment.random_crop(jax.random.key(2), images, pad))
+    cells = 2 * pad + 1
+
+    def shifts(crops):
+        centre = np.rint(crops[:, pad, pad, :2] * 255.0).astype(int)
+        return centre  # (row, column) offset into the padded image
+
+    counts = []
+    for crops in (ref, ours):
+        offsets = shifts(crops)
+        hist = np.zeros((cells, cells))
+        np.add.at(hist, (offsets[:, 0], offsets[:, 1]), 1)
+        counts.append(hist.reshape(-1))
+    # Chi-square against the uniform shift each side draws, and between the two sides;
+    # df = 288: mean 288, sd 24, so 288 + 4 sd = 384 bounds an honest draw.
+    bound = (cells * cells - 1) + 4 * math.sqrt(2 * (cells * cells - 1))
+    expected = draws / cells**2
+    for side, hist in zip(("reference", "idx"), counts):
+        chi2 = float(np.sum((hist - expected) ** 2 / expected))
+        ok = chi2 <= bound and np.all(hist > 0)
+        table.add_row("crop", f"{side} shifts uniform on [-8, 8]^2", ok, summary=f"chi2 {chi2:.0f} <= {bound:.0f}")
+    pooled = (counts[0] + counts[1]) / 2
+    chi2 = float(np.sum((counts[0] - pooled) ** 2 / pooled + (counts[1] - pooled) ** 2 / pooled))
+    table.add_row("crop", "reference and idx shift histograms agree", chi2 <= bound, summary=f"chi2 {chi2:.0f} <= {bound:.0f}")
+    same = np.asarray(augment.crop_at(images, jnp.asarray(shifts(ref)), pad))
+    table.add("crop", "idx crop at the reference's shifts, per pixel", same, ref, {"rtol": 0.0, "atol": 0.0})
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--reference", type=pathlib.Path, required=True)
+    parser.add_argument("--shape", required=True, help="the config's ID shape key (JSON)")
+    parser.add_argument("--state-dim", type=int, default=0)
+    parser.add_argument("--config", type=pathlib.Path)
+    parser.add_argument("--set", action="append", default=[])
+    parser.add_argument("--out", type=pathlib.Path, required=True)
+    parser.add_argument("--idx", required=True)
+    parser.add_argument("--artifacts", type=pathlib.Path)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--train", type=int)
+    args = parser.parse_args()
+    jax.config.update("jax_default_matmul_precision", "highest")
+    reference = rl.load_reference(args.reference)
+    base = json.loads(args.shape)
+    if args.train:
+        import reference_training
+
+        sys.exit(reference_training.main(args, reference, base))
+
+    table = Table()
+    pairs = pairs_to_compare(reference, args.idx, base, args.state_dim or base["target_dim"])
+    compare_networks(table, pairs)
+    compare_objectives(table, pairs)
+    compare_steps(table, pairs)
+    compare_crop(table, reference)
+    import reference_env
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    reference_env.compare(table, reference, args.out)
+    table.print()
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = {"reference": str(args.reference), "reference_commit": reference_commit(args.reference), "rows": table.rows}
+    (args.out / "compare.json").write_text(json.dumps(result, indent=1))
+    tested = [r for r in table.rows if r["ok"] is not None]
+    failed = [r["item"] for r in tested if not r["ok"]]
+    print(f"\n{len(tested) - len(failed)} of {len(tested)} within tolerance; table in {args.out / 'compare.json'}")
+    sys.exit(1 if failed else 0)
+
+
+def reference_commit(root):
+    head = root / ".git" / "HEAD"
+    try:
+        text = head.read_text().strip()
+        if text.startswith("ref: "):
+            return (root / ".git" / text[5:]).read_text().strip()
+        return text
+    except OSError:
+        return "unknown"
+
+
+if __name__ == "__main__":
+    main()
