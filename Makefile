@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv oracle export build python demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -71,6 +71,16 @@ $(STAMPS)/oracle: tests/oracle/requirements.txt $(STAMPS)/apt
 	@test -x $(ORACLE_VENV)-mujoco317/bin/python || python3 -m venv $(ORACLE_VENV)-mujoco317
 	$(ORACLE_VENV)-mujoco317/bin/python -m pip install -q --disable-pip-version-check -r tests/oracle/requirements.txt
 	$(ORACLE_VENV)-mujoco317/bin/python -m pip install -q --disable-pip-version-check --no-deps mujoco==3.17.0
+	@touch $@
+
+# `idx compare-reference` (docs/compare-reference.md): a venv that imports the reference
+# implementation's own modules (a checkout the user clones), with idx's wheel for the env comparison.
+REFERENCE_VENV := $(DEPS)/reference-venv
+reference-venv: $(STAMPS)/reference
+$(STAMPS)/reference: tests/reference/requirements.txt $(STAMPS)/python
+	@test -x $(REFERENCE_VENV)/bin/python || python3 -m venv $(REFERENCE_VENV)
+	$(REFERENCE_VENV)/bin/python -m pip install -q --disable-pip-version-check -r tests/reference/requirements.txt
+	$(REFERENCE_VENV)/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL)
 	@touch $@
 
 # The fidelity table of docs/metaworld.md: 100 seeded expert episodes per task on each side.

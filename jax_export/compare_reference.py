@@ -36,6 +36,12 @@ SCHEDULE_STEPS = 100
 
 # Tolerances, as |idx - reference| <= atol + rtol * max|reference| (docs/compare-reference.md).
 FORWARD = {"rtol": 1e-5, "atol": 1e-6}
+# Outputs behind an untrained encoder's spatial softmax and LayerNorm. Its keypoints are about 1e-3,
+# sums of terms of size 1 over the positions, so rounding is about 1e-4 of them, and the LayerNorm
+# after them (input std about 1e-3) carries that relative error to its output.
+ENCODER = {"rtol": 1e-4, "atol": 1e-6}
+# The keypoints themselves, on the scale of the positions they average ([-1, 1]).
+KEYPOINTS = {"rtol": 0.0, "atol": 1e-6}
 GRADIENT = {"rtol": 1e-4, "atol": 1e-7}
 # After 20 AdamW steps: the loss on a fresh batch, and the parameters' RMS difference relative to
 # the RMS of the reference's own movement from the start (docs/compare-reference.md says why).
@@ -85,7 +91,7 @@ class Table:
     def print(self):
         print(f"{'section':<10} {'item':<44} {'max abs':>10} {'max rel':>10} {'bound':>10}  ok")
         for row in self.rows:
-            if "max_abs" in row:
+            if "max_rel" in row:
                 numbers = f"{row['max_abs']:>10.2e} {row['max_rel']:>10.2e} {row['bound']:>10.2e}"
             else:
                 numbers = f"{row.get('summary', ''):>32}"
@@ -128,6 +134,13 @@ def pairs_to_compare(reference, idx_binary, base, state_dim):
     }
 
 
+def keypoints(apply_fn, variables, pixels):
+    """The encoder's spatial-softmax output, captured on its way through."""
+    _, state = apply_fn(variables, pixels, capture_intermediates=True, mutable=["intermediates"])
+    out = np.asarray(state["intermediates"]["SpatialSoftmax_0"]["__call__"][0])
+    return out.reshape(out.shape[0], -1)
+
+
 def apply(train_state, *args):
     return train_state.apply_fn({"params": train_state.params}, *args, train=False)
 
@@ -141,7 +154,10 @@ def compare_networks(table, pairs):
         encode = rl.exported(rl.find_graph(pair.set, "encode"))
         flat = jax.tree_util.tree_leaves(pair.params)
         got = encode.call(*flat, pair.batch["obs"])
-        table.add("forward", f"encoder {pair.shape.image_size}px (exported encode)", got, expected, FORWARD)
+        table.add("forward", f"encoder {pair.shape.image_size}px (exported encode)", got, expected, ENCODER)
+        theirs = keypoints(state.phi.apply_fn, {"params": state.phi.params}, batch.observation)
+        ours = keypoints(networks.PixelEncoder().apply, pair.params["encoder"], batch.observation["pixels"])
+        table.add("forward", f"encoder {pair.shape.image_size}px spatial-softmax keypoints", ours, theirs, KEYPOINTS)
 
     pair = pairs["id n=1"]
     state, batch = pair.learner.state, pair.reference_batch()
@@ -158,13 +174,14 @@ def compare_networks(table, pairs):
         act = rl.exported(rl.find_graph(pair.set, "act"))
         got = act.call(*jax.tree_util.tree_leaves(pair.params), pair.batch["obs"])
         expected = apply(pair.learner.state.policy, pair.reference_batch().observation)
-        table.add("forward", f"{label} policy (exported act)", got, expected, FORWARD)
+        tolerance = ENCODER if label == "pixels_aug" else FORWARD
+        table.add("forward", f"{label} policy (exported act)", got, expected, tolerance)
 
     pair = pairs["bc"]
     state, batch = pair.learner.state, pair.reference_batch()
     phi = networks.PixelEncoder().apply(pair.params["encoder"], batch.observation["pixels"])
     got = networks.PolicyHead(pair.shape.action_dim).apply(pair.params["policy"], phi, False)
-    table.add("forward", "BC conv policy", got, apply(state.policy, batch.observation), FORWARD)
+    table.add("forward", "BC conv policy", got, apply(state.policy, batch.observation), ENCODER)
 
     pair = pairs["fd_i n=2"]
     state, batch = pair.learner.state, pair.reference_batch()
@@ -302,6 +319,61 @@ def compare_crop(table, reference, draws=4096, pad=8, size=32):
     table.add("crop", "idx crop at the reference's shifts, per pixel", same, ref, {"rtol": 0.0, "atol": 0.0})
 
 
+def compare_checkpoints(table, reference, args, base, steps=3):
+    """A reference checkpoint both ways, at the config's ID shapes: the reference learner trains a
+    few steps with its own update and saves with its own save_checkpoint; `idx import-checkpoint`
+    reads it, `idx export-checkpoint` writes it back, and the reference's restore_checkpoint loads
+    that into a fresh learner."""
+    import subprocess
+
+    import flax
+
+    # The reference pins flax 0.6.1, whose save_checkpoint writes MessagePack; newer flax writes
+    # orbax unless told otherwise.
+    flax.config.update("flax_use_orbax_checkpointing", False)
+    shape = Shape(**{**base, "infer_batch": base["batch"]})
+    root = args.out / "checkpoints"
+    batch = rl.random_batch("id", shape, 0)
+    learner = rl.make_learner(reference, "id", shape, batch, SCHEDULE_STEPS, seed=0)
+    for k in range(steps):
+        learner.update(rl.to_reference_batch(reference, "id", rl.random_batch("id", shape, 10 + k)))
+    learner.save_checkpoint(str(root / "reference"), steps)
+    sets = [f"--set={o}" for o in args.set]
+    idx_dir, exported_dir = root / "idx", root / "exported"
+    for command in (
+        [args.idx, "import-checkpoint", "--reference", str(root / "reference"), "--objective", "id",
+         "--config", str(args.config), *sets, "--out", str(idx_dir)],
+        [args.idx, "export-checkpoint", str(idx_dir), "--to-reference", str(exported_dir)],
+    ):
+        if args.artifacts:
+            command[1:1] = ["--artifacts", str(args.artifacts)]
+        result = subprocess.run(command, capture_output=True, text=True)
+        if result.returncode != 0:
+            table.add_row("checkpoint", " ".join(command[1:3]), False, summary=result.stderr.strip()[-60:])
+            print(result.stderr, file=sys.stderr)
+            return
+    name = f"checkpoint_{steps}"
+    original = (root / "reference" / "state" / name).read_bytes()
+    written = (exported_dir / "state" / name).read_bytes()
+    table.add_row("checkpoint", "reference -> idx -> reference file", original == written, summary="bit-identical" if original == written else "differs")
+    fresh = rl.make_learner(reference, "id", shape, batch, SCHEDULE_STEPS, seed=1)
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        fresh.restore_checkpoint(str(exported_dir))
+    pixels = {"pixels": batch["obs"], "position": batch["target"]}
+    before = np.asarray(learner.encode(pixels))
+    table.add("checkpoint", "restored reference encoder output", np.asarray(fresh.encode(pixels)), before, {"rtol": 0.0, "atol": 0.0})
+    from safetensors.numpy import load_file
+
+    arrays = load_file(str(idx_dir / "checkpoint.safetensors"))
+    id_set = graphs.ShapeSet(shape)
+    flat = [arrays[n] for n, _, _ in id_set.param_specs]
+    encode = rl.exported(rl.find_graph(id_set, "encode"))
+    table.add("checkpoint", "idx encode on the imported checkpoint", encode.call(*flat, batch["obs"]), before, ENCODER)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--reference", type=pathlib.Path, required=True)
@@ -324,19 +396,26 @@ def main():
         sys.exit(reference_training.main(args, reference, base))
 
     table = Table()
+    print("building both sides of every objective", flush=True)
     pairs = pairs_to_compare(reference, args.idx, base, args.state_dim or base["target_dim"])
+    print("comparing networks", flush=True)
     compare_networks(table, pairs)
+    print("comparing objectives", flush=True)
     compare_objectives(table, pairs)
+    print("comparing steps", flush=True)
     compare_steps(table, pairs)
+    print("comparing crop", flush=True)
     compare_crop(table, reference)
+    print("comparing checkpoints", flush=True)
+    compare_checkpoints(table, reference, args, base)
     import reference_env
 
     args.out.mkdir(parents=True, exist_ok=True)
+    print("comparing the point-mass env", flush=True)
     reference_env.compare(table, reference, args.out)
-    table.print()
-    args.out.mkdir(parents=True, exist_ok=True)
     result = {"reference": str(args.reference), "reference_commit": reference_commit(args.reference), "rows": table.rows}
     (args.out / "compare.json").write_text(json.dumps(result, indent=1))
+    table.print()
     tested = [r for r in table.rows if r["ok"] is not None]
     failed = [r["item"] for r in tested if not r["ok"]]
     print(f"\n{len(tested) - len(failed)} of {len(tested)} within tolerance; table in {args.out / 'compare.json'}")

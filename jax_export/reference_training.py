@@ -78,11 +78,13 @@ def train_seed(args, reference, shape, store, seed, steps):
 
 
 def windows(rows):
-    """(window end step, idx mean, reference mean) of each WINDOW-step window."""
+    """(window end step, idx mean, reference mean) of each window (WINDOW steps, fewer for
+    short runs)."""
     steps = np.array([r[0] for r in rows])
+    width = min(WINDOW, max(LOG_EVERY, int(steps.max()) // 10 // LOG_EVERY * LOG_EVERY))
     out = []
-    for end in range(WINDOW, int(steps.max()) + 1, WINDOW):
-        mask = (steps > end - WINDOW) & (steps <= end)
+    for end in range(width, int(steps.max()) + 1, width):
+        mask = (steps > end - width) & (steps <= end)
         out.append((end, float(np.mean([r[1] for r, m in zip(rows, mask) if m])), float(np.mean([r[2] for r, m in zip(rows, mask) if m]))))
     return out
 
@@ -140,7 +142,7 @@ def plot(path, ends, mean, se, shape, seeds):
         ax.plot(ends, mean[:, side], label=label, color=color)
         ax.fill_between(ends, mean[:, side] - se[:, side], mean[:, side] + se[:, side], color=color, alpha=0.25)
     ax.set_xlabel("training step")
-    ax.set_ylabel(f"ID action loss (mean of {WINDOW} steps)")
+    ax.set_ylabel("ID action loss (window mean)")
     ax.set_title(f"ID at {shape.image_size} px, batch {shape.batch}: mean ± SE over {seeds} seeds")
     ax.legend()
     fig.tight_layout()

@@ -276,6 +276,12 @@ pub struct PretrainConfig {
     /// Pixels+Aug keeps the reference's crop.
     #[serde(default, skip_serializing_if = "CropConfig::is_reference")]
     pub crop: CropConfig,
+    /// Objectives whose encoder is not trained here but taken from an idx checkpoint directory
+    /// (a pretraining stage's, or one `idx import-checkpoint` made from a reference checkpoint),
+    /// e.g. `{id: ckpt/id}`. The stage's `steps` do not apply; its probe and every finetuning
+    /// stage use the checkpoint's encoder. Relative paths are from the working directory.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub from_checkpoint: BTreeMap<Objective, PathBuf>,
 }
 
 /// `pretrain.crop`: the reference crops o and o' independently after an 8 px edge pad. `pad: 0`
@@ -744,6 +750,26 @@ eval:
         assert!(config.render.crop_viewport);
         let resolved = serde_yaml::to_string(&config).unwrap();
         assert!(resolved.contains("crop_viewport: true"), "{resolved}");
+    }
+
+    #[test]
+    fn an_encoder_from_a_checkpoint_must_be_pretrained_and_exist() {
+        let err = format!(
+            "{:#}",
+            with_sets(&["pretrain.from_checkpoint={fd_e: /nowhere}"]).unwrap_err()
+        );
+        assert!(
+            err.contains("pretrain.from_checkpoint.fd_e") && err.contains("pretrain.objectives"),
+            "{err}"
+        );
+        let err = format!(
+            "{:#}",
+            with_sets(&["pretrain.from_checkpoint={id: /nowhere}"]).unwrap_err()
+        );
+        assert!(
+            err.contains("/nowhere") && err.contains("idx import-checkpoint"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -35,6 +35,28 @@ impl Config {
                 ),
             )?;
         }
+        if let Some(pretrain) = &self.pretrain {
+            for (objective, dir) in &pretrain.from_checkpoint {
+                let key = format!("pretrain.from_checkpoint.{}", objective.name());
+                if !pretrain.objectives.contains(objective) {
+                    fail(
+                        &key,
+                        format!("names {}, which pretrain.objectives does not have", objective.name()),
+                    )?;
+                }
+                if !crate::checkpoint::exists(dir) {
+                    fail(
+                        &key,
+                        format!(
+                            "is {}, which holds no idx checkpoint (checkpoint.json); make one with \
+                             `idx import-checkpoint --config {}` or take a run's pretrain/<stage>",
+                            dir.display(),
+                            self.path.display()
+                        ),
+                    )?;
+                }
+            }
+        }
         let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
         let tasks = match env.name {
             _ if splits.contains(&env.name) => 5,

@@ -99,7 +99,10 @@ pub fn parts_of(config: &Config) -> Result<Vec<Part>> {
                 what: format!("{} n={}: batch {}", key.objective, key.nstep, key.batch),
                 work: Work::Train {
                     shape: key.clone(),
-                    steps: pretrain.steps,
+                    // An encoder from a checkpoint trains no steps here.
+                    steps: Objective::from_name(&key.objective)
+                        .filter(|o| pretrain.from_checkpoint.contains_key(o))
+                        .map_or(pretrain.steps, |_| 0),
                 },
                 shared_as: Some(format!("pretrain {stage_key} {}", key.key())),
             });

@@ -72,6 +72,10 @@ pub fn compare(options: &CompareOptions) -> Result<()> {
         .with_context(|| format!("creating {}", options.out.display()))?;
     let idx = std::env::current_exe().context("locating the idx binary")?;
     let mut command = std::process::Command::new(&python);
+    if std::env::var_os("MUJOCO_GL").is_none() {
+        // dm_control renders the reference's point mass headless, as idx does.
+        command.env("MUJOCO_GL", "egl");
+    }
     command
         .arg(&script)
         .arg("--reference")

@@ -34,7 +34,7 @@ pub use summary::{mean_and_stderr, summarize, RepresentationSummary, SeedResult}
 pub use train_loop::{train, train_fed, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
-use crate::config::{Config, Representation};
+use crate::config::{Config, Objective, Representation};
 use crate::data::{
     DatasetPlan, DeviceDataset, Episode, EpisodeEntry, EpisodeSource, Gather, Store, StreamedStore,
     TransitionSampler,
@@ -331,6 +331,12 @@ pub fn shared_pretrain_key(
         // An imported store's datasets are named alike whatever the store; absent, as before.
         data.and_then(|d| d.import.as_ref())
             .map_or(String::new(), |p| format!("import {}", p.display())),
+        // Encoders taken from checkpoints are those checkpoints; absent, as before.
+        config
+            .pretrain
+            .as_ref()
+            .filter(|p| !p.from_checkpoint.is_empty())
+            .map_or(String::new(), |p| format!("from {:?}", p.from_checkpoint)),
     ];
     Ok(short_key(
         &parts.iter().map(String::as_str).collect::<Vec<_>>(),
@@ -570,6 +576,14 @@ impl Run {
                 let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
                 val_sampler.sample(&set.batch, &mut rng)
             };
+            let objective = Objective::from_name(&key.objective).expect("a pretraining key");
+            if let Some(source) = pretrain.from_checkpoint.get(&objective) {
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+                train_loop::from_checkpoint(&stage, &mut learner, source, &val_batch)?;
+                self.write_probe(set, &dir, &learner, val_episodes.as_ref())?;
+                continue;
+            }
             match (&device_dataset, self.config.gather_key(key)) {
                 (Some(dataset), Some(gather_key)) => {
                     let gather_set = self.artifacts.shape_set(&gather_key)?;

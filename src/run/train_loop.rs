@@ -71,6 +71,36 @@ pub fn train(
     })
 }
 
+/// Completes `stage` from the checkpoint in `source` instead of training (`pretrain.from_checkpoint`):
+/// the state is copied into the stage's directory, and done.json records the checkpoint's step and
+/// the loss of the first validation batch.
+pub fn from_checkpoint(
+    stage: &Stage,
+    learner: &mut Learner,
+    source: &Path,
+    val_batch: BatchFn,
+) -> Result<()> {
+    learner
+        .restore(source)
+        .with_context(|| format!("{}: starting from {}", stage.label, source.display()))?;
+    learner.save(&stage.dir)?;
+    let client = learner.client().clone();
+    let loss = learner.evaluate(&val_batch(1)?.upload(&client)?)?.loss();
+    let done = Done {
+        steps: learner.steps_done,
+        wall_seconds: 0.0,
+        final_loss: loss,
+    };
+    crate::atomic_file::write_atomic(&done_path(&stage.dir), &serde_json::to_vec_pretty(&done)?)?;
+    eprintln!(
+        "{}: from {} ({} steps), validation loss {loss:.4}",
+        stage.label,
+        source.display(),
+        done.steps
+    );
+    Ok(())
+}
+
 /// As [`train`], with `train_batch`'s output brought to the device by `feed`.
 pub fn train_fed(
     stage: &Stage,
