@@ -41,7 +41,10 @@ impl Config {
                 if !pretrain.objectives.contains(objective) {
                     fail(
                         &key,
-                        format!("names {}, which pretrain.objectives does not have", objective.name()),
+                        format!(
+                            "names {}, which pretrain.objectives does not have",
+                            objective.name()
+                        ),
                     )?;
                 }
                 if !crate::checkpoint::exists(dir) {

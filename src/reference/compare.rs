@@ -126,3 +126,29 @@ pub fn reference_names(objective: &str, names: &str) -> Result<String> {
     }
     Ok(serde_json::to_string_pretty(&out)?)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_directory_that_is_not_the_reference_says_how_to_clone_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = check_checkout(dir.path()).unwrap_err().to_string();
+        assert!(
+            err.contains("git clone https://github.com/davidbrandfonbrener/imitation_pretraining"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn names_come_back_as_reference_paths() {
+        let json =
+            reference_names("id", "params/encoder/params/SimpleConv_0/Conv_0/bias\n").unwrap();
+        assert!(
+            json.contains("\"phi/params/backbone/Conv_0/bias\""),
+            "{json}"
+        );
+        assert!(reference_names("id", "mu/encoder/params/Dense_0/bias").is_err());
+    }
+}

@@ -429,3 +429,59 @@ pub fn export(dir: &Path, out: &Path) -> Result<PathBuf> {
     write_atomic(&path, &msgpack::encode(&Value::Map(top)))?;
     Ok(path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_highest_step_is_found_in_the_learner_path_its_state_dir_or_as_a_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = dir.path().join("state");
+        std::fs::create_dir_all(&state).unwrap();
+        for name in [
+            "checkpoint_9",
+            "checkpoint_10",
+            "checkpoint_2",
+            "checkpoint_x",
+            "other",
+        ] {
+            std::fs::write(state.join(name), b"").unwrap();
+        }
+        let latest = state.join("checkpoint_10");
+        assert_eq!(find_checkpoint(dir.path()).unwrap(), latest);
+        assert_eq!(find_checkpoint(&state).unwrap(), latest);
+        assert_eq!(
+            find_checkpoint(&state.join("checkpoint_2")).unwrap(),
+            state.join("checkpoint_2")
+        );
+        let empty = tempfile::tempdir().unwrap();
+        let err = find_checkpoint(empty.path()).unwrap_err().to_string();
+        assert!(err.contains("save_checkpoint"), "{err}");
+    }
+
+    #[test]
+    fn arrays_cross_as_flax_writes_them() {
+        let array = FlaxArray {
+            shape: vec![2, 3],
+            dtype: "float32".into(),
+            data: (0..24).collect(),
+        };
+        let value = to_ndarray(&array);
+        // msgpack.packb(((2, 3), "float32", bytes(range(24))), use_bin_type=True)
+        let Value::Ext(EXT_NDARRAY, payload) = &value else {
+            panic!("{value:?}")
+        };
+        assert_eq!(&payload[..14], b"\x93\x92\x02\x03\xa7float32\xc4\x18");
+        assert_eq!(ndarray(&value, "x").unwrap(), Some(array));
+        let scalar = msgpack::encode(&Value::Array(vec![
+            Value::Str("int32".into()),
+            Value::Bin(vec![5, 0, 0, 0]),
+        ]));
+        let parsed = ndarray(&Value::Ext(EXT_NPSCALAR, scalar), "s")
+            .unwrap()
+            .unwrap();
+        assert!(parsed.shape.is_empty() && parsed.data == [5, 0, 0, 0]);
+        assert!(ndarray(&Value::Ext(EXT_NDARRAY, vec![0xc0]), "bad").is_err());
+    }
+}
