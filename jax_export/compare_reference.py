@@ -12,6 +12,7 @@ exits 1 when an item is outside its tolerance.
 """
 
 import argparse
+import dataclasses
 import json
 import math
 import pathlib
@@ -374,6 +375,39 @@ def compare_checkpoints(table, reference, args, base, steps=3):
     table.add("checkpoint", "idx encode on the imported checkpoint", encode.call(*flat, batch["obs"]), before, ENCODER)
 
 
+def compare_idx_checkpoint(table, reference, args):
+    """An idx-trained ID checkpoint, exported and restored by the reference's restore_checkpoint:
+    the reference learner's encoder then gives idx's encode graph's outputs."""
+    import contextlib
+    import io
+    import subprocess
+
+    from safetensors.numpy import load_file
+
+    layout = json.loads((args.idx_checkpoint / "checkpoint.json").read_text())
+    manifest = json.loads((args.artifacts / "manifest.json").read_text())
+    shape = Shape(**manifest["shape_sets"][layout["shape_key"]]["shape"])
+    if shape.objective != "id":
+        raise SystemExit(f"--idx-checkpoint: {args.idx_checkpoint} is a {shape.objective} checkpoint; give an ID stage")
+    out = args.out / "checkpoints" / "from-idx"
+    done = subprocess.run([args.idx, "export-checkpoint", str(args.idx_checkpoint), "--to-reference", str(out)], capture_output=True, text=True)
+    if done.returncode != 0:
+        table.add_row("checkpoint", "idx export-checkpoint", False, summary=done.stderr.strip()[-60:])
+        return
+    batch = rl.random_batch("id", shape, 7)
+    learner = rl.make_learner(reference, "id", shape, batch, SCHEDULE_STEPS, seed=5)
+    with contextlib.redirect_stdout(io.StringIO()):
+        learner.restore_checkpoint(str(out))
+    theirs = np.asarray(learner.encode({"pixels": batch["obs"], "position": batch["target"]}))
+    arrays = load_file(str(args.idx_checkpoint / "checkpoint.safetensors"))
+    id_set = graphs.ShapeSet(dataclasses.replace(shape, infer_batch=shape.batch))
+    encode = rl.exported(rl.find_graph(id_set, "encode"))
+    ours = encode.call(*[arrays[n] for n, _, _ in id_set.param_specs], batch["obs"])
+    steps = int(np.asarray(learner.state.phi.step))
+    table.add("checkpoint", f"idx-trained ({layout['step']} steps) restored by the reference", ours, theirs, FORWARD)
+    table.add_row("checkpoint", "restored step", steps == layout["step"], summary=f"{steps}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--reference", type=pathlib.Path, required=True)
@@ -386,6 +420,7 @@ def main():
     parser.add_argument("--artifacts", type=pathlib.Path)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--train", type=int)
+    parser.add_argument("--idx-checkpoint", type=pathlib.Path)
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
     reference = rl.load_reference(args.reference)
@@ -408,6 +443,8 @@ def main():
     compare_crop(table, reference)
     print("comparing checkpoints", flush=True)
     compare_checkpoints(table, reference, args, base)
+    if args.idx_checkpoint:
+        compare_idx_checkpoint(table, reference, args)
     import reference_env
 
     args.out.mkdir(parents=True, exist_ok=True)

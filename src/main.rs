@@ -148,6 +148,10 @@ enum Command {
         /// Seeds per side for --train.
         #[arg(long, default_value_t = 3)]
         seeds: u32,
+        /// Also export this idx checkpoint (an ID stage's directory) and check that the
+        /// reference's restore_checkpoint loads it with the same encoder outputs.
+        #[arg(long)]
+        idx_checkpoint: Option<PathBuf>,
     },
     /// Read a reference checkpoint (its learner's save_checkpoint: PATH/state/checkpoint_<step>)
     /// into an idx checkpoint that `pretrain.from_checkpoint` can use.
@@ -458,6 +462,7 @@ fn main() -> Result<()> {
             out,
             train,
             seeds,
+            idx_checkpoint,
         } => idx::reference::compare::compare(&idx::reference::compare::CompareOptions {
             reference: &reference,
             config: &config,
@@ -465,6 +470,7 @@ fn main() -> Result<()> {
             out: &out,
             train,
             seeds,
+            idx_checkpoint: idx_checkpoint.as_deref(),
             artifacts: &artifacts_dir,
         }),
         Command::ImportCheckpoint {

@@ -23,6 +23,8 @@ pub struct CompareOptions<'a> {
     /// `--train STEPS`: the side-by-side training curves instead of the table.
     pub train: Option<u64>,
     pub seeds: u32,
+    /// An idx ID checkpoint to export and restore in the reference.
+    pub idx_checkpoint: Option<&'a Path>,
     pub artifacts: &'a Path,
 }
 
@@ -96,6 +98,9 @@ pub fn compare(options: &CompareOptions) -> Result<()> {
         .arg(options.seeds.to_string());
     for o in options.overrides {
         command.arg("--set").arg(o.to_string());
+    }
+    if let Some(dir) = options.idx_checkpoint {
+        command.arg("--idx-checkpoint").arg(dir);
     }
     if let Some(steps) = options.train {
         command.arg("--train").arg(steps.to_string());
