@@ -17,6 +17,7 @@ import json
 import math
 import pathlib
 import sys
+import traceback
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +28,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import augment  # noqa: E402
 import graphs  # noqa: E402
 import networks  # noqa: E402
+import reference_env  # noqa: E402
 import reference_learners as rl  # noqa: E402
 from shapes import Shape  # noqa: E402
 
@@ -88,6 +90,18 @@ class Table:
     def add_row(self, section, item, ok, **values):
         """A row with its own test; `ok=None` marks a row that only informs."""
         self.rows.append({"section": section, "item": item, "ok": None if ok is None else bool(ok), **values})
+
+    def markdown(self) -> str:
+        """The table as markdown (OUT/compare.md), for the README."""
+        lines = ["| section | item | max abs | max rel | bound | |", "|---|---|---|---|---|---|"]
+        for row in self.rows:
+            verdict = "info" if row["ok"] is None else ("ok" if row["ok"] else "**FAIL**")
+            if "max_rel" in row:
+                numbers = f"{row['max_abs']:.1e} | {row['max_rel']:.1e} | {row['bound']:.1e}"
+            else:
+                numbers = f"{row.get('summary', '')} | | "
+            lines.append(f"| {row['section']} | {row['item']} | {numbers} | {verdict} |")
+        return "\n".join(lines) + "\n"
 
     def print(self):
         print(f"{'section':<10} {'item':<44} {'max abs':>10} {'max rel':>10} {'bound':>10}  ok")
@@ -433,25 +447,27 @@ def main():
     table = Table()
     print("building both sides of every objective", flush=True)
     pairs = pairs_to_compare(reference, args.idx, base, args.state_dim or base["target_dim"])
-    print("comparing networks", flush=True)
-    compare_networks(table, pairs)
-    print("comparing objectives", flush=True)
-    compare_objectives(table, pairs)
-    print("comparing steps", flush=True)
-    compare_steps(table, pairs)
-    print("comparing crop", flush=True)
-    compare_crop(table, reference)
-    print("comparing checkpoints", flush=True)
-    compare_checkpoints(table, reference, args, base)
+    sections = [
+        ("networks", lambda: compare_networks(table, pairs)),
+        ("objectives", lambda: compare_objectives(table, pairs)),
+        ("steps", lambda: compare_steps(table, pairs)),
+        ("crop", lambda: compare_crop(table, reference)),
+        ("checkpoints", lambda: compare_checkpoints(table, reference, args, base)),
+        ("the point-mass env", lambda: reference_env.compare(table, reference, args.out)),
+    ]
     if args.idx_checkpoint:
-        compare_idx_checkpoint(table, reference, args)
-    import reference_env
-
+        sections.append(("an idx checkpoint", lambda: compare_idx_checkpoint(table, reference, args)))
     args.out.mkdir(parents=True, exist_ok=True)
-    print("comparing the point-mass env", flush=True)
-    reference_env.compare(table, reference, args.out)
+    for name, section in sections:
+        print(f"comparing {name}", flush=True)
+        try:
+            section()
+        except Exception as error:  # a section that cannot run is a failed row, the rest still run
+            traceback.print_exc()
+            table.add_row(name, f"{name}: {type(error).__name__}", False, summary=str(error)[:60])
     result = {"reference": str(args.reference), "reference_commit": reference_commit(args.reference), "rows": table.rows}
     (args.out / "compare.json").write_text(json.dumps(result, indent=1))
+    (args.out / "compare.md").write_text(table.markdown())
     table.print()
     tested = [r for r in table.rows if r["ok"] is not None]
     failed = [r["item"] for r in tested if not r["ok"]]
@@ -460,14 +476,11 @@ def main():
 
 
 def reference_commit(root):
-    head = root / ".git" / "HEAD"
-    try:
-        text = head.read_text().strip()
-        if text.startswith("ref: "):
-            return (root / ".git" / text[5:]).read_text().strip()
-        return text
-    except OSError:
-        return "unknown"
+    """The checkout's commit, which the README's table names."""
+    import subprocess
+
+    done = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
+    return done.stdout.strip() if done.returncode == 0 else "unknown (not a git checkout)"
 
 
 if __name__ == "__main__":
