@@ -97,7 +97,7 @@ def compare(table, reference, workdir):
         "env",
         f"point mass position, {EPISODES} x {STEPS} steps",
         worst_position <= POSITION_ATOL,
-        summary=f"max |diff| {worst_position:.2e} m",
+        summary=f"max abs diff {worst_position:.2e} m",
         max_position_error=worst_position,
     )
     for mujoco_defaults, side in sides.items():
