@@ -396,8 +396,8 @@ pub fn make_vec(
     } else {
         RenderSettings::default()
     };
-    let setup = envs::single_task(task, image_size, pixels.then_some(settings))
-        .map_err(value_error)?;
+    let setup =
+        envs::single_task(task, image_size, pixels.then_some(settings)).map_err(value_error)?;
     VecEnv::build(
         task.to_string(),
         setup,
