@@ -121,6 +121,11 @@ impl ShapeSet {
             .with_context(|| format!("shape set {} has no graph {name:?}", self.shape.key()))
     }
 
+    /// The state's arrays in flat order (params, mu, nu, step): train_step's leading inputs.
+    pub fn state_specs(&self) -> Result<&[TensorSpec]> {
+        Ok(&self.graph("train_step")?.inputs[..self.num_state])
+    }
+
     /// train_step's batch inputs: `batch` with the leading head axis of a vmapped set.
     pub fn stacked_batch(&self) -> Result<Vec<TensorSpec>> {
         let inputs = &self.graph("train_step")?.inputs;

@@ -124,10 +124,7 @@ pub fn reference_names(objective: &str, names: &str) -> Result<String> {
     let mut out = serde_json::Map::new();
     for name in names.lines().map(str::trim).filter(|l| !l.is_empty()) {
         let reference = learner.reference_name(name)?;
-        out.insert(
-            name.to_string(),
-            format!("{}/params/{}", reference.field, reference.path).into(),
-        );
+        out.insert(name.to_string(), reference.params_path().into());
     }
     Ok(serde_json::to_string_pretty(&out)?)
 }

@@ -7,7 +7,7 @@
 
 use super::msgpack::{self, Value};
 use super::names::{self, Learner, ReferenceOnly};
-use crate::artifacts::{ShapeSet, TensorSpec};
+use crate::artifacts::ShapeSet;
 use crate::atomic_file::write_atomic;
 use crate::checkpoint;
 use anyhow::{bail, ensure, Context, Result};
@@ -149,17 +149,12 @@ fn reference_path(learner: &Learner, name: &str) -> Result<String> {
     };
     let reference = learner.reference_name(&param)?;
     Ok(match part {
-        "params" => format!("{}/params/{}", reference.field, reference.path),
+        "params" => reference.params_path(),
         moment => format!(
             "{}/opt_state/0/{moment}/{}",
             reference.field, reference.path
         ),
     })
-}
-
-fn state_specs(set: &ShapeSet) -> Result<&[TensorSpec]> {
-    let inputs = &set.graph("train_step")?.inputs;
-    Ok(&inputs[..set.num_state])
 }
 
 fn dtype_bytes(dtype: &str) -> Result<usize> {
@@ -214,7 +209,7 @@ pub fn import(reference: &Path, set: &ShapeSet, out: &Path) -> Result<Imported> 
         source.display()
     );
 
-    let specs = state_specs(set)?;
+    let specs = set.state_specs()?;
     let (mut data, mut provenance) = (Vec::new(), BTreeMap::new());
     let (mut missing, mut misshapen) = (Vec::new(), Vec::new());
     let mut used = std::collections::BTreeSet::new();

@@ -201,6 +201,13 @@ pub struct ReferenceName {
     pub path: String,
 }
 
+impl ReferenceName {
+    /// The array's path in the reference's state dict: `field/params/path`.
+    pub fn params_path(&self) -> String {
+        format!("{}/params/{}", self.field, self.path)
+    }
+}
+
 impl Learner {
     /// The reference name of the idx parameter `name` (`params/encoder/params/Dense_0/bias`).
     pub fn reference_name(&self, name: &str) -> Result<ReferenceName> {

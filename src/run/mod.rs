@@ -578,8 +578,6 @@ impl Run {
             };
             let objective = Objective::from_name(&key.objective).expect("a pretraining key");
             if let Some(source) = pretrain.from_checkpoint.get(&objective) {
-                std::fs::create_dir_all(&dir)
-                    .with_context(|| format!("creating {}", dir.display()))?;
                 train_loop::from_checkpoint(&stage, &mut learner, source, &val_batch)?;
                 self.write_probe(set, &dir, &learner, val_episodes.as_ref())?;
                 continue;

@@ -80,6 +80,8 @@ pub fn from_checkpoint(
     source: &Path,
     val_batch: BatchFn,
 ) -> Result<()> {
+    std::fs::create_dir_all(&stage.dir)
+        .with_context(|| format!("creating {}", stage.dir.display()))?;
     learner
         .restore(source)
         .with_context(|| format!("{}: starting from {}", stage.label, source.display()))?;

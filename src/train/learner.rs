@@ -1,7 +1,7 @@
 //! An objective-agnostic learner: the exported init / train_step / eval_step of one shape set, with
 //! the training state held on the device.
 
-use crate::artifacts::{Artifacts, ShapeSet, TensorSpec};
+use crate::artifacts::{Artifacts, ShapeSet};
 use crate::checkpoint;
 use crate::runtime::{Buffer, Client, Executable};
 use crate::seeded::jax_key_data;
@@ -171,7 +171,7 @@ impl Learner {
             &self.set.shape.key(),
             self.steps_done,
             self.set.num_params,
-            &state_specs(&self.set)?,
+            self.set.state_specs()?,
             &arrays,
         )
     }
@@ -192,11 +192,6 @@ impl Learner {
     }
 }
 
-/// The state's arrays in flat order: train_step's leading inputs.
-fn state_specs(set: &ShapeSet) -> Result<Vec<TensorSpec>> {
-    Ok(set.graph("train_step")?.inputs[..set.num_state].to_vec())
-}
-
 /// The first `count` arrays of `saved` (the checkpoint in `dir`), uploaded, after checking they are
 /// laid out as `set`'s state.
 fn upload_state(
@@ -206,7 +201,7 @@ fn upload_state(
     saved: &checkpoint::Checkpoint,
     count: usize,
 ) -> Result<Vec<Buffer>> {
-    let expected = state_specs(set)?;
+    let expected = set.state_specs()?;
     for (want, got) in expected.iter().zip(&saved.specs) {
         ensure!(
             want.name == got.name && want.shape == got.shape && want.dtype == got.dtype,
