@@ -12,16 +12,21 @@ exits 1 when an item is outside its tolerance.
 """
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import json
 import math
 import pathlib
+import subprocess
 import sys
 import traceback
 
+import flax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from safetensors.numpy import load_file
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
@@ -74,7 +79,7 @@ class Table:
             raise SystemExit(f"{item}: idx shape {a.shape} against the reference's {b.shape}")
         max_abs = float(np.max(np.abs(a - b))) if a.size else 0.0
         scale = float(np.max(np.abs(b))) if scale is None else scale
-        bound = tolerance["atol"] + tolerance["rtol"] * scale
+        bound = bound_of(tolerance, scale)
         self.rows.append(
             {
                 "section": section,
@@ -245,8 +250,13 @@ def compare_objectives(table, pairs):
             )
 
 
+def bound_of(tolerance, scale):
+    """The largest |idx - reference| a tolerance allows at a reference scale."""
+    return tolerance["atol"] + tolerance["rtol"] * scale
+
+
 def _excess(a, b, tolerance):
-    bound = tolerance["atol"] + tolerance["rtol"] * float(np.max(np.abs(b)))
+    bound = bound_of(tolerance, float(np.max(np.abs(b))))
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / max(bound, 1e-30)
 
 
@@ -261,9 +271,7 @@ def compare_steps(table, pairs):
         batches = [rl.random_batch(pair.objective, pair.shape, 100 + k) for k in range(STEPS)]
         deterministic = graphs.ShapeSet(pair.shape, deterministic=True)
         step_graph = rl.exported(rl.find_graph(deterministic, "train_step"))
-        flat = jax.tree_util.tree_leaves(pair.params)
-        zeros = [np.zeros_like(p) for p in flat]
-        state = flat + zeros + zeros + [np.zeros((), np.int32)]
+        state = rl.initial_state(jax.tree_util.tree_leaves(pair.params))
         rng = np.array([0, 0], np.uint32)
         hparams = np.array([rl.LEARNING_RATE, SCHEDULE_STEPS], np.float32)
         names = [n for n, _, _ in deterministic.batch_specs]
@@ -334,15 +342,35 @@ def compare_crop(table, reference, draws=4096, pad=8, size=32):
     table.add("crop", "idx crop at the reference's shifts, per pixel", same, ref, {"rtol": 0.0, "atol": 0.0})
 
 
+def run_idx(table, args, *argv):
+    """Runs the idx binary (with the comparison's artifacts); a failure is a failed row."""
+    command = [args.idx, *(["--artifacts", str(args.artifacts)] if args.artifacts else []), *map(str, argv)]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        table.add_row("checkpoint", f"idx {argv[0]}", False, summary=result.stderr.strip()[-60:])
+        print(result.stderr, file=sys.stderr)
+    return result.returncode == 0
+
+
+def restore(learner, path):
+    """The reference learner's own restore_checkpoint, without its print."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        learner.restore_checkpoint(str(path))
+
+
+def idx_encode(shape, checkpoint_dir, pixels):
+    """idx's exported encode on the parameters of the idx checkpoint in `checkpoint_dir`."""
+    arrays = load_file(str(checkpoint_dir / "checkpoint.safetensors"))
+    id_set = graphs.ShapeSet(dataclasses.replace(shape, infer_batch=pixels.shape[0]))
+    encode = rl.exported(rl.find_graph(id_set, "encode"))
+    return encode.call(*[arrays[n] for n, _, _ in id_set.param_specs], pixels)
+
+
 def compare_checkpoints(table, reference, args, base, steps=3):
     """A reference checkpoint both ways, at the config's ID shapes: the reference learner trains a
     few steps with its own update and saves with its own save_checkpoint; `idx import-checkpoint`
     reads it, `idx export-checkpoint` writes it back, and the reference's restore_checkpoint loads
     that into a fresh learner."""
-    import subprocess
-
-    import flax
-
     # The reference pins flax 0.6.1, whose save_checkpoint writes MessagePack; newer flax writes
     # orbax unless told otherwise.
     flax.config.update("flax_use_orbax_checkpointing", False)
@@ -355,68 +383,40 @@ def compare_checkpoints(table, reference, args, base, steps=3):
     learner.save_checkpoint(str(root / "reference"), steps)
     sets = [f"--set={o}" for o in args.set]
     idx_dir, exported_dir = root / "idx", root / "exported"
-    for command in (
-        [args.idx, "import-checkpoint", "--reference", str(root / "reference"), "--objective", "id",
-         "--config", str(args.config), *sets, "--out", str(idx_dir)],
-        [args.idx, "export-checkpoint", str(idx_dir), "--to-reference", str(exported_dir)],
-    ):
-        if args.artifacts:
-            command[1:1] = ["--artifacts", str(args.artifacts)]
-        result = subprocess.run(command, capture_output=True, text=True)
-        if result.returncode != 0:
-            table.add_row("checkpoint", " ".join(command[1:3]), False, summary=result.stderr.strip()[-60:])
-            print(result.stderr, file=sys.stderr)
-            return
+    imported = run_idx(
+        table, args, "import-checkpoint", "--reference", root / "reference", "--objective", "id",
+        "--config", args.config, *sets, "--out", idx_dir,
+    )
+    if not (imported and run_idx(table, args, "export-checkpoint", idx_dir, "--to-reference", exported_dir)):
+        return
     name = f"checkpoint_{steps}"
     original = (root / "reference" / "state" / name).read_bytes()
     written = (exported_dir / "state" / name).read_bytes()
     table.add_row("checkpoint", "reference -> idx -> reference file", original == written, summary="bit-identical" if original == written else "differs")
     fresh = rl.make_learner(reference, "id", shape, batch, SCHEDULE_STEPS, seed=1)
-    import contextlib
-    import io
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        fresh.restore_checkpoint(str(exported_dir))
+    restore(fresh, exported_dir)
     pixels = {"pixels": batch["obs"], "position": batch["target"]}
     before = np.asarray(learner.encode(pixels))
     table.add("checkpoint", "restored reference encoder output", np.asarray(fresh.encode(pixels)), before, {"rtol": 0.0, "atol": 0.0})
-    from safetensors.numpy import load_file
-
-    arrays = load_file(str(idx_dir / "checkpoint.safetensors"))
-    id_set = graphs.ShapeSet(shape)
-    flat = [arrays[n] for n, _, _ in id_set.param_specs]
-    encode = rl.exported(rl.find_graph(id_set, "encode"))
-    table.add("checkpoint", "idx encode on the imported checkpoint", encode.call(*flat, batch["obs"]), before, ENCODER)
+    table.add("checkpoint", "idx encode on the imported checkpoint", idx_encode(shape, idx_dir, batch["obs"]), before, ENCODER)
 
 
 def compare_idx_checkpoint(table, reference, args):
     """An idx-trained ID checkpoint, exported and restored by the reference's restore_checkpoint:
     the reference learner's encoder then gives idx's encode graph's outputs."""
-    import contextlib
-    import io
-    import subprocess
-
-    from safetensors.numpy import load_file
-
     layout = json.loads((args.idx_checkpoint / "checkpoint.json").read_text())
     manifest = json.loads((args.artifacts / "manifest.json").read_text())
     shape = Shape(**manifest["shape_sets"][layout["shape_key"]]["shape"])
     if shape.objective != "id":
         raise SystemExit(f"--idx-checkpoint: {args.idx_checkpoint} is a {shape.objective} checkpoint; give an ID stage")
     out = args.out / "checkpoints" / "from-idx"
-    done = subprocess.run([args.idx, "export-checkpoint", str(args.idx_checkpoint), "--to-reference", str(out)], capture_output=True, text=True)
-    if done.returncode != 0:
-        table.add_row("checkpoint", "idx export-checkpoint", False, summary=done.stderr.strip()[-60:])
+    if not run_idx(table, args, "export-checkpoint", args.idx_checkpoint, "--to-reference", out):
         return
     batch = rl.random_batch("id", shape, 7)
     learner = rl.make_learner(reference, "id", shape, batch, SCHEDULE_STEPS, seed=5)
-    with contextlib.redirect_stdout(io.StringIO()):
-        learner.restore_checkpoint(str(out))
+    restore(learner, out)
     theirs = np.asarray(learner.encode({"pixels": batch["obs"], "position": batch["target"]}))
-    arrays = load_file(str(args.idx_checkpoint / "checkpoint.safetensors"))
-    id_set = graphs.ShapeSet(dataclasses.replace(shape, infer_batch=shape.batch))
-    encode = rl.exported(rl.find_graph(id_set, "encode"))
-    ours = encode.call(*[arrays[n] for n, _, _ in id_set.param_specs], batch["obs"])
+    ours = idx_encode(shape, args.idx_checkpoint, batch["obs"])
     steps = int(np.asarray(learner.state.phi.step))
     table.add("checkpoint", f"idx-trained ({layout['step']} steps) restored by the reference", ours, theirs, FORWARD)
     table.add_row("checkpoint", "restored step", steps == layout["step"], summary=f"{steps}")
@@ -477,8 +477,6 @@ def main():
 
 def reference_commit(root):
     """The checkout's commit, which the README's table names."""
-    import subprocess
-
     done = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
     return done.stdout.strip() if done.returncode == 0 else "unknown (not a git checkout)"
 

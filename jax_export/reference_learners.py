@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import graphs
+import optim
 from objectives import BY_NAME
 from shapes import Shape
 
@@ -207,6 +208,42 @@ def leaves_by_path(tree, prefix="") -> dict:
     return out
 
 
+def parameter_trees(state) -> dict:
+    """A reference learner state's parameters by field."""
+    return {f: getattr(state, f).params for f in trained_fields(state)}
+
+
+def transplant(objective, shape_set, names, trees) -> list:
+    """idx's flat parameters of `shape_set` from the reference's trees, by `names` (idx's table);
+    every idx parameter is matched once, with its shape, and every reference parameter of the
+    fields idx fills is used."""
+    flat, problems, used = [], [], set()
+    for name, dims, _ in shape_set.param_specs:
+        try:
+            value = np.asarray(lookup(trees, names[name]))
+        except KeyError:
+            problems.append(f"{name}: no {names[name]} in the reference")
+            continue
+        if tuple(value.shape) != tuple(dims):
+            problems.append(f"{name} {tuple(dims)} against {names[name]} {value.shape}")
+        used.add(names[name])
+        flat.append(value)
+    fields = {n.split("/", 1)[0] for n in names.values()}
+    for field in fields:
+        for path in leaves_by_path(trees[field]):
+            if f"{field}/params/{path}" not in used:
+                problems.append(f"the reference's {field}/params/{path} has no idx parameter")
+    if problems:
+        raise SystemExit(f"{objective}: the parameters do not map one to one:\n  " + "\n  ".join(problems))
+    return flat
+
+
+def initial_state(flat_params) -> list:
+    """idx's flat training state at step 0: the parameters, zero Adam moments, the step."""
+    zeros = [np.zeros_like(p) for p in flat_params]
+    return list(flat_params) + zeros + zeros + [np.zeros((), np.int32)]
+
+
 class Pair:
     """One objective on both sides: the reference learner and idx's shape set, with idx's
     parameters transplanted from the reference's by name."""
@@ -223,30 +260,10 @@ class Pair:
 
     @staticmethod
     def reference_params(state) -> dict:
-        return {f: getattr(state, f).params for f in trained_fields(state)}
+        return parameter_trees(state)
 
     def transplant(self, trees: dict) -> list:
-        """idx's flat parameters from the reference's trees; every idx parameter is matched once,
-        with its shape, and every reference parameter of the fields idx fills is used."""
-        flat, problems, used = [], [], set()
-        for name, dims, _ in self.set.param_specs:
-            try:
-                value = np.asarray(lookup(trees, self.names[name]))
-            except KeyError:
-                problems.append(f"{name}: no {self.names[name]} in the reference")
-                continue
-            if tuple(value.shape) != tuple(dims):
-                problems.append(f"{name} {tuple(dims)} against {self.names[name]} {value.shape}")
-            used.add(self.names[name])
-            flat.append(value)
-        fields = {n.split("/", 1)[0] for n in self.names.values()}
-        for field in fields:
-            for path in leaves_by_path(trees[field]):
-                if f"{field}/params/{path}" not in used:
-                    problems.append(f"the reference's {field}/params/{path} has no idx parameter")
-        if problems:
-            raise SystemExit(f"{self.objective}: the parameters do not map one to one:\n  " + "\n  ".join(problems))
-        return flat
+        return transplant(self.objective, self.set, self.names, trees)
 
     def to_idx_names(self, trees: dict) -> dict:
         """Reference arrays (parameters, gradients) by idx's parameter names."""
@@ -274,8 +291,6 @@ class Pair:
         (_, metrics), grads = jax.jit(jax.value_and_grad(loss, has_aux=True))(params, batch)
         flat = jax.tree_util.tree_leaves(grads)
         metrics = {k: float(v) for k, v in metrics.items()}
-        import optim
-
         metrics["grad_norm"] = float(optim.grad_norm(grads))
         return dict(zip(self.param_names, map(np.asarray, flat))), metrics
 

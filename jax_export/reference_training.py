@@ -48,15 +48,12 @@ def train_seed(args, reference, shape, store, seed, steps):
     batch = {k: first[k] for k in ("obs", "next_obs", "action", "target")}
     # The paper's pretraining adapter: pixels with the random crop.
     learner = rl.make_learner(reference, "id", shape, batch, steps, seed, adapter="pixels_crop")
-    pair_names = rl.reference_names(args.idx, "id", [n for n, _, _ in graphs.ShapeSet(shape).param_specs])
     shape_set = graphs.ShapeSet(shape)
-    trees = {f: getattr(learner.state, f).params for f in rl.trained_fields(learner.state)}
-    flat = [np.asarray(rl.lookup(trees, pair_names[n])) for n, _, _ in shape_set.param_specs]
-    zeros = [np.zeros_like(p) for p in flat]
-    state = flat + zeros + zeros + [np.zeros((), np.int32)]
+    names = rl.reference_names(args.idx, "id", [n for n, _, _ in shape_set.param_specs])
+    state = rl.initial_state(rl.transplant("id", shape_set, names, rl.parameter_trees(learner.state)))
     step_graph = rl.exported(rl.find_graph(shape_set, "train_step"))
     step_fn = jax.jit(step_graph.call)
-    names = [n for n, _, _ in shape_set.batch_specs]
+    batch_names = [n for n, _, _ in shape_set.batch_specs]
     metric = shape_set.train_metrics.index("action_loss")
     rng = np.array([0, seed], np.uint32)
     hparams = np.array([rl.LEARNING_RATE, steps], np.float32)
@@ -64,8 +61,8 @@ def train_seed(args, reference, shape, store, seed, steps):
     started = time.time()
     for step in range(1, steps + 1):
         raw = sampler.batch(step)
-        batch = {k: raw[k] for k in names}
-        outputs = step_fn(*state, *[batch[n] for n in names], rng, hparams)
+        batch = {k: raw[k] for k in batch_names}
+        outputs = step_fn(*state, *[batch[n] for n in batch_names], rng, hparams)
         state = list(outputs[:-1])
         reference_batch = rl.to_reference_batch(reference, "id", batch)
         info = learner.update(reference_batch)
