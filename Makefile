@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table frames sweep-report paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -111,6 +111,19 @@ paper-smoke: setup $(PAPER_ARTIFACTS)/manifest.json build
 demonstrator-table: setup build
 	cargo test --release --locked --test kitchen demonstrator_table -- --ignored --nocapture
 
+# The example frames of docs/frames/ (examples/frames.rs): one PNG per Meta-World task, which
+# tests/metaworld_env.rs then requires value for value, and the kitchen's.
+frames: setup
+	cargo run --release --locked --example frames
+
+# The example report of docs/sweep_report/: `sweeps/smoke.yaml` (the sweep test's grid) swept
+# afresh, then `idx report` over it. At its size the numbers say nothing about the methods.
+SWEEP_REPORT_RUNS := runs/sweep-report
+sweep-report: setup export build
+	rm -rf $(SWEEP_REPORT_RUNS) docs/sweep_report
+	$(IDX) sweep sweeps/smoke.yaml --out $(SWEEP_REPORT_RUNS) --workers 2
+	$(IDX) report $(SWEEP_REPORT_RUNS) --out docs/sweep_report
+
 # The CUDA plugin and the CUDA libraries it loads at run time, for `--device cuda` on an NVIDIA GPU.
 setup-cuda: setup
 	$(PY) -m pip install -q --disable-pip-version-check jax-cuda12-pjrt==0.8.1 "jax-cuda12-plugin[with-cuda]==0.8.1"
@@ -159,8 +172,8 @@ $(DEMO_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) $(DEMO_ARTIFACTS)/shapes.json
 demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	$(IDX) run configs/demo.yaml --out runs/demo --artifacts $(DEMO_ARTIFACTS)
 	@echo
-	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 1,000 ID steps"
-	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 1,000"
+	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 500 ID steps"
+	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 500"
 	@echo "steps ID's encoder is barely trained and 2 seeds x 20 rollouts are noisy, so the order of ID and"
 	@echo "Pixels+Aug here says nothing about the method. docs/results/point_mass_steps.md follows ID, BC,"
 	@echo "Pixels+Aug and States as pretraining grows on 1,000 episodes, with the loss floor the data allows"

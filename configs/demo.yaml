@@ -1,7 +1,7 @@
-# What `make demo` runs on a 2-core CPU (about 10 minutes): the whole pipeline on the real point mass
-# at 48 px — 100 expert episodes, ID pretraining, then ID, Pixels+Aug and States policies finetuned
-# on 5 demonstrations for each of 2 seeds, and 20 evaluation rollouts each. A CPU-scale taste of
-# configs/point_mass.yaml, not the paper's numbers.
+# What `make demo` runs on a 2-core CPU (a few minutes after set-up): the whole pipeline on the real
+# point mass at 48 px — 100 expert episodes, 500 steps of ID pretraining, then ID, Pixels+Aug and
+# States policies finetuned 500 steps on 5 demonstrations for each of 2 seeds, and 20 evaluation
+# rollouts each. A CPU-scale taste of configs/point_mass.yaml, not the paper's numbers.
 name: demo
 seed: 0
 env:
@@ -18,14 +18,14 @@ data:
 pretrain:
   objectives: [id]
   nsteps: [1]
-  steps: 1000
+  steps: 500
   batch_size: 64
   lr: 1.0e-2
   checkpoint_every: 250
 finetune:
   representations: [id, pixels_aug, states]
   episodes: 5
-  steps: 1000
+  steps: 500
   batch_size: 64
   lr: 1.0e-2
   checkpoint_every: 250

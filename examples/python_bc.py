@@ -10,7 +10,8 @@ pick-place do not draw their goals. It trains with random crops and AdamW on bat
 `store.sampler` (the sampler `idx run` trains on), then runs `--rollouts` episodes at once in
 `idx.make_vec`, one batched `act` call per step for every environment. A store of one context (a
 finetuning set) is evaluated at that context; a multitask store at contexts drawn from fresh seeds.
-It prints the training loss and the success rate, last `success <rate>`; `main` returns both.
+It prints the training loss and the success rate, last `success <rate>`; `main` returns both, with
+each rollout's success.
 """
 
 import argparse
@@ -80,7 +81,7 @@ def train(store, args):
 
 
 def evaluate(task, policy, params, goals, image_size, args):
-    """One episode per environment, all stepped together; returns the success rate."""
+    """One episode per environment, all stepped together; returns each episode's success."""
     one_context = bool(np.all(goals == goals[0]))
     context = [float(g) for g in goals[0]] if one_context else None
     envs = idx.make_vec(task, args.rollouts, image_size=image_size, threads=args.threads, context=context)
@@ -97,7 +98,7 @@ def evaluate(task, policy, params, goals, image_size, args):
     envs.close()
     where = "its context" if one_context else "drawn contexts"
     print(f"{args.rollouts} rollouts of {task} at {where}: {int(success.sum())} successes")
-    return float(success.mean())
+    return success
 
 
 def main(argv=None):
@@ -115,9 +116,10 @@ def main(argv=None):
     store = idx.Store(args.store)
     print(f"{len(store)} episodes of {store.info['env']} at {store.info['image_size']} px from {args.store}")
     policy, params, goals, losses = train(store, args)
-    rate = evaluate(args.task, policy, params, goals, store.info["image_size"], args)
+    successes = evaluate(args.task, policy, params, goals, store.info["image_size"], args)
+    rate = float(successes.mean())
     print(f"success {rate:.3f}")
-    return {"losses": losses, "success": rate}
+    return {"losses": losses, "success": rate, "successes": successes.tolist()}
 
 
 if __name__ == "__main__":

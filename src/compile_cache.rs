@@ -9,7 +9,8 @@
 //! ```
 //! The key hashes everything that decides the compiled program: the StableHLO bytes, the compile
 //! options, the plugin (file size and modification time, C API version, platform name and
-//! version) and the device kind. Entries are written atomically, so concurrent processes at worst
+//! version) and the device (`cpu` or `cuda`). It does not hash the CPU's model and features or the
+//! GPU's kind, so machines of different hardware must not share one cache directory. Entries are written atomically, so concurrent processes at worst
 //! compile the same graph twice. An entry that fails any check (truncated, foreign, corrupt, or
 //! refused by the plugin) is never trusted: the graph is compiled and the entry replaced.
 //! `IDX_CACHE=off` turns the cache off.

@@ -191,24 +191,6 @@ fn bad_input_is_a_clear_error() {
     );
 }
 
-/// With IDX_SAVE_FRAMES=1, writes the initial 120×120 frame to docs/frames/kitchen.ppm.
-#[test]
-fn example_frame() {
-    let Ok(_) = std::env::var("IDX_SAVE_FRAMES") else {
-        return;
-    };
-    let mut env = Kitchen::new(
-        Some((RenderSettings::default(), 120)),
-        KitchenOptions::default(),
-    )
-    .unwrap();
-    env.reset(0, &CONTEXT).unwrap();
-    let mut ppm = b"P6\n120 120\n255\n".to_vec();
-    ppm.extend_from_slice(&env.observe().unwrap().pixels);
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames");
-    std::fs::write(dir.join("kitchen.ppm"), ppm).unwrap();
-}
-
 /// Episodes of the scripted demonstrator on one context.
 #[derive(Default)]
 struct Demos {
@@ -249,26 +231,63 @@ fn demonstrate(context: [usize; 4], seeds: std::ops::Range<u64>) -> Demos {
     demos
 }
 
-/// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
-/// seeded episodes each, 20 by default), on two threads, then per subtask how often it was
-/// completed once begun and how many steps it took (counting the move there). `make
-/// demonstrator-table` runs it; it fails below 470 of 480 episodes with all four subtasks done
-/// (`IDX_KITCHEN_MIN_SOLVED` sets another floor, e.g. for another episode count).
-#[test]
-#[ignore]
-fn demonstrator_table() {
-    let episodes: u64 = std::env::var("IDX_KITCHEN_EPISODES").map_or(20, |v| v.parse().unwrap());
+/// The demonstrator on every one of the 24 contexts of configs/kitchen.yaml, `seeds` per context,
+/// on two threads: per context, what [`demonstrate`] counts.
+fn demonstrator_results(seeds: std::ops::Range<u64>) -> Vec<Demos> {
     let contexts = kitchen::subtasks::scripted_contexts();
     let halves: Vec<Vec<Demos>> = std::thread::scope(|scope| {
         let workers: Vec<_> = contexts
             .chunks(12)
             .map(|chunk| {
-                scope.spawn(move || chunk.iter().map(|c| demonstrate(*c, 0..episodes)).collect())
+                let seeds = seeds.clone();
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|c| demonstrate(*c, seeds.clone()))
+                        .collect()
+                })
             })
             .collect();
         workers.into_iter().map(|w| w.join().unwrap()).collect()
     });
-    let results: Vec<Demos> = halves.into_iter().flatten().collect();
+    halves.into_iter().flatten().collect()
+}
+
+/// The table sampled: one seeded episode on each of the 24 contexts (the first seed of the full
+/// table's), every one completing all four subtasks with the noise on.
+#[test]
+fn the_demonstrator_completes_every_context() {
+    let contexts = kitchen::subtasks::scripted_contexts();
+    let results = demonstrator_results(0..1);
+    let failed: Vec<String> = contexts
+        .iter()
+        .zip(&results)
+        .filter(|(_, demos)| demos.solved != 1)
+        .map(|(context, demos)| {
+            let names: Vec<&str> = context
+                .iter()
+                .map(|&t| kitchen::SUBTASKS[t].short)
+                .collect();
+            format!("{} ({} subtasks done)", names.join("-"), demos.subtasks)
+        })
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "the demonstrator left contexts unfinished at seed 0: {failed:?}"
+    );
+}
+
+/// The demonstrator's table over the 24 contexts of configs/kitchen.yaml (IDX_KITCHEN_EPISODES
+/// seeded episodes each, 20 by default), then per subtask how often it was completed once begun
+/// and how many steps it took (counting the move there). `make demonstrator-table` runs it; it
+/// fails below 470 of 480 episodes with all four subtasks done (`IDX_KITCHEN_MIN_SOLVED` sets
+/// another floor, e.g. for another episode count).
+#[test]
+#[ignore]
+fn demonstrator_table() {
+    let episodes: u64 = std::env::var("IDX_KITCHEN_EPISODES").map_or(20, |v| v.parse().unwrap());
+    let contexts = kitchen::subtasks::scripted_contexts();
+    let results = demonstrator_results(0..episodes);
     let (mut solved, mut subtasks) = (0, 0);
     for (context, demos) in contexts.iter().zip(&results) {
         let names: Vec<&str> = context
@@ -307,20 +326,6 @@ fn demonstrator_table() {
         "the demonstrator completed {solved} of {} episodes, below {floor}",
         24 * episodes
     );
-}
-
-/// Three contexts that between them hold all seven subtasks (the full table is
-/// `demonstrator_table`, docs/kitchen.md): every one of their 6 seeded episodes completes all
-/// four, with the noise on.
-#[test]
-fn the_demonstrator_completes_contexts() {
-    for context in ["k-b-h-sl", "m-k-s-h", "b-t-sl-h"] {
-        let solved = demonstrate(kitchen::parse_ordering(context).unwrap(), 0..2).solved;
-        assert_eq!(
-            solved, 2,
-            "{context}: {solved} of 2 seeded episodes completed"
-        );
-    }
 }
 
 /// `env.action_noise` perturbs the demonstrator's actions, within [−1, 1], repeatably per seed.

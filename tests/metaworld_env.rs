@@ -1,8 +1,8 @@
 //! The Meta-World port as an `Env`: rendering (seeded renders repeat, the object shows, the
 //! hidden goal does not), the experts on idx's own seeded episodes, and clear errors for bad
-//! input. Example frames go to docs/frames/ when IDX_SAVE_FRAMES=1.
+//! input. `make frames` writes the example frames of docs/frames/ (examples/frames.rs).
 
-use idx::envs::metaworld::{tasks, MetaWorld, Pixels, StateKeys};
+use idx::envs::metaworld::{example_frame, tasks, MetaWorld, Pixels, StateKeys};
 use idx::envs::{Env, RenderSettings};
 use idx::seeded::SplitMix64;
 use std::path::Path;
@@ -103,35 +103,8 @@ fn bad_input_gets_a_clear_error() {
     env.step(&[0.1, 0.0, 0.0, 1.0]).unwrap();
 }
 
-/// A task's example frame (docs/frames/README.md): 30 expert steps from seed 3.
-fn example_frame(task: &str) -> Vec<u8> {
-    let hide = task == "pick-place";
-    let mut env = MetaWorld::new(task, pixels(hide), StateKeys::PositionGoalObject).unwrap();
-    let layout = env.draw_layout(&mut SplitMix64::new(3));
-    env.reset(3, &layout).unwrap();
-    for _ in 0..30 {
-        let action = env.expert_action();
-        env.step(&action).unwrap();
-    }
-    env.observe().unwrap().pixels
-}
-
 fn frames_dir() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/frames")
-}
-
-/// With IDX_SAVE_FRAMES=1, writes one seeded frame per ported task to docs/frames/ as PPM.
-#[test]
-fn example_frames() {
-    let Ok(_) = std::env::var("IDX_SAVE_FRAMES") else {
-        return;
-    };
-    std::fs::create_dir_all(frames_dir()).unwrap();
-    for task in tasks() {
-        let mut ppm = b"P6\n120 120\n255\n".to_vec();
-        ppm.extend_from_slice(&example_frame(task));
-        std::fs::write(frames_dir().join(format!("{task}.ppm")), ppm).unwrap();
-    }
 }
 
 /// The default rendering path draws every task's example frame exactly as committed: reading
@@ -150,7 +123,7 @@ fn every_example_frame_is_drawn_exactly() {
             (120, 120, png::ColorType::Rgb),
             "{task}.png"
         );
-        let drawn = example_frame(task);
+        let drawn = example_frame(task).unwrap();
         assert_eq!(
             differing(&drawn, &expected[..info.buffer_size()]),
             0,

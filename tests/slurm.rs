@@ -1,7 +1,8 @@
 //! `idx sweep --slurm` on a real SLURM cluster: Debian's slurmctld, slurmd and munge on localhost
 //! (`tests/slurm/cluster.sh`), the written job-array script submitted with `sbatch --wait`, one
-//! array task requeued while it runs, and every run's output checked. Skipped, loudly, only where
-//! the packages cannot be installed or the test is not root (the daemons need it).
+//! array task requeued while it runs, and every run's output checked. Where the test is not root
+//! (the daemons need it) or apt cannot install the packages, it fails and says so; it is skipped,
+//! loudly, only when `IDX_SKIP_SLURM=1` asks for that.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -30,8 +31,14 @@ impl Drop for Cluster {
     }
 }
 
+/// Skips, loudly, where `IDX_SKIP_SLURM=1` asks for it; fails otherwise, so that a machine that
+/// cannot run the cluster never reports the test as passed.
 fn skip(why: &str) {
-    eprintln!("\n!!!!!!!! SKIPPED tests/slurm.rs: {why} !!!!!!!!\n");
+    if std::env::var("IDX_SKIP_SLURM").is_ok_and(|v| v == "1") {
+        eprintln!("\n!!!!!!!! SKIPPED tests/slurm.rs (IDX_SKIP_SLURM=1): {why} !!!!!!!!\n");
+        return;
+    }
+    panic!("tests/slurm.rs cannot run: {why}; set IDX_SKIP_SLURM=1 to skip it on this machine");
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! `idx sweep` and `idx report` through the real binary: the smoke sweep (2 representations × 2
 //! finetuning sizes × 2 seeds on the real point mass) with one worker killed part-way, the rerun
 //! that completes it without repeating a finished run, deduplication (one pretraining), and every
-//! figure and table of the report. `IDX_SAVE_FIGURES=DIR` keeps the figures (docs/sweep_report).
+//! figure and table of the report. `make sweep-report` writes the same report into docs/sweep_report.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -243,14 +243,6 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
         markdown.contains("| id 60 steps, lr "),
         "the pretraining-loss table: {markdown}"
     );
-    if let Some(keep) = std::env::var_os("IDX_SAVE_FIGURES") {
-        let keep = PathBuf::from(keep);
-        std::fs::create_dir_all(&keep).unwrap();
-        for entry in std::fs::read_dir(&report).unwrap() {
-            let path = entry.unwrap().path();
-            std::fs::copy(&path, keep.join(path.file_name().unwrap())).unwrap();
-        }
-    }
 }
 
 fn dirs(path: &Path) -> Vec<PathBuf> {

@@ -106,3 +106,51 @@ pub fn encode_frames(encode: &Inference, params: &[Buffer], frames: &[u8]) -> Re
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two 1-pixel episodes whose frame t has value 10·e + t, state t is −(10·e + t) and action t
+    /// is (10·e + t, 1): every row must pair o_t with a_t of the same episode.
+    fn episodes() -> Vec<Episode> {
+        (0..2)
+            .map(|e| {
+                let len = 3 + e;
+                let value = |t: usize| (10 * e + t) as f32;
+                Episode {
+                    image_size: 1,
+                    action_dim: 2,
+                    target_dim: 1,
+                    state_dim: 1,
+                    frames: (0..=len).flat_map(|t| [value(t) as u8; 3]).collect(),
+                    actions: (0..len).flat_map(|t| [value(t), 1.0]).collect(),
+                    targets: vec![0.0; len + 1],
+                    states: (0..=len).map(|t| -value(t)).collect(),
+                    successes: vec![false; len + 1],
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_row_pairs_an_observation_with_its_own_action() {
+        let episodes = episodes();
+        let (pixels, states) = (pixel_rows(&episodes), state_rows(&episodes));
+        // o_0..o_{T-1} of each episode: the last frame has no action and is no row.
+        assert_eq!((pixels.len(), states.len()), (7, 7));
+        for i in 0..pixels.len() {
+            let action = pixels.actions[2 * i];
+            assert_eq!(
+                pixels.obs[3 * i..3 * i + 3],
+                [action as u8; 3],
+                "pixel row {i}"
+            );
+            let state = f32::from_le_bytes(states.obs[4 * i..4 * i + 4].try_into().unwrap());
+            assert_eq!(state, -states.actions[2 * i], "state row {i}");
+        }
+        let expected: Vec<f32> = [0., 1., 2., 10., 11., 12., 13.].to_vec();
+        let firsts: Vec<f32> = pixels.actions.chunks(2).map(|a| a[0]).collect();
+        assert_eq!(firsts, expected);
+    }
+}

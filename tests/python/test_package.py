@@ -272,4 +272,6 @@ def test_the_python_bc_example_trains_and_evaluates(point_mass_store):
     assert len(losses) == 60 and all(np.isfinite(losses))
     # Cloning the expert's PD actions on a few frames: the loss must fall.
     assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10]), losses
-    assert result["success"] in (0.0, 1 / 3, 2 / 3, 1.0)
+    # One outcome per rollout, and the rate is theirs.
+    assert len(result["successes"]) == 3, result
+    assert result["success"] == sum(result["successes"]) / 3

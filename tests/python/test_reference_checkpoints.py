@@ -3,6 +3,7 @@ modules and learner states laid out as the reference implementation lays them ou
 from its documented layout (docs/compare-reference.md), and saved and restored by flax's own
 `checkpoints` (MessagePack). The real reference checkout is not needed."""
 
+import csv
 import json
 import pathlib
 import subprocess
@@ -206,6 +207,11 @@ def test_a_config_finetunes_from_an_imported_checkpoint(saved, tmp_path):
     assert json.loads((stage / "done.json").read_text())["steps"] == 2
     encoder = load_file(str(stage / "checkpoint.safetensors"))["params/encoder/params/Dense_0/kernel"]
     np.testing.assert_array_equal(encoder, state.phi.params["Dense_0"]["kernel"])
-    evaluation = json.loads((tmp_path / "run" / "finetune" / "id" / "seed-0" / "eval.json").read_text())
-    assert evaluation["episodes"] == 2 and 0 <= evaluation["successes"] <= 2
+    head = tmp_path / "run" / "finetune" / "id" / "seed-0"
+    evaluation = json.loads((head / "eval.json").read_text())
+    # The count must be the rollouts' own: eval.csv's success column, one row per rollout.
+    with open(head / "eval.csv") as f:
+        rollouts = list(csv.DictReader(f))
+    assert evaluation["episodes"] == len(rollouts) == 2
+    assert evaluation["successes"] == sum(int(float(r["success"])) for r in rollouts)
     assert (tmp_path / "run" / "summary.json").exists()

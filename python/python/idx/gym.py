@@ -1,7 +1,8 @@
 """Gymnasium views of idx's environments: `IdxEnv` (one environment, `gymnasium.Env`) and
 `IdxVectorEnv` (`gymnasium.vector.VectorEnv`, next-step autoreset). Spaces: `pixels` uint8
-(H, W, 3), unless made with `pixels=False`; `state` and `goal` float32 within a loose ±1000 (positions in metres, orderings as
-small integers); actions float32 in [-1, 1]."""
+(H, W, 3), always for `IdxEnv` and for `IdxVectorEnv` unless its keyword arguments, passed to
+`idx.make_vec`, say `pixels=False`; `state` and `goal` float32 within a loose ±1000 (positions in
+metres, orderings as small integers); actions float32 in [-1, 1]."""
 
 import gymnasium
 import numpy as np

@@ -285,6 +285,24 @@ pub fn tasks() -> impl Iterator<Item = &'static str> {
     PORTED.iter().map(|(spec, _)| spec.name)
 }
 
+/// `task`'s documented example frame (docs/frames/README.md): 120×120 through the default
+/// rendering, after 30 expert steps from seed 3; pick-place hides its goal, as its configs do.
+pub fn example_frame(task: &str) -> Result<Vec<u8>> {
+    let pixels = Pixels {
+        settings: RenderSettings::default(),
+        image_size: 120,
+        hide_goal: task == "pick-place",
+    };
+    let mut env = MetaWorld::new(task, Some(pixels), StateKeys::PositionGoalObject)?;
+    let layout = env.draw_layout(&mut SplitMix64::new(3));
+    env.reset(3, &layout)?;
+    for _ in 0..30 {
+        let action = env.expert_action();
+        env.step(&action)?;
+    }
+    Ok(env.observe()?.pixels)
+}
+
 fn ported(name: &str) -> Result<&'static (&'static TaskSpec, Build)> {
     PORTED
         .iter()
