@@ -17,12 +17,13 @@ use common::{column, root, summary_matching_evaluations};
 
 const CONFIG: &str = "configs/smoke_policy.yaml";
 
-/// The lowest mean success over the finetuning seeds each representation may reach. Calibrated over
-/// run seeds 0–11 (docs/tests.md): States solved every rollout of every run; Pixels+Aug's mean and
-/// standard deviation put these floors more than 3.1 standard deviations below the mean, so that a
-/// working learner falls under them less than once in 1,000 runs.
+/// The lowest mean success each representation may reach. Calibrated over run seeds 0–15
+/// (docs/tests.md, "Thresholds that catch a broken learner"): Pixels+Aug reached 0.673 ± 0.063
+/// (mean ± standard deviation, lowest 0.583) and States 0.932 ± 0.043 (lowest 0.833), so these
+/// floors lie 3.5 and 4.2 standard deviations below the means: a working learner falls under one
+/// less than once in 1,000 runs.
 const FLOORS: [(Representation, f64); 2] = [
-    (Representation::States, 0.9),
+    (Representation::States, 0.75),
     (Representation::PixelsAug, 0.45),
 ];
 

@@ -1,13 +1,13 @@
 //! CSV logs with a step column (train.csv, val.csv, eval.csv), appended row by row and flushed, and
-//! cut back to a checkpoint's step on resume so that no row is duplicated or lost.
+//! cut back to a checkpoint's step on resume so that no row is duplicated or lost. Reading and
+//! writing go through the `csv` crate.
 
 use anyhow::{ensure, Context, Result};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub struct CsvLog {
     path: PathBuf,
-    file: std::fs::File,
+    writer: csv::Writer<std::fs::File>,
     columns: usize,
 }
 
@@ -15,34 +15,50 @@ impl CsvLog {
     /// A log with header `step,<columns>`. With `resume_from = Some(step)`, an existing log keeps
     /// its rows up to that step; otherwise it starts empty.
     pub fn open(path: &Path, columns: &[String], resume_from: Option<u64>) -> Result<CsvLog> {
-        let header = format!("step,{}\n", columns.join(","));
-        let mut text = header.clone();
-        if let (Some(step), Ok(old)) = (resume_from, std::fs::read_to_string(path)) {
+        let header: Vec<&str> = std::iter::once("step")
+            .chain(columns.iter().map(String::as_str))
+            .collect();
+        let mut text = csv::Writer::from_writer(Vec::new());
+        text.write_record(&header)?;
+        if let (Some(step), Ok(file)) = (resume_from, std::fs::File::open(path)) {
+            // Flexible: a row cut short by a kill lies past the checkpoint and is dropped below.
+            let mut old = csv::ReaderBuilder::new().flexible(true).from_reader(file);
+            let old_header = old
+                .headers()
+                .with_context(|| format!("reading {}", path.display()))?;
             ensure!(
-                old.starts_with(&header),
+                old_header.iter().eq(header.iter().copied()),
                 "{}: the columns changed since the checkpoint; delete the stage to rerun it",
                 path.display()
             );
-            for line in old.lines().skip(1) {
-                let row_step: u64 = line
-                    .split(',')
-                    .next()
+            for record in old.records() {
+                let record = record.with_context(|| format!("reading {}", path.display()))?;
+                let row_step: u64 = record
+                    .get(0)
                     .and_then(|s| s.parse().ok())
-                    .with_context(|| format!("{}: bad row {line:?}", path.display()))?;
+                    .with_context(|| format!("{}: bad row {record:?}", path.display()))?;
                 if row_step <= step {
-                    text.push_str(line);
-                    text.push('\n');
+                    ensure!(
+                        record.len() == header.len(),
+                        "{}: row {record:?} has {} of {} columns",
+                        path.display(),
+                        record.len(),
+                        header.len()
+                    );
+                    text.write_record(&record)?;
                 }
             }
         }
-        crate::atomic_file::write_atomic(path, text.as_bytes())?;
+        crate::atomic_file::write_atomic(path, &text.into_inner()?)?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
             .with_context(|| format!("opening {}", path.display()))?;
         Ok(CsvLog {
             path: path.to_path_buf(),
-            file,
+            writer: csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(file),
             columns: columns.len(),
         })
     }
@@ -53,41 +69,80 @@ impl CsvLog {
             "a row of {} values",
             self.columns
         );
-        let mut line = step.to_string();
-        for v in values {
-            line.push(',');
-            line.push_str(&format!("{v}"));
-        }
-        line.push('\n');
-        self.file
-            .write_all(line.as_bytes())
-            .and_then(|_| self.file.flush())
+        let cells = std::iter::once(step.to_string()).chain(values.iter().map(|v| format!("{v}")));
+        self.writer
+            .write_record(cells)
+            .and_then(|_| Ok(self.writer.flush()?))
             .with_context(|| format!("writing {}", self.path.display()))
     }
 }
 
-/// The last row's value of `column` in a CSV log, if the log has it.
 /// Every row's (step, value) of one column of a log with a `step` column; `None` if the file or
-/// either column is missing.
+/// either column is missing. Rows without a number in both are skipped.
 pub fn column_by_step(path: &Path, column: &str) -> Option<Vec<(f64, f64)>> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let step = header.iter().position(|&c| c == "step")?;
-    let index = header.iter().position(|&c| c == column)?;
-    let rows = lines.filter_map(|line| {
-        let cells: Vec<&str> = line.split(',').collect();
+    let mut reader = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(path)
+        .ok()?;
+    let header = reader.headers().ok()?;
+    let step = header.iter().position(|c| c == "step")?;
+    let index = header.iter().position(|c| c == column)?;
+    let rows = reader.records().filter_map(|record| {
+        let record = record.ok()?;
         Some((
-            cells.get(step)?.parse().ok()?,
-            cells.get(index)?.parse().ok()?,
+            record.get(step)?.parse().ok()?,
+            record.get(index)?.parse().ok()?,
         ))
     });
     Some(rows.collect())
 }
 
+/// The last row's value of `column` in a CSV log, if the log has it.
 pub fn last_value(path: &Path, column: &str) -> Option<f64> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let index = lines.next()?.split(',').position(|c| c == column)?;
-    lines.last()?.split(',').nth(index)?.parse().ok()
+    let mut reader = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(path)
+        .ok()?;
+    let index = reader.headers().ok()?.iter().position(|c| c == column)?;
+    let last = reader.records().filter_map(Result::ok).last()?;
+    last.get(index)?.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resume_keeps_rows_up_to_the_checkpoint_and_drops_a_cut_row() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("train.csv");
+        let columns = ["loss".to_string(), "lr".to_string()];
+        let mut log = CsvLog::open(&path, &columns, None).unwrap();
+        for step in 1..=4 {
+            log.row(step, &[step as f64 / 2.0, 0.1]).unwrap();
+        }
+        drop(log);
+        // A kill in the middle of writing step 5's row.
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("5,2.");
+        std::fs::write(&path, text).unwrap();
+        let mut log = CsvLog::open(&path, &columns, Some(2)).unwrap();
+        log.row(3, &[7.0, 0.1]).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "step,loss,lr\n1,0.5,0.1\n2,1,0.1\n3,7,0.1\n"
+        );
+        assert_eq!(last_value(&path, "loss"), Some(7.0));
+        assert_eq!(
+            column_by_step(&path, "loss").unwrap(),
+            [(1.0, 0.5), (2.0, 1.0), (3.0, 7.0)]
+        );
+        assert_eq!(column_by_step(&path, "missing"), None);
+        let other = ["loss".to_string()];
+        let err = CsvLog::open(&path, &other, Some(2))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("the columns changed"), "{err}");
+    }
 }
