@@ -172,8 +172,8 @@ $(DEMO_ARTIFACTS)/manifest.json: $(EXPORT_SOURCES) $(DEMO_ARTIFACTS)/shapes.json
 demo: setup $(DEMO_ARTIFACTS)/manifest.json build
 	$(IDX) run configs/demo.yaml --out runs/demo --artifacts $(DEMO_ARTIFACTS)
 	@echo
-	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 500 ID steps"
-	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 500"
+	@echo "What these numbers mean: this is the pipeline at a CPU-sized scale (100 episodes, 250 ID steps"
+	@echo "at 48 px), not the paper's (1,000 episodes, 100k steps at 84 px, 5 seeds x 100 rollouts). At 250"
 	@echo "steps ID's encoder is barely trained and 2 seeds x 20 rollouts are noisy, so the order of ID and"
 	@echo "Pixels+Aug here says nothing about the method. docs/results/point_mass_steps.md follows ID, BC,"
 	@echo "Pixels+Aug and States as pretraining grows on 1,000 episodes, with the loss floor the data allows"

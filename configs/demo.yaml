@@ -1,6 +1,6 @@
 # What `make demo` runs on a 2-core CPU (a few minutes after set-up): the whole pipeline on the real
-# point mass at 48 px — 100 expert episodes, 500 steps of ID pretraining, then ID, Pixels+Aug and
-# States policies finetuned 500 steps on 5 demonstrations for each of 2 seeds, and 20 evaluation
+# point mass at 48 px — 100 expert episodes, 250 steps of ID pretraining, then ID, Pixels+Aug and
+# States policies finetuned 400 steps on 5 demonstrations for each of 2 seeds, and 20 evaluation
 # rollouts each. A CPU-scale taste of configs/point_mass.yaml, not the paper's numbers.
 name: demo
 seed: 0
@@ -18,17 +18,17 @@ data:
 pretrain:
   objectives: [id]
   nsteps: [1]
-  steps: 500
+  steps: 250
   batch_size: 64
   lr: 1.0e-2
   checkpoint_every: 250
 finetune:
   representations: [id, pixels_aug, states]
   episodes: 5
-  steps: 500
+  steps: 400
   batch_size: 64
   lr: 1.0e-2
-  checkpoint_every: 250
+  checkpoint_every: 200
 eval:
   num_envs: 10
   episodes: 20

@@ -103,7 +103,10 @@ pub fn generate(
     threads: Option<usize>,
 ) -> Result<()> {
     let config = Config::load_with(config, overrides)?;
-    let out = out.map_or_else(|| config.default_run_dir().join("data"), Path::to_path_buf);
+    let out = out.map_or_else(
+        || config.default_run_dir(overrides).join("data"),
+        Path::to_path_buf,
+    );
     let data = config.data.as_ref().with_context(|| {
         format!(
             "{} has no `data` section, so there is nothing to generate",

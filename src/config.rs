@@ -13,7 +13,12 @@ mod graph_plan;
 mod overrides;
 mod validate;
 pub use domain::{EnvName, Objective, Representation, FEATURES, RESNET_FEATURES};
-pub use overrides::Override;
+pub use overrides::{run_name, Override};
+
+/// A config's YAML text with `overrides` applied, each checked against the schema as it is set.
+pub fn apply_overrides(text: &str, path: &Path, overrides: &[Override]) -> Result<String> {
+    overrides::apply::<Config>(text, path, overrides)
+}
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -346,9 +351,10 @@ impl Config {
         Ok(())
     }
 
-    /// Where the config's run lives unless `--out` says otherwise.
-    pub fn default_run_dir(&self) -> PathBuf {
-        Path::new("runs").join(&self.name)
+    /// Where the config's run lives unless `--out` says otherwise: `runs/<name>`, with the
+    /// `--set` overrides it was loaded with in the name ([`overrides::run_name`]).
+    pub fn default_run_dir(&self, overrides: &[Override]) -> PathBuf {
+        Path::new("runs").join(overrides::run_name(&self.name, overrides))
     }
 
     /// Loads `path` with `--set` overrides applied; errors about an overridden key name its

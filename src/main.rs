@@ -45,7 +45,7 @@ enum Command {
         config: PathBuf,
         #[command(flatten)]
         overrides: Overrides,
-        /// Run directory (default: runs/<config name>).
+        /// Run directory (default: runs/<config name>, then -KEY=VALUE for each --set).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue an interrupted stage from its last checkpoint.
@@ -77,7 +77,7 @@ enum Command {
         config: PathBuf,
         #[command(flatten)]
         overrides: Overrides,
-        /// Output directory (default: runs/<config name>/data).
+        /// Output directory (default: runs/<config name>[-KEY=VALUE for each --set]/data).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Worker threads (default: every core).
@@ -344,6 +344,8 @@ enum Bench {
     },
 }
 
+/// One arm per subcommand, each parsing its flags into a library call (long because the
+/// subcommands are many, not because an arm is).
 fn main() -> Result<()> {
     // One llvmpipe rasterizer thread per EGL display (idx's workers share two, `envs::egl`): idx
     // renders on a worker per core, and Mesa's default of a thread per core on every display

@@ -28,6 +28,7 @@ pub struct HeadsBench<'a> {
 
 /// Each head trains on its own demonstrations: the config's expert on `per_head` seeded episodes,
 /// encoded once by the frozen encoder (randomly initialized: speed does not depend on training).
+/// Long so that the two sides of the comparison, closures over one setup, read side by side.
 pub fn heads(bench: &HeadsBench, artifacts_dir: &Path, device: Device) -> Result<()> {
     let (config, artifacts) = crate::config::Config::open(bench.config, &[], artifacts_dir)?;
     let setup = crate::envs::setup(&config.env, (&config.render).into())?;

@@ -39,6 +39,25 @@ impl std::fmt::Display for Override {
     }
 }
 
+/// A run's name: the config's `name`, then `-key=value` for every override, in order, with the
+/// value's YAML kept to characters a directory name can hold (`demo-pretrain.steps=200`,
+/// `demo-finetune.representations=id_bc`).
+pub fn run_name(name: &str, overrides: &[Override]) -> String {
+    let mut out = name.to_string();
+    for item in overrides {
+        let mut value = String::new();
+        for c in item.value.chars() {
+            if c.is_ascii_alphanumeric() || "._+-".contains(c) {
+                value.push(c);
+            } else if (c == ',' || c == '/' || c.is_whitespace()) && !value.ends_with('_') {
+                value.push('_');
+            }
+        }
+        out.push_str(&format!("-{}={}", item.key, value.trim_matches('_')));
+    }
+    out
+}
+
 /// The config text with `overrides` applied in order, each checked against the schema as it is
 /// applied, so that an unknown key or a value of the wrong type names its `--set`.
 pub fn apply<T: serde::de::DeserializeOwned>(
@@ -111,6 +130,26 @@ mod tests {
         assert!("pretrain.steps".parse::<Override>().is_err());
         assert!("pretrain..steps=1".parse::<Override>().is_err());
         assert!("=1".parse::<Override>().is_err());
+    }
+
+    #[test]
+    fn a_run_is_named_by_its_config_and_overrides() {
+        let overrides: Vec<Override> = ["pretrain.steps=200", "finetune.representations=[id, bc]"]
+            .iter()
+            .map(|s| s.parse().unwrap())
+            .collect();
+        assert_eq!(run_name("demo", &[]), "demo");
+        assert_eq!(
+            run_name("demo", &overrides),
+            "demo-pretrain.steps=200-finetune.representations=id_bc"
+        );
+        let weights: Override = "finetune.weights={imagenet: /w/r18.safetensors}"
+            .parse()
+            .unwrap();
+        assert_eq!(
+            run_name("demo", &[weights]),
+            "demo-finetune.weights=imagenet_w_r18.safetensors"
+        );
     }
 
     #[test]

@@ -4,6 +4,9 @@
 use super::{line_of, overrides, Config, EnvName, Objective, Override};
 use anyhow::{bail, Result};
 
+/// Reports a rule broken at a dotted key: the file's line, or the `--set` that set it.
+type Fail<'a> = &'a dyn Fn(&str, String) -> Result<()>;
+
 impl Config {
     pub(super) fn validate(&self, text: &str, overrides: &[Override]) -> Result<()> {
         let fail = |key: &str, why: String| -> Result<()> {
@@ -16,6 +19,16 @@ impl Config {
                 ),
             }
         };
+        self.check_env(&fail)?;
+        self.check_data(&fail)?;
+        self.check_pretrain(&fail)?;
+        self.check_finetune(&fail)?;
+        self.check_probe(&fail)?;
+        self.check_eval(&fail)
+    }
+
+    /// `env`, and what only some envs allow elsewhere (`render.crop_viewport`, `data.import`).
+    fn check_env(&self, fail: Fail) -> Result<()> {
         let env = &self.env;
         if env.image_size < 32 {
             fail(
@@ -34,31 +47,6 @@ impl Config {
                     env.name
                 ),
             )?;
-        }
-        if let Some(pretrain) = &self.pretrain {
-            for (objective, dir) in &pretrain.from_checkpoint {
-                let key = format!("pretrain.from_checkpoint.{}", objective.name());
-                if !pretrain.objectives.contains(objective) {
-                    fail(
-                        &key,
-                        format!(
-                            "names {}, which pretrain.objectives does not have",
-                            objective.name()
-                        ),
-                    )?;
-                }
-                if !crate::checkpoint::exists(dir) {
-                    fail(
-                        &key,
-                        format!(
-                            "is {}, which holds no idx checkpoint (checkpoint.json); make one with \
-                             `idx import-checkpoint --config {}` or take a run's pretrain/<stage>",
-                            dir.display(),
-                            self.path.display()
-                        ),
-                    )?;
-                }
-            }
         }
         let splits = [EnvName::MetaworldMl45, EnvName::MetaworldR3m];
         let tasks = match env.name {
@@ -132,6 +120,11 @@ impl Config {
                 fail(key, "must be at least 1".into())?;
             }
         }
+        Ok(())
+    }
+
+    /// `data`: counts of at least 1 that divide as the splits need.
+    fn check_data(&self, fail: Fail) -> Result<()> {
         if let Some(data) = &self.data {
             for (key, value) in [
                 ("data.pretrain_episodes", data.pretrain_episodes),
@@ -171,8 +164,36 @@ impl Config {
                 )?;
             }
         }
-        if self.eval.num_envs == 0 {
-            fail("eval.num_envs", "must be at least 1".into())?;
+        Ok(())
+    }
+
+    /// `pretrain`: its checkpoints, objectives, horizons, schedule, batch and crop.
+    fn check_pretrain(&self, fail: Fail) -> Result<()> {
+        let env = &self.env;
+        if let Some(pretrain) = &self.pretrain {
+            for (objective, dir) in &pretrain.from_checkpoint {
+                let key = format!("pretrain.from_checkpoint.{}", objective.name());
+                if !pretrain.objectives.contains(objective) {
+                    fail(
+                        &key,
+                        format!(
+                            "names {}, which pretrain.objectives does not have",
+                            objective.name()
+                        ),
+                    )?;
+                }
+                if !crate::checkpoint::exists(dir) {
+                    fail(
+                        &key,
+                        format!(
+                            "is {}, which holds no idx checkpoint (checkpoint.json); make one with \
+                             `idx import-checkpoint --config {}` or take a run's pretrain/<stage>",
+                            dir.display(),
+                            self.path.display()
+                        ),
+                    )?;
+                }
+            }
         }
         if let Some(pretrain) = &self.pretrain {
             if pretrain.objectives.is_empty() {
@@ -231,6 +252,11 @@ impl Config {
                 fail("pretrain.crop.shared", "needs a crop: pad is 0".into())?;
             }
         }
+        Ok(())
+    }
+
+    /// `finetune`: representations, their weights, head widths, sizes and seeds.
+    fn check_finetune(&self, fail: Fail) -> Result<()> {
         if let Some(finetune) = &self.finetune {
             if finetune.head_batches.iter().any(|&h| h < 2) {
                 fail(
@@ -312,6 +338,11 @@ impl Config {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// `probe`: it needs pretrained encoders and a schedule.
+    fn check_probe(&self, fail: Fail) -> Result<()> {
         if let Some(probe) = &self.probe {
             if self.pretrain.is_none() {
                 fail(
@@ -326,6 +357,14 @@ impl Config {
                 )?;
             }
             check_schedule(&fail, "probe", probe.steps, probe.lr)?;
+        }
+        Ok(())
+    }
+
+    /// `eval`: at least one environment and one rollout.
+    fn check_eval(&self, fail: Fail) -> Result<()> {
+        if self.eval.num_envs == 0 {
+            fail("eval.num_envs", "must be at least 1".into())?;
         }
         if self.eval.episodes == 0 {
             fail("eval.episodes", "must be at least 1".into())?;

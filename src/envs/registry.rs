@@ -171,6 +171,8 @@ pub fn setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
     Ok(setup)
 }
 
+/// One arm per env, each declaring its factory, expert and contexts in one place (long because
+/// the envs are many, not because an arm is).
 fn env_setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
     let check = |action: u32, state: u32, target: u32| -> Result<()> {
         let declared = (env.action_dim, env.state_dim, env.target_dim);

@@ -172,6 +172,28 @@ pub struct Imported {
     pub ignored_fields: Vec<String>,
 }
 
+/// Why a reference checkpoint does not fit idx's arrays, one line per kind of misfit.
+fn misfits(missing: &[String], misshapen: &[String], unmatched: &[&String]) -> Vec<String> {
+    let mut problems = Vec::new();
+    if !missing.is_empty() {
+        problems.push(format!(
+            "missing in the reference checkpoint: {}",
+            missing.join(", ")
+        ));
+    }
+    if !misshapen.is_empty() {
+        problems.push(format!("misshapen: {}", misshapen.join("; ")));
+    }
+    if !unmatched.is_empty() {
+        let names: Vec<&str> = unmatched.iter().map(|s| s.as_str()).collect();
+        problems.push(format!(
+            "reference arrays no idx array takes: {}",
+            names.join(", ")
+        ));
+    }
+    problems
+}
+
 /// Reads the reference checkpoint at `reference` into an idx checkpoint of `set` in `out`.
 pub fn import(reference: &Path, set: &ShapeSet, out: &Path) -> Result<Imported> {
     let objective = set.shape.objective.as_str();
@@ -257,23 +279,7 @@ pub fn import(reference: &Path, set: &ShapeSet, out: &Path) -> Result<Imported> 
             }) && !used.contains(*path)
         })
         .collect();
-    let mut problems = Vec::new();
-    if !missing.is_empty() {
-        problems.push(format!(
-            "missing in the reference checkpoint: {}",
-            missing.join(", ")
-        ));
-    }
-    if !misshapen.is_empty() {
-        problems.push(format!("misshapen: {}", misshapen.join("; ")));
-    }
-    if !unmatched.is_empty() {
-        let names: Vec<&str> = unmatched.iter().map(|s| s.as_str()).collect();
-        problems.push(format!(
-            "reference arrays no idx array takes: {}",
-            names.join(", ")
-        ));
-    }
+    let problems = misfits(&missing, &misshapen, &unmatched);
     ensure!(
         problems.is_empty(),
         "{} does not fit idx's {}:\n  {}",

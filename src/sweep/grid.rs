@@ -11,12 +11,15 @@
 //!     # pretrain_steps, pretrain_lr (pretrain.steps and pretrain.lr),
 //!     # crop (pretrain.crop, e.g. [{pad: 8}, {pad: 0}, {pad: 8, shared: true}])
 //!     # probe: {episodes, steps, batch_size, lr}   not an axis: the probes for these runs
+//!     set:                               # any dotted config key as an axis, as `--set` takes it
+//!       finetune.lr: [1.0e-3, 3.0e-3]    # (applied after the named axes, validated like --set)
 //!   - base: [...]                        # another grid, e.g. other sizes for another dataset
 //! ```
 
 use crate::config::{Config, CropConfig, Override, Representation};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Deserialize)]
@@ -41,6 +44,10 @@ struct Grid {
     pretrain_steps: Option<Vec<u64>>,
     pretrain_lr: Option<Vec<f32>>,
     crop: Option<Vec<CropConfig>>,
+    /// Axes over any dotted config key, e.g. `finetune.lr: [1.0e-3, 3.0e-3]`: each value is set as
+    /// `--set key=value` would set it, after the named axes.
+    #[serde(default)]
+    set: BTreeMap<String, Vec<serde_yaml::Value>>,
     /// Not an axis: the representation probes (a config's `probe` section) for every run here.
     probe: Option<crate::config::ProbeConfig>,
 }
@@ -74,6 +81,9 @@ pub struct RunFacts {
     /// figures at (0 where the base pretrains nothing, or in an older sweep.json).
     #[serde(default)]
     pub base_pretrain_lr: f32,
+    /// The values of the grid's `set` axes, as `--set` would take them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<(String, String)>,
 }
 
 pub struct PlannedRun {
@@ -133,12 +143,27 @@ impl Sweep {
             if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
                 return Err(fail(g, axis, why));
             }
+            for (key, values) in &grid.set {
+                let valid = !key.is_empty() && key.split('.').all(|part| !part.is_empty());
+                if !valid || key == "name" {
+                    return Err(fail(
+                        g,
+                        "set",
+                        &format!("has `{key}`, which is not a config key"),
+                    ));
+                }
+                if let Some(why) = problem(&Some(values.clone())) {
+                    return Err(fail(g, "set", &format!("`{key}` {why}")));
+                }
+            }
             for base_path in &grid.base {
                 let base_path = dir.join(base_path);
                 let base = Config::load_with(&base_path, overrides)
                     .with_context(|| format!("{}: base config", path.display()))?;
-                for point in grid_points(grid) {
-                    let config = point.apply(&base, grid)?;
+                for point in grid_points(grid)? {
+                    let config = point.apply(&base, grid).with_context(|| {
+                        format!("{}: the run {}", path.display(), point.id(&base))
+                    })?;
                     let run = point.resolve(&base, config).with_context(|| {
                         format!("{}: the run {}", path.display(), point.id(&base))
                     })?;
@@ -211,10 +236,12 @@ struct Point {
     pretrain_steps: Option<u64>,
     pretrain_lr: Option<f32>,
     crop: Option<CropConfig>,
+    /// The `set` axes' values, as overrides in key order.
+    set: Vec<Override>,
 }
 
 /// Every combination of the grid's values, the last axis varying fastest.
-fn grid_points(grid: &Grid) -> Vec<Point> {
+fn grid_points(grid: &Grid) -> Result<Vec<Point>> {
     fn expand<T: Clone>(
         points: Vec<Point>,
         values: &Option<Vec<T>>,
@@ -257,8 +284,21 @@ fn grid_points(grid: &Grid) -> Vec<Point> {
     });
     points = expand(points, &grid.pretrain_lr, |p, v| p.pretrain_lr = Some(v));
     points = expand(points, &grid.crop, |p, v| p.crop = Some(v));
+    for (key, values) in &grid.set {
+        let overrides = values
+            .iter()
+            .map(|value| {
+                let text = serde_yaml::to_string(value)?;
+                Ok(Override {
+                    key: key.clone(),
+                    value: text.trim_end().to_string(),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        points = expand(points, &Some(overrides), |p, v| p.set.push(v));
+    }
     points = expand(points, &grid.seed, |p, v| p.seed = Some(v));
-    points
+    Ok(points)
 }
 
 impl Point {
@@ -291,10 +331,11 @@ impl Point {
         if let Some(crop) = self.crop {
             parts.push(crop.label());
         }
+        let mut id = crate::config::run_name(&parts.join("-"), &self.set);
         if let Some(s) = self.seed {
-            parts.push(format!("s{s}"));
+            id.push_str(&format!("-s{s}"));
         }
-        parts.join("-")
+        id
     }
 
     /// The base config with this point's values. Datasets are sized for the whole grid, so that
@@ -374,6 +415,13 @@ impl Point {
         if grid.probe.is_some() {
             config.probe = grid.probe.clone();
         }
+        if !self.set.is_empty() {
+            let text = serde_yaml::to_string(&config)?;
+            let merged = crate::config::apply_overrides(&text, &base.path, &self.set)?;
+            let path = config.path.clone();
+            config = serde_yaml::from_str(&merged)?;
+            config.path = path;
+        }
         // Probes read pretrained encoders; a scratch baseline's run has none.
         if config.pretrain.is_none() {
             config.probe = None;
@@ -415,6 +463,9 @@ impl Point {
                 .as_ref()
                 .map_or_else(CropConfig::default, |p| p.crop),
             base_pretrain_lr: base.pretrain.as_ref().map_or(0.0, |p| p.lr),
+            set: (self.set.iter())
+                .map(|o| (o.key.clone(), o.value.clone()))
+                .collect(),
         };
         Ok(PlannedRun { facts, config })
     }
@@ -488,6 +539,52 @@ mod tests {
             .pretrain_key(crate::config::Objective::Id)
             .unwrap();
         assert!(key.key().ends_with("-c8s"), "{}", key.key());
+    }
+
+    #[test]
+    fn any_dotted_key_is_an_axis() {
+        let (_dir, path) = sweep_file(
+            "    representation: [states]\n    seed: [0, 1]\n    set:\n      \
+             finetune.lr: [1.0e-3, 0.01]\n      eval.episodes: [8]\n",
+        );
+        let sweep = Sweep::load(&path).unwrap();
+        let ids: Vec<&str> = sweep.runs.iter().map(|r| r.facts.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "smoke_sweep-states-eval.episodes=8-finetune.lr=0.001-s0",
+                "smoke_sweep-states-eval.episodes=8-finetune.lr=0.001-s1",
+                "smoke_sweep-states-eval.episodes=8-finetune.lr=0.01-s0",
+                "smoke_sweep-states-eval.episodes=8-finetune.lr=0.01-s1",
+            ]
+        );
+        let last = &sweep.runs[3];
+        assert_eq!(last.config.finetune.as_ref().unwrap().lr, 0.01);
+        assert_eq!(last.config.eval.episodes, 8);
+        assert_eq!(
+            last.facts.set,
+            [
+                ("eval.episodes".to_string(), "8".to_string()),
+                ("finetune.lr".to_string(), "0.01".to_string())
+            ]
+        );
+
+        // Validated as `--set` is: an unknown key, a value of the wrong type, a rule broken.
+        for (axis, expected) in [
+            ("finetune.lrr: [0.1]", "unknown field `lrr`"),
+            ("eval.episodes: [many]", "--set eval.episodes=many"),
+            ("eval.episodes: [0]", "eval.episodes"),
+        ] {
+            let (_dir, path) = sweep_file(&format!("    set:\n      {axis}\n"));
+            let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+            assert!(err.contains(expected), "{axis}: {err}");
+        }
+        let (_dir, path) = sweep_file("    set:\n      finetune.lr: []\n");
+        let err = format!("{:#}", Sweep::load(&path).err().unwrap());
+        assert!(
+            err.contains("sweep.yaml:4: `grids[0].set` `finetune.lr` is an empty list"),
+            "{err}"
+        );
     }
 
     #[test]

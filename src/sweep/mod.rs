@@ -120,19 +120,7 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
             .filter(|s| s.lock().expect("no panics").is_some())
             .count() as u64,
     );
-    // Pending runs in groups that run as one process, so that their heads batch (see `group_key`).
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    let mut keys: Vec<Option<String>> = Vec::new();
-    for i in (0..selected.len()).filter(|&i| statuses[i].lock().expect("no panics").is_none()) {
-        let key = group_key(&selected[i].config)?;
-        match keys.iter().position(|k| key.is_some() && k == &key) {
-            Some(g) => groups[g].push(i),
-            None => {
-                groups.push(vec![i]);
-                keys.push(key);
-            }
-        }
-    }
+    let groups = pending_groups(&selected, &statuses)?;
     let pending = Mutex::new(std::collections::VecDeque::from(groups));
     // With --device cuda each worker's processes see one GPU of their own.
     let gpus = match options.device {
@@ -145,38 +133,7 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
             let gpu = gpus.as_ref().map(|g| g[worker].as_str());
             let (pending, selected, statuses, bar, out) =
                 (&pending, &selected, &statuses, &bar, &out);
-            scope.spawn(move || loop {
-                if crate::interrupt::requested() {
-                    return;
-                }
-                let Some(group) = pending.lock().expect("no panics").pop_front() else {
-                    return;
-                };
-                let ids: Vec<&str> = group
-                    .iter()
-                    .map(|&i| selected[i].facts.id.as_str())
-                    .collect();
-                for id in &ids {
-                    say(bar, format!("start  {id}"));
-                }
-                let ended = execute(out, &ids, options, gpu);
-                for (&i, id) in group.iter().zip(&ids) {
-                    let done = run_dir(out, id).join("summary.json").exists();
-                    let status = match &ended {
-                        Ok(()) if done => RunStatus::Finished,
-                        _ if crate::interrupt::requested() => RunStatus::Interrupted,
-                        Ok(()) => RunStatus::Failed("wrote no summary.json".into()),
-                        Err(e) => RunStatus::Failed(format!("{e:#}")),
-                    };
-                    match &status {
-                        RunStatus::Failed(why) => say(bar, format!("FAILED {id}: {why}")),
-                        RunStatus::Interrupted => say(bar, format!("stopped {id}")),
-                        _ => say(bar, format!("done   {id}")),
-                    }
-                    bar.inc(1);
-                    *statuses[i].lock().expect("no panics") = Some(status);
-                }
-            });
+            scope.spawn(move || work(pending, selected, statuses, bar, out, options, gpu));
         }
     });
     bar.finish_and_clear();
@@ -209,6 +166,72 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
         "interrupted; rerun the same `idx sweep` to continue"
     );
     Ok(statuses)
+}
+
+/// The pending runs (those without a status) in groups that run as one process, so that their
+/// heads batch (see `group_key`).
+fn pending_groups(
+    selected: &[&grid::PlannedRun],
+    statuses: &[Mutex<Option<RunStatus>>],
+) -> Result<Vec<Vec<usize>>> {
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut keys: Vec<Option<String>> = Vec::new();
+    for i in (0..selected.len()).filter(|&i| statuses[i].lock().expect("no panics").is_none()) {
+        let key = group_key(&selected[i].config)?;
+        match keys.iter().position(|k| key.is_some() && k == &key) {
+            Some(g) => groups[g].push(i),
+            None => {
+                groups.push(vec![i]);
+                keys.push(key);
+            }
+        }
+    }
+    Ok(groups)
+}
+
+/// One worker: takes pending groups in order, runs each as one process, and records every run's
+/// status, until none is left or an interrupt asks it to stop.
+fn work(
+    pending: &Mutex<std::collections::VecDeque<Vec<usize>>>,
+    selected: &[&grid::PlannedRun],
+    statuses: &[Mutex<Option<RunStatus>>],
+    bar: &indicatif::ProgressBar,
+    out: &Path,
+    options: &SweepOptions,
+    gpu: Option<&str>,
+) {
+    loop {
+        if crate::interrupt::requested() {
+            return;
+        }
+        let Some(group) = pending.lock().expect("no panics").pop_front() else {
+            return;
+        };
+        let ids: Vec<&str> = group
+            .iter()
+            .map(|&i| selected[i].facts.id.as_str())
+            .collect();
+        for id in &ids {
+            say(bar, format!("start  {id}"));
+        }
+        let ended = execute(out, &ids, options, gpu);
+        for (&i, id) in group.iter().zip(&ids) {
+            let done = run_dir(out, id).join("summary.json").exists();
+            let status = match &ended {
+                Ok(()) if done => RunStatus::Finished,
+                _ if crate::interrupt::requested() => RunStatus::Interrupted,
+                Ok(()) => RunStatus::Failed("wrote no summary.json".into()),
+                Err(e) => RunStatus::Failed(format!("{e:#}")),
+            };
+            match &status {
+                RunStatus::Failed(why) => say(bar, format!("FAILED {id}: {why}")),
+                RunStatus::Interrupted => say(bar, format!("stopped {id}")),
+                _ => say(bar, format!("done   {id}")),
+            }
+            bar.inc(1);
+            *statuses[i].lock().expect("no panics") = Some(status);
+        }
+    }
 }
 
 /// A per-run status line: above the bar on a terminal, else plainly on stderr (the bar's log

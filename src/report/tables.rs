@@ -1,0 +1,62 @@
+//! Every figure's numbers as markdown tables for `report.md`.
+
+use super::*;
+
+pub(super) fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
+    let mut out = format!("\n## {} (`{stem}.png`)\n", heatmap.title);
+    if heatmap.panels.is_empty() {
+        out.push_str("\nNo run of this sweep has a `probe` section.\n");
+    }
+    for chart::Matrix {
+        title,
+        rows,
+        columns,
+        values,
+    } in &heatmap.panels
+    {
+        let _ = writeln!(out, "\n{title} — rows: source, columns: target\n");
+        let _ = writeln!(out, "| | {} |", columns.join(" | "));
+        let _ = writeln!(out, "|---|{}", "---|".repeat(columns.len()));
+        for (name, row) in rows.iter().zip(values) {
+            let cells: Vec<String> = row
+                .iter()
+                .map(|v| v.map_or("–".into(), |v| format!("{v:.3}")))
+                .collect();
+            let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+        }
+    }
+    out
+}
+
+/// Three decimals, or three significant digits for small losses.
+pub(super) fn number(value: f64) -> String {
+    match value.abs() {
+        v if v > 0.0 && v < 0.01 => format!("{value:.2e}"),
+        _ => format!("{value:.3}"),
+    }
+}
+
+/// A figure's numbers as markdown: a table per panel, series as rows.
+pub(super) fn table(chart: &Chart, stem: &str) -> String {
+    let mut out = format!("\n## {} (`{stem}.png`)\n", chart.title);
+    for panel in &chart.panels {
+        let _ = writeln!(
+            out,
+            "\n{} — rows: series, columns: {}\n",
+            panel.title, chart.x_label
+        );
+        let _ = writeln!(out, "| | {} |", panel.categories.join(" | "));
+        let _ = writeln!(out, "|---|{}", "---|".repeat(panel.categories.len()));
+        for (name, bars) in panel.series.iter().zip(&panel.bars) {
+            let cells: Vec<String> = bars
+                .iter()
+                .map(|b| match b {
+                    Some(b) => format!("{} ± {} ({})", number(b.mean), number(b.stderr), b.count),
+                    None => "–".into(),
+                })
+                .collect();
+            let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+        }
+    }
+    out
+}

@@ -1,0 +1,195 @@
+//! Which episodes each stage reads: imported kitchen data by the reference's protocol, seeded
+//! episode caps, the stores behind a dataset, and the evaluation starts of each head.
+
+use super::*;
+
+/// The run's datasets drawn from an imported kitchen store (`data.import`) by the reference's
+/// protocol: finetuning on split `env.finetune_task`'s ordering, pretraining on the other
+/// contexts (all of them with `env.in_distribution`).
+pub(super) fn select_imported(
+    import: &Path,
+    dir: &Path,
+    config: &Config,
+    data: &crate::config::DataConfig,
+    setup: &EnvSetup,
+) -> Result<Vec<String>> {
+    let (source, index) = Store::open(import).with_context(|| {
+        format!(
+            "{}: data.import names no imported dataset; run `idx import kitchen --from <relay \
+             dir> --out {}` first",
+            config.path.display(),
+            import.display()
+        )
+    })?;
+    ensure!(
+        source.info.image_size == config.env.image_size as usize,
+        "{}: images are {}², the config's env.image_size is {}; import again with --image-size {}",
+        import.display(),
+        source.info.image_size,
+        config.env.image_size,
+        config.env.image_size
+    );
+    let held_out = match config.env.in_distribution {
+        true => Vec::new(),
+        false => crate::envs::kitchen::subtasks::eval_contexts(),
+    };
+    let finetune = (setup.finetune_context_of)(0);
+    let mut names = Vec::new();
+    for selection in crate::data::relay_selections(&index, data, config.seed, &finetune, &held_out)?
+    {
+        let path = dir.join("data").join(&selection.name);
+        let _lock = StageLock::acquire(&path)?;
+        crate::data::materialize(&source, &index, &selection, &path)?;
+        names.push(selection.name);
+    }
+    Ok(names)
+}
+
+/// The first `cap` episodes of a permutation drawn from `seed`, in store order: caps nest, the
+/// subset of a smaller cap lying inside a larger one's.
+pub(super) fn capped(entries: Vec<EpisodeEntry>, cap: usize, seed: u64) -> Vec<EpisodeEntry> {
+    let mut rng = SplitMix64::new(seed ^ stream_of("max_episodes"));
+    let mut order: Vec<usize> = (0..entries.len()).collect();
+    // Fisher-Yates, from the back.
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i as u64 + 1) as usize);
+    }
+    let mut keep = vec![false; entries.len()];
+    for &i in order.iter().take(cap) {
+        keep[i] = true;
+    }
+    entries
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(entry, kept)| kept.then_some(entry))
+        .collect()
+}
+
+impl Run {
+    /// The store of `dataset` and the entries of its first `limit` episodes that training uses.
+    pub(super) fn entries(
+        &self,
+        dataset: &str,
+        limit: Option<usize>,
+    ) -> Result<(Store, Vec<EpisodeEntry>)> {
+        let (store, index) = Store::open(self.dataset_dir(dataset)?)?;
+        let success_only = self.config.data.as_ref().is_some_and(|d| d.success_only);
+        let entries: Vec<EpisodeEntry> = index
+            .episodes
+            .into_iter()
+            .take(limit.unwrap_or(usize::MAX))
+            .filter(|e| e.success || !success_only)
+            .collect();
+        ensure!(
+            !entries.is_empty(),
+            "{dataset}: no episodes to train on (data.success_only drops failed ones)"
+        );
+        Ok((store, entries))
+    }
+
+    pub(super) fn load(&self, dataset: &str, limit: Option<usize>) -> Result<Vec<Episode>> {
+        let (store, entries) = self.entries(dataset, limit)?;
+        store.load_all(&entries)
+    }
+
+    /// A pretraining dataset in memory, or streamed from disk if its pixels exceed
+    /// `data.in_memory_gb`; the training set capped to `data.max_episodes`.
+    pub(super) fn source(&self, dataset: &str) -> Result<Box<dyn EpisodeSource>> {
+        let (store, mut entries) = self.entries(dataset, None)?;
+        let cap = self.config.data.as_ref().and_then(|d| d.max_episodes);
+        if let (Some(cap), "pretrain") = (cap, dataset) {
+            entries = capped(entries, cap, self.config.seed);
+            eprintln!(
+                "pretrain: a seeded subset of {} episodes (data.max_episodes)",
+                entries.len()
+            );
+        }
+        let frame = store.info.image_size.pow(2) * 3;
+        let bytes: usize = entries.iter().map(|e| (e.length + 1) * frame).sum();
+        let limit = self.config.data.as_ref().map_or(8.0, |d| d.in_memory_gb);
+        if bytes as f64 > limit * 1e9 {
+            eprintln!(
+                "{dataset}: {:.1} GB of pixels, more than data.in_memory_gb = {limit}: streaming from disk",
+                bytes as f64 / 1e9
+            );
+            return Ok(Box::new(StreamedStore::open(&store, &entries)?));
+        }
+        Ok(Box::new(store.load_all(&entries)?))
+    }
+
+    /// The evaluation starts (seed, context) of the head finetuned on dataset `seed_index`: fresh
+    /// seeded initial states on the finetuning contexts.
+    pub(super) fn eval_starts(
+        &self,
+        seed_index: usize,
+        episodes: usize,
+    ) -> Result<Vec<(u64, Vec<f64>)>> {
+        let mut seeds = SplitMix64::new(step_seed(self.config.seed, 7, seed_index as u64));
+        let count = self.config.eval.episodes;
+        if self.setup.eval_draws_layouts {
+            // Task splits evaluate the finetuning task on fresh seeded layouts (docs/reference.md §10),
+            // from task ids of their own stream, not the demos'.
+            let mut ids = SplitMix64::new(step_seed(self.config.seed, 8, seed_index as u64));
+            return Ok((0..count)
+                .map(|_| {
+                    let context = (self.setup.finetune_context_of)(ids.next_u64() >> 33);
+                    (seeds.next_u64() >> 33, context)
+                })
+                .collect());
+        }
+        let contexts = self.contexts(&format!("finetune-{seed_index}"), episodes)?;
+        Ok((0..count)
+            .map(|e| (seeds.next_u64() >> 33, contexts[e % contexts.len()].clone()))
+            .collect())
+    }
+
+    /// The distinct contexts among a dataset's first `limit` episodes, in order.
+    pub(super) fn contexts(&self, dataset: &str, limit: usize) -> Result<Vec<Vec<f64>>> {
+        let (_, index) = Store::open(self.dataset_dir(dataset)?)?;
+        let mut contexts: Vec<Vec<f64>> = Vec::new();
+        for entry in index.episodes.iter().take(limit) {
+            if !contexts.contains(&entry.context) {
+                contexts.push(entry.context.clone());
+            }
+        }
+        Ok(contexts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn entries(count: usize) -> Vec<EpisodeEntry> {
+        (0..count)
+            .map(|id| EpisodeEntry {
+                id,
+                dir: format!("{id:06}"),
+                length: 10,
+                context_id: id as u64,
+                context: Vec::new(),
+                seed: id as u64,
+                success: true,
+                sha256: BTreeMap::new(),
+            })
+            .collect()
+    }
+
+    fn ids(entries: &[EpisodeEntry]) -> Vec<usize> {
+        entries.iter().map(|e| e.id).collect()
+    }
+
+    #[test]
+    fn episode_caps_are_seeded_nested_subsets_in_store_order() {
+        let small = ids(&capped(entries(100), 10, 0));
+        let large = ids(&capped(entries(100), 40, 0));
+        assert_eq!((small.len(), large.len()), (10, 40));
+        assert!(small.windows(2).all(|w| w[0] < w[1]), "store order");
+        assert!(small.iter().all(|id| large.contains(id)), "nested");
+        assert_eq!(small, ids(&capped(entries(100), 10, 0)), "seeded");
+        assert_ne!(small, ids(&capped(entries(100), 10, 1)));
+        assert_ne!(small, (0..10).collect::<Vec<_>>(), "not simply the first");
+        assert_eq!(ids(&capped(entries(5), 10, 0)), vec![0, 1, 2, 3, 4]);
+    }
+}
