@@ -11,11 +11,10 @@
 use crate::artifacts::TensorSpec;
 use crate::atomic_file::hex;
 use crate::atomic_file::write_atomic;
-use crate::safetensors::TensorInfo;
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,16 +35,6 @@ pub struct Checkpoint {
     /// Raw little-endian bytes of each array, in `layout.order`.
     pub arrays: Vec<Vec<u8>>,
     pub specs: Vec<TensorSpec>,
-}
-
-fn safetensors_dtype(dtype: &str) -> Result<&'static str> {
-    Ok(match dtype {
-        "float32" => "F32",
-        "int32" => "I32",
-        "uint32" => "U32",
-        "uint8" => "U8",
-        other => bail!("no safetensors dtype for {other:?}"),
-    })
 }
 
 pub fn paths(dir: &Path) -> (PathBuf, PathBuf) {
@@ -71,30 +60,11 @@ pub fn save(
 ) -> Result<()> {
     ensure!(specs.len() == arrays.len(), "one array per spec");
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut header = BTreeMap::new();
-    let mut offset = 0;
-    for (spec, bytes) in specs.iter().zip(arrays) {
-        let info = TensorInfo {
-            dtype: safetensors_dtype(&spec.dtype)?.into(),
-            shape: spec.shape.clone(),
-            data_offsets: [offset, offset + bytes.len()],
-        };
-        offset += bytes.len();
-        header.insert(spec.name.clone(), serde_json::to_value(info)?);
-    }
-    let mut metadata = BTreeMap::new();
-    metadata.insert("shape_key".to_string(), shape_key.to_string());
-    metadata.insert("step".to_string(), step.to_string());
-    header.insert("__metadata__".into(), serde_json::to_value(metadata)?);
-    let mut json = serde_json::to_vec(&header)?;
-    // The header is padded with spaces to a multiple of 8, as the format recommends.
-    json.resize(json.len().div_ceil(8) * 8, b' ');
-    let mut file = Vec::with_capacity(8 + json.len() + offset);
-    file.extend_from_slice(&(json.len() as u64).to_le_bytes());
-    file.extend_from_slice(&json);
-    for bytes in arrays {
-        file.extend_from_slice(bytes);
-    }
+    let metadata = HashMap::from([
+        ("shape_key".to_string(), shape_key.to_string()),
+        ("step".to_string(), step.to_string()),
+    ]);
+    let file = crate::safetensors::encode(specs, arrays, metadata)?;
     let layout = Layout {
         shape_key: shape_key.into(),
         step,

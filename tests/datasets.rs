@@ -6,6 +6,8 @@ use idx::data::Store;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 const CONFIG: &str = "\
 name: datasets_test
 seed: 3
@@ -192,15 +194,10 @@ fn the_documented_python_snippet_reads_an_episode() {
             &dataset.display().to_string()
         )
     );
-    let output = Command::new(root.join(".venv/bin/python"))
-        .arg("-c")
-        .arg(&script)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
+    let output = common::succeeded(
+        Command::new(root.join(".venv/bin/python"))
+            .arg("-c")
+            .arg(&script),
     );
     assert!(String::from_utf8_lossy(&output.stdout).starts_with("ok"));
 }

@@ -13,7 +13,7 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 mod common;
-use common::{column, root, summary_matching_evaluations};
+use common::{column, root, succeeded, summary_matching_evaluations};
 
 const CONFIG: &str = "configs/smoke_policy.yaml";
 
@@ -36,16 +36,11 @@ fn run_dir() -> &'static Path {
     let (_, dir) = RUN.get_or_init(|| {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("run");
-        let output = Command::new(env!("CARGO_BIN_EXE_idx"))
-            .current_dir(root())
-            .args(["run", CONFIG, "--out"])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(
-            output.status.success(),
-            "{}",
-            String::from_utf8_lossy(&output.stderr)
+        let output = succeeded(
+            Command::new(env!("CARGO_BIN_EXE_idx"))
+                .current_dir(root())
+                .args(["run", CONFIG, "--out"])
+                .arg(&dir),
         );
         eprintln!("{}", String::from_utf8_lossy(&output.stdout));
         (tmp, dir)

@@ -38,7 +38,7 @@ fn skip(why: &str) {
         eprintln!("\n!!!!!!!! SKIPPED tests/slurm.rs (IDX_SKIP_SLURM=1): {why} !!!!!!!!\n");
         return;
     }
-    panic!("tests/slurm.rs cannot run: {why}; set IDX_SKIP_SLURM=1 to skip it on this machine");
+    panic!("tests/slurm.rs cannot run: {why}; set IDX_SKIP_SLURM=1 to skip it here");
 }
 
 #[test]

@@ -213,14 +213,12 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
 
     // The report: every figure as PNG and SVG, and the tables.
     let report = out.join("report");
-    let output = idx(&["report", out_arg, "--out", report.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    common::succeeded(&mut idx(&[
+        "report",
+        out_arg,
+        "--out",
+        report.to_str().unwrap(),
+    ]));
     for stem in idx::report::FIGURES {
         for ext in ["png", "svg"] {
             let path = report.join(format!("{stem}.{ext}"));

@@ -64,8 +64,7 @@ impl Sampler {
                 names.join(", ")
             )));
         };
-        // Cont's one graph serves every horizon, as in idx run.
-        let n = if parsed == Objective::Cont { 1 } else { nstep };
+        let n = parsed.horizon(nstep);
         Ok(Sampler {
             episodes,
             specs,
@@ -80,7 +79,7 @@ impl Sampler {
     /// The batch of training step `step` (1-based): `obs`, `next_obs` (B, H, W, 3) uint8, `action`
     /// (B, A, n) and `target` (B, D) float32, and `picks` (B, 2): each row's (episode, t).
     fn batch<'py>(&self, py: Python<'py>, step: u64) -> PyResult<Bound<'py, PyDict>> {
-        let seed = idx::run::step_seed(self.seed, 2 * self.stream, step);
+        let seed = idx::run::training_batch_seed(self.seed, self.stream, step);
         let (picks, batch) = py
             .detach(|| {
                 let sampler = TransitionSampler::new(&self.episodes)?;

@@ -54,6 +54,16 @@ impl Objective {
         }
     }
 
+    /// The n-step horizon its graph is exported and trained at for a config's `nstep`: Cont sees
+    /// no action, so its one graph serves every horizon.
+    pub fn horizon(self, nstep: u32) -> u32 {
+        if self == Objective::Cont {
+            1
+        } else {
+            nstep
+        }
+    }
+
     /// Whether the objective randomly crops its frames while training (FD-e reconstructs pixels
     /// and never does).
     pub fn crops(self) -> bool {

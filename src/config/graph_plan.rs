@@ -32,12 +32,7 @@ impl Config {
                     .get(objective)
                     .unwrap_or(&pretrain.batch_size);
                 for &nstep in &pretrain.nsteps {
-                    // Cont sees no action, so one graph serves every horizon.
-                    let n = if *objective == Objective::Cont {
-                        1
-                    } else {
-                        nstep
-                    };
+                    let n = objective.horizon(nstep);
                     let crop = objective.effective_crop(pretrain.crop);
                     keys.push(ShapeKey {
                         crop_pad: crop.pad,
@@ -135,11 +130,7 @@ impl Config {
     /// The pretraining shape set of one objective at its first n-step horizon.
     pub fn pretrain_key(&self, objective: Objective) -> Result<ShapeKey> {
         let nstep = self.pretrain.as_ref().map(|p| p.nsteps[0]).unwrap_or(1);
-        let nstep = if objective == Objective::Cont {
-            1
-        } else {
-            nstep
-        };
+        let nstep = objective.horizon(nstep);
         self.shape_keys()
             .into_iter()
             .find(|k| k.objective == objective.name() && k.nstep == nstep)

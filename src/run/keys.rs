@@ -9,6 +9,17 @@ pub fn step_seed(base: u64, stream: u64, step: u64) -> u64 {
     rng.next_u64() ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
+/// The seed of a pretraining stage's training batch at `step`: the stage's stream, doubled so
+/// that its validation batches (`validation_batch_seed`) draw from a stream of their own.
+pub fn training_batch_seed(seed: u64, stream: u64, step: u64) -> u64 {
+    step_seed(seed, 2 * stream, step)
+}
+
+/// The seed of a pretraining stage's validation batch at `step`.
+pub fn validation_batch_seed(seed: u64, stream: u64, step: u64) -> u64 {
+    step_seed(seed, 2 * stream + 1, step)
+}
+
 /// The env's identity in the keys of shared stages: its config, and how it renders where that is
 /// not the default (frames drawn another way are other data; default keys stay as they were).
 /// The pretraining data and encoders leave out `env.finetune_task`: which task a run finetunes on

@@ -32,7 +32,10 @@ mod train_loop;
 
 pub use csv_log::{column_by_step, last_value};
 pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
-pub use keys::{objective_stream, pretrain_stream, shared_dataset, shared_pretrain_key, step_seed};
+pub use keys::{
+    objective_stream, pretrain_stream, shared_dataset, shared_pretrain_key, step_seed,
+    training_batch_seed, validation_batch_seed,
+};
 pub use layout::{finetune_dir, pretrain_dir, PRETRAIN_STAGES};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
 pub use probe::{read_probes, ProbeResult};

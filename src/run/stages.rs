@@ -105,9 +105,9 @@ impl Run {
                 head_dirs: Vec::new(),
             };
             let stream = pretrain_stream(key);
-            let train_rng = |step| SplitMix64::new(step_seed(seed, 2 * stream, step));
+            let train_rng = |step| SplitMix64::new(training_batch_seed(seed, stream, step));
             let val_batch = |step| {
-                let mut rng = SplitMix64::new(step_seed(seed, 2 * stream + 1, step));
+                let mut rng = SplitMix64::new(validation_batch_seed(seed, stream, step));
                 val_sampler.sample(&set.batch, &mut rng)
             };
             let objective = Objective::from_name(&key.objective).expect("a pretraining key");
