@@ -14,7 +14,6 @@ use crate::atomic_file::write_atomic;
 use anyhow::{ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,11 +59,8 @@ pub fn save(
 ) -> Result<()> {
     ensure!(specs.len() == arrays.len(), "one array per spec");
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let metadata = HashMap::from([
-        ("shape_key".to_string(), shape_key.to_string()),
-        ("step".to_string(), step.to_string()),
-    ]);
-    let file = crate::safetensors::encode(specs, arrays, metadata)?;
+    // The step is the `step` array and the sidecar's; the header names the shape set.
+    let file = crate::safetensors::encode(specs, arrays, ("shape_key", shape_key))?;
     let layout = Layout {
         shape_key: shape_key.into(),
         step,

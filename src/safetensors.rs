@@ -31,12 +31,10 @@ fn manifest_dtype(dtype: Dtype) -> Option<&'static str> {
     })
 }
 
-/// The whole file: `arrays` laid out as `specs`, and `metadata` in the header's `__metadata__`.
-pub fn encode(
-    specs: &[TensorSpec],
-    arrays: &[Vec<u8>],
-    metadata: HashMap<String, String>,
-) -> Result<Vec<u8>> {
+/// The whole file: `arrays` laid out as `specs`, and one `(key, value)` in the header's
+/// `__metadata__`. One, because the crate writes that map in a `HashMap`'s order, which changes
+/// from process to process; with one entry the same arrays give the same bytes.
+pub fn encode(specs: &[TensorSpec], arrays: &[Vec<u8>], metadata: (&str, &str)) -> Result<Vec<u8>> {
     let views = specs
         .iter()
         .zip(arrays)
@@ -47,6 +45,7 @@ pub fn encode(
             Ok((spec.name.as_str(), view))
         })
         .collect::<Result<Vec<_>>>()?;
+    let metadata = HashMap::from([(metadata.0.to_string(), metadata.1.to_string())]);
     safetensors::serialize(views, Some(metadata)).map_err(|e| anyhow!("safetensors: {e}"))
 }
 
@@ -138,7 +137,8 @@ mod tests {
                 .collect(),
             vec![7, 8, 9],
         ];
-        let file = encode(&specs, &arrays, HashMap::new()).unwrap();
+        let file = encode(&specs, &arrays, ("k", "v")).unwrap();
+        assert_eq!(file, encode(&specs, &arrays, ("k", "v")).unwrap());
         let path = Path::new("weights.safetensors");
         let tensors = Tensors::parse(path, file.clone()).unwrap();
         assert_eq!(tensors.names().collect::<Vec<_>>(), ["a", "b"]);
@@ -158,7 +158,7 @@ mod tests {
                 "{err}"
             );
         }
-        let err = encode(&specs, &[vec![0; 3], vec![0; 3]], HashMap::new()).unwrap_err();
+        let err = encode(&specs, &[vec![0; 3], vec![0; 3]], ("k", "v")).unwrap_err();
         assert!(err.to_string().starts_with("b: "), "{err}");
     }
 }
