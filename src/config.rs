@@ -13,7 +13,7 @@ mod graph_plan;
 mod overrides;
 mod validate;
 pub use domain::{EnvName, Objective, Representation, FEATURES, RESNET_FEATURES};
-pub use overrides::{run_name, Override};
+pub use overrides::{is_dotted_key, run_name, Override};
 
 /// A config's YAML text with `overrides` applied, each checked against the schema as it is set.
 pub fn apply_overrides(text: &str, path: &Path, overrides: &[Override]) -> Result<String> {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::{column, root};
+use common::{column, root, succeeded};
 
 fn idx_run(config: &Path, out: &Path, extra: &[&str]) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
@@ -21,16 +21,6 @@ fn idx_run(config: &Path, out: &Path, extra: &[&str]) -> Command {
         .arg(out)
         .args(extra);
     command
-}
-
-fn succeed(mut command: Command) -> Output {
-    let output = command.output().unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    output
 }
 
 /// (step, loss) of every row of a train.csv.
@@ -47,7 +37,7 @@ fn smoke_config_runs_every_stage_and_representation() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let config_path = root().join("configs/smoke.yaml");
-    let output = succeed(idx_run(&config_path, &out, &[]));
+    let output = succeeded(&mut idx_run(&config_path, &out, &[]));
     let table = String::from_utf8_lossy(&output.stdout);
     eprintln!("{table}");
     let config = Config::load(&config_path).unwrap();
@@ -146,7 +136,7 @@ fn smoke_config_runs_every_stage_and_representation() {
 
     // A rerun finds every stage done and changes nothing.
     let before = std::fs::read(out.join("summary.json")).unwrap();
-    let output = succeed(idx_run(&config_path, &out, &[]));
+    let output = succeeded(&mut idx_run(&config_path, &out, &[]));
     assert!(String::from_utf8_lossy(&output.stderr).contains("done, skipped"));
     assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
 }
@@ -281,7 +271,7 @@ fn interrupted_pretraining_resumes_exactly() {
     let config = resume_config(tmp.path(), true);
     let stage = |out: &Path| out.join("pretrain").join("id-n1");
     let whole = tmp.path().join("whole");
-    succeed(idx_run(
+    succeeded(&mut idx_run(
         &resume_config(tmp.path(), false),
         &whole,
         &["--pretrain-only"],
@@ -308,7 +298,11 @@ fn interrupted_pretraining_resumes_exactly() {
             .unwrap();
         assert!(!refused.status.success());
         assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
-        let resumed = succeed(idx_run(&config, &out, &["--pretrain-only", "--resume"]));
+        let resumed = succeeded(&mut idx_run(
+            &config,
+            &out,
+            &["--pretrain-only", "--resume"],
+        ));
         let log = String::from_utf8_lossy(&resumed.stderr);
         assert!(
             log.contains("subset of 6 episodes") && log.contains("observations on the device"),

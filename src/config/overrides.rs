@@ -20,8 +20,7 @@ impl std::str::FromStr for Override {
             .split_once('=')
             .ok_or_else(|| format!("`{text}` is not KEY=VALUE (e.g. pretrain.steps=200)"))?;
         let key = key.trim();
-        let valid = !key.is_empty() && key.split('.').all(|part| !part.is_empty());
-        if !valid {
+        if !is_dotted_key(key) {
             return Err(format!(
                 "`{text}`: the key must be dotted names, e.g. pretrain.steps"
             ));
@@ -37,6 +36,11 @@ impl std::fmt::Display for Override {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         write!(f, "--set {}={}", self.key, self.value)
     }
+}
+
+/// Whether `key` is dotted names (`pretrain.steps`): no empty part.
+pub fn is_dotted_key(key: &str) -> bool {
+    !key.is_empty() && key.split('.').all(|part| !part.is_empty())
 }
 
 /// A run's name: the config's `name`, then `-key=value` for every override, in order, with the

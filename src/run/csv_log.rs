@@ -77,13 +77,18 @@ impl CsvLog {
     }
 }
 
+/// A reader of a log that a kill may have left with a short last row; `None` without the file.
+fn flexible_reader(path: &Path) -> Option<csv::Reader<std::fs::File>> {
+    csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(path)
+        .ok()
+}
+
 /// Every row's (step, value) of one column of a log with a `step` column; `None` if the file or
 /// either column is missing. Rows without a number in both are skipped.
 pub fn column_by_step(path: &Path, column: &str) -> Option<Vec<(f64, f64)>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(path)
-        .ok()?;
+    let mut reader = flexible_reader(path)?;
     let header = reader.headers().ok()?;
     let step = header.iter().position(|c| c == "step")?;
     let index = header.iter().position(|c| c == column)?;
@@ -99,10 +104,7 @@ pub fn column_by_step(path: &Path, column: &str) -> Option<Vec<(f64, f64)>> {
 
 /// The last row's value of `column` in a CSV log, if the log has it.
 pub fn last_value(path: &Path, column: &str) -> Option<f64> {
-    let mut reader = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(path)
-        .ok()?;
+    let mut reader = flexible_reader(path)?;
     let index = reader.headers().ok()?.iter().position(|c| c == column)?;
     let last = reader.records().filter_map(Result::ok).last()?;
     last.get(index)?.parse().ok()

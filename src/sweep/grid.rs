@@ -129,30 +129,35 @@ impl Sweep {
                 return Err(fail(g, "base", "is empty; name at least one config"));
             }
             let axes = [
-                ("representation", problem(&grid.representation)),
-                ("pretrain_episodes", problem(&grid.pretrain_episodes)),
-                ("finetune_episodes", problem(&grid.finetune_episodes)),
-                ("context", problem(&grid.context)),
-                ("seed", problem(&grid.seed)),
-                ("nstep", problem(&grid.nstep)),
-                ("in_distribution", problem(&grid.in_distribution)),
-                ("pretrain_steps", problem(&grid.pretrain_steps)),
-                ("pretrain_lr", problem(&grid.pretrain_lr)),
-                ("crop", problem(&grid.crop)),
+                ("representation", problem(grid.representation.as_deref())),
+                (
+                    "pretrain_episodes",
+                    problem(grid.pretrain_episodes.as_deref()),
+                ),
+                (
+                    "finetune_episodes",
+                    problem(grid.finetune_episodes.as_deref()),
+                ),
+                ("context", problem(grid.context.as_deref())),
+                ("seed", problem(grid.seed.as_deref())),
+                ("nstep", problem(grid.nstep.as_deref())),
+                ("in_distribution", problem(grid.in_distribution.as_deref())),
+                ("pretrain_steps", problem(grid.pretrain_steps.as_deref())),
+                ("pretrain_lr", problem(grid.pretrain_lr.as_deref())),
+                ("crop", problem(grid.crop.as_deref())),
             ];
             if let Some((axis, Some(why))) = axes.into_iter().find(|(_, p)| p.is_some()) {
                 return Err(fail(g, axis, why));
             }
             for (key, values) in &grid.set {
-                let valid = !key.is_empty() && key.split('.').all(|part| !part.is_empty());
-                if !valid || key == "name" {
+                if !crate::config::is_dotted_key(key) || key == "name" {
                     return Err(fail(
                         g,
                         "set",
                         &format!("has `{key}`, which is not a config key"),
                     ));
                 }
-                if let Some(why) = problem(&Some(values.clone())) {
+                if let Some(why) = problem(Some(values)) {
                     return Err(fail(g, "set", &format!("`{key}` {why}")));
                 }
             }
@@ -211,8 +216,8 @@ fn grid_line(text: &str, grid: usize, key: &str) -> usize {
 }
 
 /// What is wrong with an axis's values, if anything.
-fn problem<T: PartialEq>(values: &Option<Vec<T>>) -> Option<&'static str> {
-    let values = values.as_ref()?;
+fn problem<T: PartialEq>(values: Option<&[T]>) -> Option<&'static str> {
+    let values = values?;
     if values.is_empty() {
         return Some("is an empty list; give it values or leave it out");
     }
