@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table frames sweep-report paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -115,6 +115,15 @@ demonstrator-table: setup build
 # tests/metaworld_env.rs then requires value for value, and the kitchen's.
 frames: setup
 	cargo run --release --locked --example frames
+
+# The frame-difference table of docs/deviations.md: each env's frames drawn by idx (its fast
+# settings and render.mujoco_defaults) against the same inputs drawn by the Python bindings'
+# mujoco.Renderer at MuJoCo's defaults (examples/reference_frames.rs, tests/oracle/reference_frames.py).
+REFERENCE_FRAMES := target/reference-frames
+reference-frames: setup $(STAMPS)/oracle
+	cargo run --release --locked --example reference_frames -- $(REFERENCE_FRAMES)
+	MUJOCO_GL=egl $(ORACLE_VENV)-mujoco317/bin/python tests/oracle/reference_frames.py $(REFERENCE_FRAMES) \
+	  --json $(REFERENCE_FRAMES)/table.json
 
 # The example report of docs/sweep_report/: `sweeps/smoke.yaml` (the sweep test's grid) swept
 # afresh, then `idx report` over it. At its size the numbers say nothing about the methods.

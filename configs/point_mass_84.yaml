@@ -38,3 +38,8 @@ probe:
   steps: 2000
   batch_size: 64
   lr: 4.0e-3
+# Drawn the fast way (no shadows, reflections or multisampling), as the study's published rows were;
+# sweeps/point_mass_reference_render.yaml draws its decisive setting the reference's way
+# (render.fast: false) beside them (docs/deviations.md, Rendering).
+render:
+  fast: true

@@ -39,7 +39,7 @@ fn main() -> Result<()> {
         )?;
     }
     let mut kitchen = Kitchen::new(
-        Some((RenderSettings::default(), 120)),
+        Some((RenderSettings::fast(), 120)),
         KitchenOptions::default(),
     )?;
     kitchen.reset(0, &KITCHEN_CONTEXT)?;

@@ -52,7 +52,7 @@ def idx_side(inputs, output):
             threads=1,
             seed=0,
             context=list(goal),
-            mujoco_defaults=bool(data["mujoco_defaults"]),
+            fast=not bool(data["mujoco_defaults"]),
         )
         obs, _ = envs.reset(seed=episode)
         starts.append(obs["state"][0, :2])
@@ -104,7 +104,7 @@ def compare(table, reference, workdir):
         diff = np.abs(side["frames"].astype(np.int32) - theirs["frames"].astype(np.int32))
         per_frame = diff.reshape(-1, FRAME_SIZE * FRAME_SIZE * 3)
         mean_abs = float(diff.mean())
-        label = "render.mujoco_defaults" if mujoco_defaults else "idx's default rendering"
+        label = "idx's default rendering" if mujoco_defaults else "render.fast"
         table.add_row(
             "env",
             f"point mass {FRAME_SIZE} px frames, {label}",

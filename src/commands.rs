@@ -138,14 +138,13 @@ pub fn generate(
 }
 
 /// `idx import kitchen`: relay data into an episode store, with a summary of what was kept.
-pub fn import_kitchen(from: &Path, out: &Path, image_size: usize) -> Result<()> {
+pub fn import_kitchen(from: &Path, out: &Path, image_size: usize, fast: bool) -> Result<()> {
     let start = std::time::Instant::now();
-    let summary = crate::data::import_kitchen(
-        from,
-        out,
-        image_size,
-        crate::envs::RenderSettings::default(),
-    )?;
+    let render = crate::config::RenderConfig {
+        fast,
+        ..Default::default()
+    };
+    let summary = crate::data::import_kitchen(from, out, image_size, render)?;
     let index = &summary.index;
     let mut contexts = std::collections::BTreeMap::<String, usize>::new();
     for entry in &index.episodes {

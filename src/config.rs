@@ -262,32 +262,53 @@ pub struct Config {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub probe: Option<ProbeConfig>,
     pub eval: EvalConfig,
-    #[serde(default, skip_serializing_if = "RenderConfig::is_default")]
+    /// Always written into a run's resolved config, so that a run directory says how its frames
+    /// were drawn (and one from before the reference's rendering was the default is refused).
+    #[serde(default)]
     pub render: RenderConfig,
     #[serde(skip)]
     pub path: PathBuf,
 }
 
-/// How frames are drawn, where a faster way gives other pixels (docs/metaworld.md, "Rendering
-/// only what is kept"). The default draws exactly the reference's frames.
+/// How frames are drawn, where a faster way gives other pixels. The default draws exactly the
+/// reference's frames: MuJoCo's own rendering defaults (shadows, reflections, the model's
+/// multisampling), as dm_control, mujoco-py, Meta-World and gymnasium-robotics draw them
+/// (docs/deviations.md, "Rendering").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderConfig {
+    /// Draw without shadows, reflections and multisampling: 20-30x fewer render-seconds per
+    /// frame on a CPU's llvmpipe, and other pixels (a mean difference of 14-26 of 255 per value);
+    /// for CPU-scale studies and tests, not for comparing against the paper.
+    #[serde(default)]
+    pub fast: bool,
     /// Meta-World: draw only the kept 120×120 window of the 320×240 frame, through a shifted
     /// viewport. Faster, but a few pixels per frame differ from the full frame's (mostly by one
     /// level), so it changes the data; for throughput studies, not the paper's configs.
     #[serde(default)]
     pub crop_viewport: bool,
-    /// Draw with MuJoCo's own defaults (shadows, reflections, 4x multisampling), as dm_control
-    /// and the reference do. Off, idx draws without them, which is faster and changes the
-    /// pixels: the point mass's frames are about a third darker (docs/compare-reference.md).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub mujoco_defaults: bool,
 }
 
 impl RenderConfig {
-    fn is_default(&self) -> bool {
-        *self == RenderConfig::default()
+    /// How frames were drawn, as an imported store records it.
+    pub fn label(&self) -> &'static str {
+        match (self.fast, self.crop_viewport) {
+            (true, false) => "fast",
+            (true, true) => "fast, crop_viewport",
+            (false, false) => "mujoco_defaults",
+            (false, true) => "mujoco_defaults, crop_viewport",
+        }
+    }
+
+    /// The rendering's part of a shared stage's key. Each setting keeps the text it had when
+    /// `render.mujoco_defaults: true` chose the reference's rendering and the fast one was the
+    /// default, so datasets drawn before keep their names and are found again.
+    pub fn key(&self) -> String {
+        match (self.fast, self.crop_viewport) {
+            (true, false) => String::new(),
+            (true, true) => r#"{"crop_viewport":true}"#.into(),
+            (false, crop) => format!(r#"{{"crop_viewport":{crop},"mujoco_defaults":true}}"#),
+        }
     }
 }
 
@@ -563,7 +584,8 @@ eval:
         );
         let text = SMOKE.replace("synthetic", "pick_place");
         let plain = parse(&text).unwrap();
-        assert!(!serde_yaml::to_string(&plain).unwrap().contains("render"));
+        let resolved = serde_yaml::to_string(&plain).unwrap();
+        assert!(resolved.contains("crop_viewport: false"), "{resolved}");
         let overrides = ["render.crop_viewport=true".parse().unwrap()];
         let config = Config::parse_with(&text, Path::new("test.yaml"), &overrides).unwrap();
         assert!(config.render.crop_viewport);

@@ -254,6 +254,10 @@ enum Import {
         /// Rendered image size (the reference's 120).
         #[arg(long, default_value_t = 120)]
         image_size: usize,
+        /// Draw with the fast settings (`render.fast`) instead of MuJoCo's defaults; runs on the
+        /// store must then set `render.fast: true`.
+        #[arg(long)]
+        fast: bool,
     },
 }
 
@@ -319,13 +323,14 @@ enum Bench {
         #[command(flatten)]
         sizes: idx::bench::SamplerBench,
     },
-    /// Rendered env-steps/s (a Meta-World task or the kitchen) on 1 thread and on every core, against the same scene and
-    /// settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
+    /// Rendered env-steps/s at the fast settings and at `render.mujoco_defaults`, each against the
+    /// same scene and settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
     Render {
-        /// A ported Meta-World task, e.g. pick-place or door-open, or `kitchen`.
+        /// `point-mass`, a ported Meta-World task (e.g. pick-place or door-open), or `kitchen`.
         #[arg(long, default_value = "pick-place")]
         env: String,
-        /// Interleaved repeats of (1 thread, 1 thread with `render.crop_viewport`, all threads, Python).
+        /// Interleaved repeats of (idx and Python at each setting, all threads, and for Meta-World
+        /// `render.crop_viewport`).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
         /// Env-steps per environment in each repeat.
@@ -519,8 +524,9 @@ fn main() -> Result<()> {
                     from,
                     out,
                     image_size,
+                    fast,
                 },
-        } => idx::commands::import_kitchen(&from, &out, image_size),
+        } => idx::commands::import_kitchen(&from, &out, image_size, fast),
         Command::Bench {
             bench:
                 Bench::TrainStep {

@@ -24,6 +24,8 @@ data:
   eval_contexts: 4
 eval:
   num_envs: 2
+render:
+  fast: true
 ";
 
 fn write_config(dir: &Path, text: &str) -> PathBuf {
@@ -62,7 +64,8 @@ const DATASETS: [&str; 4] = ["pretrain", "pretrain-eval", "finetune-0", "finetun
 #[test]
 fn datasets_are_byte_identical_across_thread_counts_and_runs() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = write_config(tmp.path(), CONFIG);
+    // At the default rendering (MuJoCo's: shadows, reflections, multisampling), what users get.
+    let config = write_config(tmp.path(), &CONFIG.replace("  fast: true", "  fast: false"));
     let outs: Vec<PathBuf> = ["one", "two", "two_again"]
         .iter()
         .map(|name| tmp.path().join(name))
@@ -222,7 +225,7 @@ fn stored_transitions_line_up_and_stream_like_memory() {
         .map(|e| store.load(e).unwrap())
         .collect();
 
-    let mut env = PointMass::with_image_size(RenderSettings::default(), 32).unwrap();
+    let mut env = PointMass::with_image_size(RenderSettings::fast(), 32).unwrap();
     for (entry, episode) in index.episodes.iter().zip(&episodes).take(3) {
         env.reset(entry.seed, &entry.context).unwrap();
         assert_eq!(env.state(), episode.state(0));

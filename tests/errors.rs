@@ -345,3 +345,24 @@ fn doctor_passes_on_this_installation_and_names_fixes() {
     );
     assert!(text.contains("ok    plugin"), "{text}");
 }
+
+/// A run directory from an idx whose default rendering was the fast one (its resolved config has
+/// no `render` section) is refused with the reason, before anything is generated, not resumed with
+/// frames drawn another way.
+#[test]
+fn a_run_directory_without_its_rendering_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("configs/smoke.yaml")).unwrap();
+    let before = &text[..text.find("\nrender:").expect("smoke.yaml sets render")];
+    let out = dir.path().join("old-run");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("config.yaml"), before).unwrap();
+    let (ok, err) = idx(&["run", &smoke(), "--out", out.to_str().unwrap()], &[]);
+    assert!(!ok);
+    assert!(
+        err.contains("without shadows, reflections and multisampling")
+            && err.contains("render.fast=true"),
+        "{err}"
+    );
+    assert!(!out.join("data").exists(), "nothing may be generated");
+}

@@ -11,7 +11,7 @@ const CONFIG: &str =
     "gymnasium_robotics/envs/assets/kitchen_franka/franka_assets/franka_config.xml";
 
 fn env(pixels: bool) -> Kitchen {
-    let pixels = pixels.then_some((RenderSettings::default(), 64));
+    let pixels = pixels.then_some((RenderSettings::fast(), 64));
     Kitchen::new(pixels, KitchenOptions::default()).unwrap()
 }
 

@@ -3,6 +3,7 @@
 //! the states, re-rendered images equal to rendering the state directly, and bad input that is
 //! named and leaves nothing behind.
 
+use idx::config::RenderConfig;
 use idx::data::{import_kitchen, Store};
 use idx::envs::kitchen::{parse_ordering, Kitchen, KitchenOptions, INIT_QPOS, SUBTASKS};
 use idx::envs::RenderSettings;
@@ -11,6 +12,11 @@ use std::path::{Path, PathBuf};
 const EPISODES: usize = 80;
 const T_MAX: usize = 8;
 const IMAGE: usize = 32;
+/// Imports draw the fast way here (the frames are compared with `RenderSettings::fast()` renders).
+const FAST: RenderConfig = RenderConfig {
+    fast: true,
+    crop_viewport: false,
+};
 const ORDERS: [&str; 4] = ["m-k-s-sl", "b-t-sl-h", "k-b-t-s", "m-k-b-h"];
 
 fn length(e: usize) -> usize {
@@ -122,7 +128,7 @@ fn scratch(name: &str) -> PathBuf {
 #[test]
 fn imports_lengths_contexts_and_rerendered_images() {
     let mut direct = Kitchen::new(
-        Some((RenderSettings::default(), IMAGE)),
+        Some((RenderSettings::fast(), IMAGE)),
         KitchenOptions::default(),
     )
     .unwrap();
@@ -130,8 +136,7 @@ fn imports_lengths_contexts_and_rerendered_images() {
         let dir = scratch(&format!("ok-{with_completed}"));
         write_relay(&dir.join("relay"), with_completed);
         let out = dir.join("store");
-        let summary =
-            import_kitchen(&dir.join("relay"), &out, IMAGE, RenderSettings::default()).unwrap();
+        let summary = import_kitchen(&dir.join("relay"), &out, IMAGE, FAST).unwrap();
         assert_eq!(summary.dropped_mislabelled, [77]);
         assert_eq!(summary.derived_orders, !with_completed);
         let (store, index) = Store::open(&out).unwrap();
@@ -251,8 +256,7 @@ fn bad_input_is_named_and_leaves_nothing() {
         write_relay(&dir.join("relay"), true);
         corrupt(&dir.join("relay"));
         let out = dir.join("store");
-        let err =
-            import_kitchen(&dir.join("relay"), &out, IMAGE, RenderSettings::default()).unwrap_err();
+        let err = import_kitchen(&dir.join("relay"), &out, IMAGE, FAST).unwrap_err();
         let text = format!("{err:#}");
         assert!(text.contains(expected), "{name}: {text}");
         assert!(!out.exists(), "{name}: a partial store was left");
@@ -277,13 +281,7 @@ fn runs_select_datasets_from_an_import_by_the_reference_protocol() {
     use idx::envs::kitchen::subtasks::eval_contexts;
     let dir = scratch("select");
     write_relay(&dir.join("relay"), false);
-    import_kitchen(
-        &dir.join("relay"),
-        &dir.join("store"),
-        IMAGE,
-        RenderSettings::default(),
-    )
-    .unwrap();
+    import_kitchen(&dir.join("relay"), &dir.join("store"), IMAGE, FAST).unwrap();
     let (source, index) = Store::open(&dir.join("store")).unwrap();
     let data: idx::config::DataConfig =
         serde_yaml::from_str("pretrain_episodes: 10\nfinetune_episodes: 5\nfinetune_seeds: 2")

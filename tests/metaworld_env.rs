@@ -9,7 +9,7 @@ use std::path::Path;
 
 fn pixels(hide_goal: bool) -> Option<Pixels> {
     Some(Pixels {
-        settings: RenderSettings::default(),
+        settings: RenderSettings::fast(),
         image_size: 120,
         hide_goal,
     })

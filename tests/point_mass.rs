@@ -5,7 +5,7 @@ use idx::envs::{Env, PointMass, RenderSettings};
 use idx::seeded::SplitMix64;
 
 fn env() -> PointMass {
-    PointMass::new(RenderSettings::default()).expect("MuJoCo and EGL set up by `make setup`")
+    PointMass::new(RenderSettings::fast()).expect("MuJoCo and EGL set up by `make setup`")
 }
 
 #[test]

@@ -32,7 +32,7 @@ fn inverse_dynamics_learns_on_point_mass_expert_data() {
         .unwrap();
 
     let factory: EnvFactory =
-        Arc::new(|| Ok(Box::new(PointMass::new(RenderSettings::default())?) as Box<dyn Env>));
+        Arc::new(|| Ok(Box::new(PointMass::new(RenderSettings::fast())?) as Box<dyn Env>));
     let envs = VecEnv::new(factory, 4, 2).unwrap();
     let mut rng = SplitMix64::new(config.seed);
     let plan: Vec<(u64, Vec<f64>)> = (0..8)

@@ -372,12 +372,12 @@ impl VecEnv {
 /// `idx.make_vec(task, num_envs, ...)`: `task` is `point-mass`, `kitchen` or a Meta-World task
 /// (`idx.tasks()`). Without `context`, each episode's context (goal, layout, ordering) is drawn
 /// from its seed ([`context_id`]). `pixels=False` renders nothing: observations hold `state` and
-/// `goal` only. `mujoco_defaults=True` draws with shadows, reflections and multisampling, as
-/// dm_control does (the CLI's `render.mujoco_defaults`).
+/// `goal` only. Frames are drawn as MuJoCo's defaults draw them (shadows, reflections,
+/// multisampling: the reference's pixels); `fast=True` turns those off (the CLI's `render.fast`).
 #[pyfunction]
 #[pyo3(signature = (
     task, num_envs, *, image_size = 84, pixels = true, threads = None, seed = 0, context = None,
-    mujoco_defaults = false
+    fast = false
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn make_vec(
@@ -388,13 +388,13 @@ pub fn make_vec(
     threads: Option<usize>,
     seed: u64,
     context: Option<Vec<f64>>,
-    mujoco_defaults: bool,
+    fast: bool,
 ) -> PyResult<VecEnv> {
     check_image_size(image_size)?;
-    let settings = if mujoco_defaults {
-        RenderSettings::mujoco_defaults()
+    let settings = if fast {
+        RenderSettings::fast()
     } else {
-        RenderSettings::default()
+        RenderSettings::mujoco_defaults()
     };
     let setup =
         envs::single_task(task, image_size, pixels.then_some(settings)).map_err(value_error)?;

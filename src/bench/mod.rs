@@ -120,11 +120,11 @@ pub fn point_mass(pairs: usize, frames: usize) -> Result<()> {
         shadows: true,
         reflections: true,
         multisampling: true,
-        ..RenderSettings::default()
+        ..RenderSettings::fast()
     };
     let mut envs = [
         PointMass::new(reference)?,
-        PointMass::new(RenderSettings::default())?,
+        PointMass::new(RenderSettings::fast())?,
     ];
     let mut fps = [Vec::new(), Vec::new()];
     for pair in 1..=pairs {

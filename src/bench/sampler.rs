@@ -101,6 +101,7 @@ pub fn sampler(dir: &Path, bench: &SamplerBench) -> Result<()> {
         target_dim: 18,
         episodes: bench.episodes,
         plan_hash: format!("bench-{}-{}-{image}", bench.episodes, bench.length),
+        rendered: None,
     };
     let store = Store::create(dir, info)?;
     let written = store.written()?.len();

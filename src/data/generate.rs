@@ -32,6 +32,7 @@ pub fn generate(
         target_dim: env.target_dim as usize,
         episodes: plan.episodes.len(),
         plan_hash: plan.hash(),
+        rendered: None,
     };
     let store = Store::create(dir, info)?;
     if let Ok((_, index)) = Store::open(dir) {

@@ -6,6 +6,7 @@
 
 use super::{DatasetInfo, Episode, Index, Store, FORMAT};
 use crate::atomic_file::sha256_hex;
+use crate::config::RenderConfig;
 use crate::envs::kitchen::{subtasks, Kitchen, KitchenOptions, Progress, STATE_DIM};
 use crate::envs::RenderSettings;
 use crate::npy::{self, Array};
@@ -232,6 +233,7 @@ fn empty_info() -> DatasetInfo {
         target_dim: STATE_DIM,
         episodes: 0,
         plan_hash: String::new(),
+        rendered: None,
     }
 }
 
@@ -267,8 +269,9 @@ pub fn import_kitchen(
     from: &Path,
     out: &Path,
     image_size: usize,
-    settings: RenderSettings,
+    render: RenderConfig,
 ) -> Result<ImportSummary> {
+    let settings = RenderSettings::from(&render);
     ensure!(
         !out.exists(),
         "{} already exists; choose another output directory or delete it",
@@ -285,6 +288,7 @@ pub fn import_kitchen(
         image_size,
         episodes: episodes.len(),
         plan_hash: sha256_hex(provenance.as_bytes()),
+        rendered: Some(render.label().into()),
         ..empty_info()
     };
     let tmp = temporary_sibling(out)?;

@@ -34,6 +34,10 @@ pub struct DatasetInfo {
     pub episodes: usize,
     /// sha256 of the plan (every episode's context and seed).
     pub plan_hash: String,
+    /// How an import drew its frames (`RenderConfig::label`); absent for generated datasets, whose
+    /// keys name their rendering, and for imports drawn before it was recorded (fast).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rendered: Option<String>,
 }
 
 /// One episode's index entry.

@@ -15,9 +15,9 @@ use std::cell::RefCell;
 use std::rc::{Rc, Weak};
 use std::sync::Arc;
 
-/// What to render. The defaults (all off) are fast: shadows and reflections cost most of a frame
-/// on llvmpipe.
-#[derive(Clone, Copy, Debug, Default)]
+/// What to render: MuJoCo's own defaults (what the reference drew), or the fast settings (all
+/// off), which give other pixels; shadows and reflections cost most of a frame on llvmpipe.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
     pub shadows: bool,
     pub reflections: bool,
@@ -30,6 +30,16 @@ pub struct RenderSettings {
 }
 
 impl RenderSettings {
+    /// Shadows, reflections and multisampling off (`render.fast`).
+    pub fn fast() -> RenderSettings {
+        RenderSettings {
+            shadows: false,
+            reflections: false,
+            multisampling: false,
+            crop_viewport: false,
+        }
+    }
+
     /// MuJoCo's own rendering defaults, which dm_control and the reference draw with.
     pub fn mujoco_defaults() -> RenderSettings {
         RenderSettings {
@@ -67,7 +77,7 @@ impl RenderSettings {
 }
 
 /// Where a free camera looks from.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct FreeView {
     pub lookat: [f64; 3],
     pub distance: f64,
@@ -78,7 +88,7 @@ pub struct FreeView {
 /// The part of a `full_width` x `full_height` frame that a camera keeps: `width` x `height`
 /// pixels whose bottom-left corner is (`left`, `bottom`) in OpenGL's window coordinates (origin
 /// at the bottom-left). The projection is always the full frame's.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Window {
     pub full_width: usize,
     pub full_height: usize,
@@ -108,6 +118,43 @@ impl Window {
             (self.width, self.height)
         } else {
             (self.full_width, self.full_height)
+        }
+    }
+}
+
+/// How a camera draws: a model camera by id, or a free view, and the window of its frame kept.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct View {
+    pub fixed_camera: Option<usize>,
+    pub free: Option<FreeView>,
+    pub window: Window,
+}
+
+/// What one frame is drawn from, so that another renderer can draw it again from the same
+/// inputs (examples/reference_frames.rs): the model as the env set it up (goal sites, render
+/// settings), the data's joint positions and mocap poses, and the view. Forward kinematics at
+/// `qpos` gives the poses the frame shows.
+pub struct RenderInputs<'a> {
+    pub model: &'a MjModel,
+    pub qpos: Vec<f64>,
+    pub mocap_pos: Vec<f64>,
+    pub mocap_quat: Vec<f64>,
+    pub view: View,
+}
+
+impl<'a> RenderInputs<'a> {
+    /// The inputs of `camera`'s next frame of `data`.
+    pub fn of<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
+        model: &'a MjModel,
+        data: &MjData<M>,
+        camera: &Camera,
+    ) -> RenderInputs<'a> {
+        RenderInputs {
+            model,
+            qpos: data.qpos().to_vec(),
+            mocap_pos: data.mocap_pos().iter().flatten().copied().collect(),
+            mocap_quat: data.mocap_quat().iter().flatten().copied().collect(),
+            view: camera.view(),
         }
     }
 }
@@ -304,6 +351,23 @@ impl Camera {
             width: window.width,
             height: window.height,
         })
+    }
+
+    /// How this camera draws.
+    pub fn view(&self) -> View {
+        let renderer = self.renderer.borrow();
+        let camera = &renderer.camera;
+        let fixed = camera.type_ == MjtCamera::mjCAMERA_FIXED as i32;
+        View {
+            fixed_camera: fixed.then_some(camera.fixedcamid as usize),
+            free: (!fixed).then_some(FreeView {
+                lookat: camera.lookat,
+                distance: camera.distance,
+                azimuth: camera.azimuth,
+                elevation: camera.elevation,
+            }),
+            window: renderer.window,
+        }
     }
 
     /// Renders the data's current state as uint8 HWC, top row first.

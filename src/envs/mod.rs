@@ -10,7 +10,7 @@ mod registry;
 mod vec_env;
 
 pub use assets::asset_dir;
-pub use camera::{thread_renderers, Camera, RenderSettings, Window};
+pub use camera::{thread_renderers, Camera, RenderInputs, RenderSettings, View, Window};
 pub use point_mass::{PointMass, MODEL as POINT_MASS_MODEL};
 pub use registry::{setup, single_task, ContextOf, EnvSetup};
 pub use vec_env::{default_threads, Advance, EnvFactory, VecEnv};

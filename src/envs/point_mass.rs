@@ -1,7 +1,7 @@
 //! The planar point mass of docs/reference.md §1.1: dm_control's `point_mass.xml` with a 0.05 s
 //! timestep, 100 control steps, an invisible goal as the context, and the PD expert.
 
-use super::{asset_dir, Camera, Env, Observation, RenderSettings};
+use super::{asset_dir, Camera, Env, Observation, RenderInputs, RenderSettings};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Context, Result};
 use mujoco_rs::prelude::*;
@@ -72,6 +72,11 @@ impl PointMass {
     pub fn distance_to_goal(&self) -> f64 {
         let p = self.position();
         ((p[0] - self.goal[0]).powi(2) + (p[1] - self.goal[1]).powi(2)).sqrt()
+    }
+
+    /// What the next frame is drawn from.
+    pub fn render_inputs(&self) -> RenderInputs<'_> {
+        RenderInputs::of(self.data.model(), &self.data, &self.camera)
     }
 
     /// A goal drawn uniformly in the joint range, as the reference draws one per context.

@@ -112,11 +112,11 @@ pub fn single_task(
     match name {
         "point-mass" => setup(
             &config(EnvName::PointMass, 2, 2),
-            settings.unwrap_or_default(),
+            settings.unwrap_or_else(RenderSettings::fast),
         ),
         "kitchen" => setup(
             &config(EnvName::Kitchen, 9, 30),
-            settings.unwrap_or_default(),
+            settings.unwrap_or_else(RenderSettings::fast),
         ),
         task => {
             let spec = metaworld::spec(task).map_err(|_| {
@@ -149,10 +149,10 @@ pub fn single_task(
 
 impl From<&RenderConfig> for RenderSettings {
     fn from(config: &RenderConfig) -> RenderSettings {
-        let base = if config.mujoco_defaults {
-            RenderSettings::mujoco_defaults()
+        let base = if config.fast {
+            RenderSettings::fast()
         } else {
-            RenderSettings::default()
+            RenderSettings::mujoco_defaults()
         };
         RenderSettings {
             crop_viewport: config.crop_viewport,
@@ -302,6 +302,45 @@ fn env_setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
 
 #[cfg(test)]
 mod tests {
+    /// The paper's configs draw the reference's pixels (MuJoCo's defaults); the CPU-scale ones
+    /// say that they do not. A run directory records which (its resolved config's `render`).
+    #[test]
+    fn the_paper_configs_render_as_the_reference_did() {
+        let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let render_of = |name: &str| {
+            let path = configs.join(format!("{name}.yaml"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            let config = crate::config::Config::parse_with(&text, &path, &[]).unwrap();
+            let resolved = serde_yaml::to_string(&config).unwrap();
+            assert!(resolved.contains("render:"), "{name}: {resolved}");
+            config.render
+        };
+        for name in [
+            "point_mass",
+            "pick_place",
+            "door",
+            "metaworld_ml45",
+            "metaworld_r3m",
+            "kitchen",
+            "kitchen_relay",
+        ] {
+            let render = render_of(name);
+            assert_eq!(render, crate::config::RenderConfig::default(), "{name}");
+            let settings = RenderSettings::from(&render);
+            assert_eq!(settings, RenderSettings::mujoco_defaults(), "{name}");
+        }
+        for name in [
+            "demo",
+            "point_mass_cpu",
+            "point_mass_48",
+            "smoke",
+            "smoke_policy",
+        ] {
+            let settings = RenderSettings::from(&render_of(name));
+            assert_eq!(settings, RenderSettings::fast(), "{name}");
+        }
+    }
+
     use super::*;
 
     fn door(in_distribution: bool) -> EnvConfig {
@@ -336,7 +375,7 @@ mod tests {
             finetune_task: 2,
             ..EnvConfig::default()
         };
-        let setup = setup(&env, RenderSettings::default()).unwrap();
+        let setup = setup(&env, RenderSettings::fast()).unwrap();
         assert_eq!((setup.finetune_context_of)(7), evals[2]);
         let drawn: std::collections::BTreeSet<String> = (0..400)
             .map(|id| format!("{:?}", (setup.context_of)(id)))
@@ -349,7 +388,7 @@ mod tests {
     #[test]
     fn in_distribution_adds_the_evaluation_task_to_pretraining() {
         for (in_distribution, lock_drawn) in [(false, false), (true, true)] {
-            let setup = setup(&door(in_distribution), RenderSettings::default()).unwrap();
+            let setup = setup(&door(in_distribution), RenderSettings::fast()).unwrap();
             let tasks: Vec<f64> = (0..60).map(|id| (setup.context_of)(id)[0]).collect();
             assert_eq!(tasks.contains(&3.0), lock_drawn, "{tasks:?}");
             assert_eq!((setup.finetune_context_of)(0)[0], 3.0);

@@ -179,15 +179,19 @@ impl<'a> Rates<'a> {
 
     /// Seconds per env-step of `load`'s lockstep environments (rendering included).
     fn env_step(&mut self, config: &Config, load: &EnvLoad) -> Result<f64> {
+        // How frames are drawn changes their cost (MuJoCo's defaults cost many times the fast
+        // settings' time on llvmpipe), so it is part of the rate's name.
+        let render = &config.render;
         let item = format!(
-            "env {:?} {}px{} {} envs {} threads",
+            "env {:?} {}px{}{} {} envs {} threads",
             config.env.name,
             config.env.image_size,
-            if config.render.crop_viewport {
+            if render.crop_viewport {
                 " crop_viewport"
             } else {
                 ""
             },
+            if render.fast { "" } else { " mujoco_defaults" },
             load.envs,
             load.threads
         );

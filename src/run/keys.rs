@@ -20,8 +20,8 @@ pub fn validation_batch_seed(seed: u64, stream: u64, step: u64) -> u64 {
     step_seed(seed, 2 * stream + 1, step)
 }
 
-/// The env's identity in the keys of shared stages: its config, and how it renders where that is
-/// not the default (frames drawn another way are other data; default keys stay as they were).
+/// The env's identity in the keys of shared stages: its config, and how it renders (frames drawn
+/// another way are other data; `RenderConfig::key` keeps the names datasets already have).
 /// The pretraining data and encoders leave out `env.finetune_task`: which task a run finetunes on
 /// does not change them (their plans carry every episode's context), so the five evaluation tasks
 /// of a Meta-World split share one encoder per objective.
@@ -30,11 +30,7 @@ fn env_key(config: &Config, pretraining: bool) -> Result<String> {
     if pretraining {
         env.finetune_task = 0;
     }
-    let mut key = serde_json::to_string(&env)?;
-    if config.render != crate::config::RenderConfig::default() {
-        key.push_str(&serde_json::to_string(&config.render)?);
-    }
-    Ok(key)
+    Ok(serde_json::to_string(&env)? + &config.render.key())
 }
 
 /// A sweep's shared dataset directory: its plan's name and a digest of the env and the plan.

@@ -137,6 +137,26 @@ pub fn run_group(dirs: &[PathBuf], options: &RunOptions) -> Result<()> {
     Ok(())
 }
 
+/// A run directory whose resolved config has no `render` section comes from an idx that drew
+/// frames with the fast settings by default; this idx would draw its missing frames (and its
+/// evaluation) the reference's way, so the run is refused rather than mixed.
+fn refuse_fast_rendered_run(resolved_path: &Path) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(resolved_path) else {
+        return Ok(());
+    };
+    let stored: serde_yaml::Value = serde_yaml::from_str(&text)
+        .with_context(|| format!("{} is not YAML", resolved_path.display()))?;
+    ensure!(
+        stored.get("render").is_some(),
+        "{} was written by an idx that drew frames without shadows, reflections and multisampling \
+         by default; idx now draws them as MuJoCo's defaults do (the reference's pixels), and \
+         does not mix the two in one run. Choose another --out (with `--set render.fast=true` to \
+         draw as that run did) or delete it",
+        resolved_path.display()
+    );
+    Ok(())
+}
+
 impl Run {
     /// The run's config resolved and written to its directory, and its datasets generated.
     fn open(config_path: &Path, options: &RunOptions, client: &Client) -> Result<Run> {
@@ -156,6 +176,7 @@ impl Run {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let resolved = serde_yaml::to_string(&config)?;
         let resolved_path = dir.join("config.yaml");
+        refuse_fast_rendered_run(&resolved_path)?;
         ensure!(
             crate::atomic_file::write_or_compare(&resolved_path, resolved.as_bytes())?,
             "{} holds a run of another config ({}); choose another --out or delete it",

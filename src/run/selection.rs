@@ -29,6 +29,16 @@ pub(super) fn select_imported(
         config.env.image_size,
         config.env.image_size
     );
+    // Imports from before the rendering was recorded were drawn with the fast settings.
+    let rendered = source.info.rendered.as_deref().unwrap_or("fast");
+    ensure!(
+        rendered == config.render.label(),
+        "{}: its frames were drawn with {rendered} rendering, the config draws (and evaluates) \
+         with {}; import again with the config's rendering (`idx import kitchen --fast` draws the \
+         fast way), or set render.fast to match",
+        import.display(),
+        config.render.label()
+    );
     let held_out = match config.env.in_distribution {
         true => Vec::new(),
         false => crate::envs::kitchen::subtasks::eval_contexts(),

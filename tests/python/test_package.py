@@ -32,13 +32,13 @@ def point_mass_store(tmp_path_factory):
     return generate(tmp, "demo.yaml", *sets)
 
 
-def replay(task, store_dir, image_size, episode=0):
-    """Replays a stored episode's actions in make_vec from its seed and context; returns the
-    stored and the replayed frames."""
+def replay(task, store_dir, image_size, fast, episode=0):
+    """Replays a stored episode's actions in make_vec from its seed and context, drawn as the
+    config drew them (`fast`: its `render.fast`); returns the stored and the replayed frames."""
     store = idx.Store(store_dir)
     entry = store.index[episode]
     stored = store.episode(episode)
-    envs = idx.make_vec(task, 1, image_size=image_size, threads=1, context=entry["context"])
+    envs = idx.make_vec(task, 1, image_size=image_size, threads=1, context=entry["context"], fast=fast)
     obs, _ = envs.reset(seed=entry["seed"])
     frames = [obs["pixels"][0]]
     for action in stored["actions"]:
@@ -48,7 +48,7 @@ def replay(task, store_dir, image_size, episode=0):
 
 
 def test_point_mass_frames_equal_idx_generate(point_mass_store):
-    stored, replayed = replay("point-mass", point_mass_store, 48)
+    stored, replayed = replay("point-mass", point_mass_store, 48, fast=True)
     assert stored.shape == replayed.shape == (13, 48, 48, 3)
     np.testing.assert_array_equal(stored, replayed)
 
@@ -59,7 +59,7 @@ def test_pick_place_frames_equal_idx_generate(tmp_path):
         "finetune.episodes=1", "data.eval_contexts=1", "env.episode_steps=6", "env.image_size=36",
     ]
     store = generate(tmp_path, "pick_place.yaml", *sets)
-    stored, replayed = replay("pick-place", store, 36)
+    stored, replayed = replay("pick-place", store, 36, fast=False)
     assert stored.shape[0] == 7
     np.testing.assert_array_equal(stored, replayed)
 

@@ -10,7 +10,7 @@ pub use demonstrator::Demonstrator;
 pub use subtasks::{context_order, goal_one_hot, parse_ordering, Progress, SUBTASKS};
 
 use super::camera::FreeView;
-use super::{asset_dir, Camera, Env, Observation, RenderSettings};
+use super::{asset_dir, Camera, Env, Observation, RenderInputs, RenderSettings};
 use crate::seeded::SplitMix64;
 use anyhow::{anyhow, bail, Context, Result};
 use mujoco_rs::mujoco_c::{mj_camlight, mj_comPos, mj_kinematics};
@@ -177,6 +177,15 @@ impl Kitchen {
 
     pub fn progress(&self) -> &Progress {
         &self.progress
+    }
+
+    /// What the next frame is drawn from: the noisy observed state, as `observe` draws it; `None`
+    /// without pixels.
+    pub fn render_inputs(&self) -> Option<RenderInputs<'_>> {
+        let camera = self.camera.as_ref()?;
+        let mut inputs = RenderInputs::of(self.data.model(), &self.data, camera);
+        inputs.qpos[..STATE_DIM].copy_from_slice(&self.observed);
+        Some(inputs)
     }
 
     /// Renders `state` (30-d, as stored in a dataset) without changing the simulation: the import

@@ -36,7 +36,7 @@ pub use multitask::MultiTask;
 pub use pick_place::SPEC as PICK_PLACE;
 pub use task::{Obs, TaskSpec};
 
-use super::{asset_dir, Camera, Env, Observation, RenderSettings, Window};
+use super::{asset_dir, Camera, Env, Observation, RenderInputs, RenderSettings, Window};
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Context, Result};
 use sawyer::{Sawyer, FRAME_SKIP};
@@ -289,7 +289,7 @@ pub fn tasks() -> impl Iterator<Item = &'static str> {
 /// rendering, after 30 expert steps from seed 3; pick-place hides its goal, as its configs do.
 pub fn example_frame(task: &str) -> Result<Vec<u8>> {
     let pixels = Pixels {
-        settings: RenderSettings::default(),
+        settings: RenderSettings::fast(),
         image_size: 120,
         hide_goal: task == "pick-place",
     };
@@ -469,6 +469,13 @@ impl MetaWorld {
         obs[18..36].copy_from_slice(&self.prev);
         obs[36..].copy_from_slice(&self.target);
         obs
+    }
+
+    /// What the next frame is drawn from; `None` without pixels.
+    pub fn render_inputs(&self) -> Option<RenderInputs<'_>> {
+        let crop = self.crop.as_ref()?;
+        let data = &self.sawyer.data;
+        Some(RenderInputs::of(data.model(), data, &crop.camera))
     }
 
     fn render(&mut self) -> Result<Vec<u8>> {
