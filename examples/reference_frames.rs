@@ -1,5 +1,5 @@
-//! Frames of each environment drawn both ways idx can draw them (its fast settings, and
-//! `render.mujoco_defaults`), with what each frame was drawn from, so that
+//! Frames of each environment drawn both ways idx can draw them (its default, MuJoCo's own
+//! settings, and `render.fast`), with what each frame was drawn from, so that
 //! tests/oracle/reference_frames.py can draw the same frames through the Python bindings'
 //! `mujoco.Renderer` at MuJoCo's defaults (what dm_control, Meta-World and gymnasium-robotics
 //! render with) and compare them. `make reference-frames` runs both (docs/deviations.md).
@@ -8,7 +8,7 @@
 //!
 //! Per scene, OUT_DIR/<scene>/ holds `fast.npy` and `mujoco_defaults.npy` (N×H×W×3 uint8, top row
 //! first; Meta-World's bottom row first, as the reference read mujoco-py's buffer), one
-//! `episode-<seed>.mjb` per episode (the model as the `mujoco_defaults` env set it up) and
+//! `episode-<seed>.mjb` per episode (the model as the default-rendering env set it up) and
 //! `inputs.json` (each frame's qpos and mocap poses, and the view).
 
 use anyhow::{bail, ensure, Context, Result};

@@ -323,8 +323,8 @@ enum Bench {
         #[command(flatten)]
         sizes: idx::bench::SamplerBench,
     },
-    /// Rendered env-steps/s at the fast settings and at `render.mujoco_defaults`, each against the
-    /// same scene and settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
+    /// Rendered env-steps/s at MuJoCo's defaults and at `render.fast`, each against the same scene
+    /// and settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
     Render {
         /// `point-mass`, a ported Meta-World task (e.g. pick-place or door-open), or `kitchen`.
         #[arg(long, default_value = "pick-place")]

@@ -1,6 +1,6 @@
 //! `idx bench render`: rendered env-steps per second of the point mass, a Meta-World task or the
-//! kitchen, at idx's fast settings and at `render.mujoco_defaults`, each against the same scene
-//! and settings drawn through the Python bindings' `mujoco.Renderer`.
+//! kitchen, at MuJoCo's defaults (idx's default) and at `render.fast`, each against the same
+//! scene and settings drawn through the Python bindings' `mujoco.Renderer`.
 
 use super::median;
 use crate::envs::kitchen::{self, Kitchen, KitchenOptions};
@@ -248,8 +248,8 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     println!("| setting | idx, 1 thread | Python, 1 thread | ratio idx/Python |");
     println!("|---|---|---|---|");
     for (name, side) in [
-        ("fast (default)", &fast_side),
-        ("render.mujoco_defaults", &reference_side),
+        ("MuJoCo's defaults (idx's default)", &reference_side),
+        ("render.fast", &fast_side),
     ] {
         println!(
             "| {name} | {:.1} | {:.1} | {:.2} |",
@@ -260,7 +260,7 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     }
     let (one, all) = (median(&fast_side.idx), median(&all));
     println!(
-        "render.mujoco_defaults costs {:.1}x the fast settings' time per env-step (idx, 1 thread)",
+        "MuJoCo's defaults cost {:.1}x render.fast's time per env-step (idx, 1 thread)",
         one / median(&reference_side.idx)
     );
     println!(
@@ -270,12 +270,12 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     if cropping {
         let crop = median(&crop);
         println!(
-            "idx, 1 thread, fast with render.crop_viewport: {crop:.1} env-steps/s ({:.2}x the \
-             fast default; not pixel-identical)",
+            "idx, 1 thread, render.fast with render.crop_viewport: {crop:.1} env-steps/s ({:.2}x \
+             render.fast alone; not pixel-identical)",
             crop / one
         );
     }
-    println!("ratio fast {:.2}", fast_side.ratio());
-    println!("ratio mujoco_defaults {:.2}", reference_side.ratio());
+    println!("ratio {:.2}", reference_side.ratio());
+    println!("ratio render.fast {:.2}", fast_side.ratio());
     Ok(())
 }

@@ -5,10 +5,9 @@ renderer dm_control, Meta-World and gymnasium-robotics draw with, on the same Mu
 examples/reference_frames.rs wrote, per scene, idx's frames drawn both ways and what each frame was
 drawn from: the model as the env set it up (MJB), qpos and the mocap poses, and the view. Each
 frame is drawn again here from those inputs, after mj_forward, through `mujoco.Renderer`:
-- untouched (the reference's rendering), against idx's `render.mujoco_defaults` and idx's fast
-  default;
-- with idx's fast settings written into the model (no shadows, no reflectance, no multisampling),
-  against idx's fast default, which checks that the two sides draw the same scene.
+- untouched (the reference's rendering), against idx's default rendering and `render.fast`;
+- with `render.fast`'s settings written into the model (no shadows, no reflectance, no
+  multisampling), against idx's `render.fast`, which checks that the two sides draw the same scene.
 
 Prints a Markdown table and writes it as JSON (--json): per scene and pair, the mean absolute
 difference per value (of 255), the share of values that differ, and the largest difference.
@@ -82,9 +81,9 @@ def main():
                                     for f in inputs["frames"]])
         scene = inputs["scene"]
         for pair, (a, b) in {
-            "idx default vs reference": (idx_fast, draws[False]),
-            "idx render.mujoco_defaults vs reference": (idx_defaults, draws[False]),
-            "idx default vs Python at idx's settings": (idx_fast, draws[True]),
+            "idx (default) vs reference": (idx_defaults, draws[False]),
+            "idx render.fast vs reference": (idx_fast, draws[False]),
+            "idx render.fast vs Python at render.fast's settings": (idx_fast, draws[True]),
         }.items():
             rows.append({"scene": scene, "frames": len(a), "size": size, "pair": pair, **compare(a, b)})
     print("| scene | frames | pair | mean abs. difference (of 255) | values that differ | max |")
