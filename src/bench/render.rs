@@ -122,7 +122,12 @@ impl Scene {
 /// Episode starts: (seed, context) per environment.
 type Starts = Vec<(u64, Vec<f64>)>;
 
-/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each.
+/// Untimed steps before each timed pass: Mesa compiles shader variants on the first frames a
+/// context draws (the Python side likewise drops its first pass).
+const WARM_UP: usize = 5;
+
+/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each, timed
+/// after `WARM_UP` steps and a reset to the same starts.
 fn lockstep_fps(
     scene: Scene,
     envs: usize,
@@ -133,15 +138,24 @@ fn lockstep_fps(
     let mut rng = SplitMix64::new(0);
     let (factory, action_dim, starts) = scene.envs(envs, settings, &mut rng)?;
     let pool = VecEnv::new(factory, envs, threads)?;
-    pool.reset(&starts)?;
-    pool.observe()?;
-    let start = Instant::now();
-    for _ in 0..steps {
+    let mut step = || -> Result<()> {
         let actions: Vec<Vec<f32>> = (0..envs)
             .map(|_| (0..action_dim).map(|_| rng.range(-1.0, 1.0)).collect())
             .collect();
         pool.step(&actions)?;
         pool.observe()?;
+        Ok(())
+    };
+    pool.reset(&starts)?;
+    pool.observe()?;
+    for _ in 0..WARM_UP {
+        step()?;
+    }
+    pool.reset(&starts)?;
+    pool.observe()?;
+    let start = Instant::now();
+    for _ in 0..steps {
+        step()?;
     }
     Ok((envs * steps) as f64 / start.elapsed().as_secs_f64())
 }
