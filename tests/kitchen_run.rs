@@ -8,8 +8,12 @@ use std::process::Command;
 
 mod common;
 
-/// The shortening: counts only, so every exported shape stays the paper config's.
+/// The shortening: counts only, so every exported shape stays the paper config's; and frames drawn
+/// the fast way, which changes no shape (MuJoCo's defaults cost about 30 times the kitchen's render
+/// time on llvmpipe, and the frames they draw are checked against `mujoco.Renderer` by `make
+/// reference-frames`).
 const SHORTENED: &[&str] = &[
+    "render.fast=true",
     "env.episode_steps=8",
     "data.pretrain_episodes=21",
     "data.eval_contexts=2",
