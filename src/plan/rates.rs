@@ -183,7 +183,7 @@ impl<'a> Rates<'a> {
         // settings' time on llvmpipe), so it is part of the rate's name.
         let render = &config.render;
         let item = format!(
-            "env {:?} {}px{}{} {} envs {} threads",
+            "env-step {:?} {}px{}{} {} envs {} threads",
             config.env.name,
             config.env.image_size,
             if render.crop_viewport {
@@ -213,10 +213,12 @@ impl<'a> Rates<'a> {
                 envs.observe()?;
                 Ok(())
             };
+            // One untimed step first: Mesa compiles shader variants on a context's first frames.
+            step()?;
             // Stay within one episode: an env refuses steps past its end.
             let start = Instant::now();
             let mut steps = 0;
-            while steps + 1 < setup.max_steps && (steps < 2 || start.elapsed() < MEASURE) {
+            while steps + 2 < setup.max_steps && (steps < 2 || start.elapsed() < MEASURE) {
                 step()?;
                 steps += 1;
             }
