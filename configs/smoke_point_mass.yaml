@@ -23,6 +23,6 @@ finetune:
   batch_size: 16
   lr: 3.0e-2
 # Drawn the fast way (no shadows, reflections or multisampling): not the paper's pixels, but a
-# twentieth to a thirtieth of the render time on a CPU's llvmpipe (docs/deviations.md, Rendering).
+# tenth to a thirtieth of the render time on a CPU's llvmpipe (docs/deviations.md, Rendering).
 render:
   fast: true

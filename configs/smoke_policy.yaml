@@ -26,6 +26,6 @@ eval:
   num_envs: 4
   episodes: 48
 # Drawn the fast way (no shadows, reflections or multisampling): not the paper's pixels, but a
-# twentieth to a thirtieth of the render time on a CPU's llvmpipe (docs/deviations.md, Rendering).
+# tenth to a thirtieth of the render time on a CPU's llvmpipe (docs/deviations.md, Rendering).
 render:
   fast: true

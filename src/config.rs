@@ -277,7 +277,7 @@ pub struct Config {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderConfig {
-    /// Draw without shadows, reflections and multisampling: 20-30x fewer render-seconds per
+    /// Draw without shadows, reflections and multisampling: 10-30x fewer render-seconds per
     /// frame on a CPU's llvmpipe, and other pixels (a mean difference of 14-26 of 255 per value);
     /// for CPU-scale studies and tests, not for comparing against the paper.
     #[serde(default)]
