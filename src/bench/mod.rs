@@ -112,18 +112,12 @@ pub fn train_step(
     Ok(())
 }
 
-/// Rendering cost of the point mass: the reference's settings (shadows, reflections, MSAA) against idx's
-/// defaults, alternating A, B; then physics-only expert steps per second.
+/// Rendering cost of the point mass: the reference's settings (shadows, reflections, MSAA; idx's
+/// default) against `render.fast`, alternating A, B; then physics-only expert steps per second.
 pub fn point_mass(pairs: usize, frames: usize) -> Result<()> {
     use crate::envs::{Env, PointMass, RenderSettings};
-    let reference = RenderSettings {
-        shadows: true,
-        reflections: true,
-        multisampling: true,
-        ..RenderSettings::fast()
-    };
     let mut envs = [
-        PointMass::new(reference)?,
+        PointMass::new(RenderSettings::mujoco_defaults())?,
         PointMass::new(RenderSettings::fast())?,
     ];
     let mut fps = [Vec::new(), Vec::new()];

@@ -20,13 +20,13 @@ import pathlib
 import mujoco
 import numpy as np
 
+from render_bench import make_fast  # the same directory: `render.fast`'s model changes
+
 
 def load(path, fast):
     model = mujoco.MjModel.from_binary_path(str(path))
     if fast:
-        model.vis.quality.offsamples = 0
-        model.light_castshadow[:] = 0
-        model.mat_reflectance[:] = 0
+        make_fast(model)
     return model
 
 

@@ -33,13 +33,18 @@ KITCHEN_NOISE = [0.1] * 9 + [0.005] * 2 + [0.0005] * 6 + [0.005] * 3 + [0.1] * 3
     + [0.1] * 3 + [0.005]
 
 
+def make_fast(model):
+    """`render.fast`'s changes to a model: no multisampling, no shadows, no reflectance."""
+    model.vis.quality.offsamples = 0
+    model.light_castshadow[:] = 0
+    model.mat_reflectance[:] = 0
+
+
 def load(path, width, height, mujoco_defaults):
     model = mujoco.MjModel.from_xml_path(path)
     model.vis.global_.offwidth, model.vis.global_.offheight = width, height
     if not mujoco_defaults:
-        model.vis.quality.offsamples = 0
-        model.light_castshadow[:] = 0
-        model.mat_reflectance[:] = 0
+        make_fast(model)
     return model
 
 
