@@ -9,7 +9,9 @@ use crate::envs::{Env, EnvFactory, PointMass, RenderSettings, VecEnv};
 use crate::project_files;
 use crate::seeded::SplitMix64;
 use anyhow::{bail, Context, Result};
+use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -122,111 +124,226 @@ impl Scene {
 /// Episode starts: (seed, context) per environment.
 type Starts = Vec<(u64, Vec<f64>)>;
 
-/// Untimed steps before each timed pass: Mesa compiles shader variants on the first frames a
-/// context draws (the Python side likewise drops its first pass).
+/// Untimed steps before the first timed pass: Mesa compiles shader variants on the first frames a
+/// context draws (the Python side draws as many before it reports ready).
 const WARM_UP: usize = 5;
 
-/// Rendered env-steps/s of `envs` lockstep environments, `steps` random-action steps each, timed
-/// after `WARM_UP` steps and a reset to the same starts.
-fn lockstep_fps(
-    scene: Scene,
+/// `envs` lockstep environments of one scene, warmed up, stepped with random actions.
+struct Lockstep {
+    pool: VecEnv,
+    rng: SplitMix64,
     envs: usize,
-    threads: usize,
-    steps: usize,
-    settings: RenderSettings,
-) -> Result<f64> {
-    let mut rng = SplitMix64::new(0);
-    let (factory, action_dim, starts) = scene.envs(envs, settings, &mut rng)?;
-    let pool = VecEnv::new(factory, envs, threads)?;
-    let mut step = || -> Result<()> {
-        let actions: Vec<Vec<f32>> = (0..envs)
-            .map(|_| (0..action_dim).map(|_| rng.range(-1.0, 1.0)).collect())
-            .collect();
-        pool.step(&actions)?;
+    action_dim: usize,
+}
+
+impl Lockstep {
+    fn new(scene: Scene, envs: usize, threads: usize, settings: RenderSettings) -> Result<Self> {
+        let mut rng = SplitMix64::new(0);
+        let (factory, action_dim, starts) = scene.envs(envs, settings, &mut rng)?;
+        let pool = VecEnv::new(factory, envs, threads)?;
+        pool.reset(&starts)?;
         pool.observe()?;
+        let mut lockstep = Lockstep {
+            pool,
+            rng,
+            envs,
+            action_dim,
+        };
+        for _ in 0..WARM_UP {
+            lockstep.step()?;
+        }
+        Ok(lockstep)
+    }
+
+    fn step(&mut self) -> Result<()> {
+        let actions: Vec<Vec<f32>> = (0..self.envs)
+            .map(|_| {
+                (0..self.action_dim)
+                    .map(|_| self.rng.range(-1.0, 1.0))
+                    .collect()
+            })
+            .collect();
+        self.pool.step(&actions)?;
+        self.pool.observe()?;
         Ok(())
+    }
+
+    /// Rendered env-steps/s over `steps` steps of every environment, and the process's CPU
+    /// seconds per env-step (all its threads: Mesa's rasterizer included).
+    fn fps(&mut self, steps: usize) -> Result<(f64, f64)> {
+        let (start, cpu) = (Instant::now(), process_cpu_seconds());
+        for _ in 0..steps {
+            self.step()?;
+        }
+        let n = (self.envs * steps) as f64;
+        Ok((
+            n / start.elapsed().as_secs_f64(),
+            (process_cpu_seconds() - cpu) / n,
+        ))
+    }
+}
+
+/// CPU seconds this process has used, user and system, all threads.
+fn process_cpu_seconds() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::uninit();
+    // SAFETY: getrusage writes a whole rusage for RUSAGE_SELF.
+    let usage = unsafe {
+        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
+        usage.assume_init()
     };
-    pool.reset(&starts)?;
-    pool.observe()?;
-    for _ in 0..WARM_UP {
-        step()?;
-    }
-    pool.reset(&starts)?;
-    pool.observe()?;
-    let start = Instant::now();
-    for _ in 0..steps {
-        step()?;
-    }
-    Ok((envs * steps) as f64 / start.elapsed().as_secs_f64())
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
-fn python_fps(scene: Scene, mujoco_defaults: bool, frames: usize) -> Result<(String, Vec<f64>)> {
-    let python = project_files::candidates(PYTHON)
-        .into_iter()
-        .find(|p| p.exists())
-        .with_context(|| format!("{PYTHON} is missing; `make oracle-venv` installs it"))?;
-    let script = project_files::candidates(SCRIPT)
-        .into_iter()
-        .find(|p| p.exists())
-        .with_context(|| format!("{SCRIPT} not found"))?;
-    let (name, model, flags) = scene.python_args()?;
-    let mut command = std::process::Command::new(python);
-    // Headless, as idx renders: EGL (the bindings default to GLFW, which needs a display).
-    command.env("MUJOCO_GL", "egl");
-    command
-        .arg(script)
-        .args(["--scene", name, "--model"])
-        .arg(model)
-        .args(["--frames", &frames.to_string(), "--repeats", "1"])
-        .args(flags);
-    if mujoco_defaults {
-        command.arg("--mujoco-defaults");
-    }
-    let output = command.output().context("running the Python renderer")?;
-    if !output.status.success() {
-        bail!(
-            "the Python renderer failed: {}",
-            String::from_utf8_lossy(&output.stderr)
+/// The same scene drawn through the Python bindings' `mujoco.Renderer`, in a process that stays
+/// up and renders on request, so that each of its timed passes sits beside one of idx's in the
+/// same seconds of a noisy machine.
+struct PythonRenderer {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    /// The bindings' MuJoCo version.
+    mujoco: String,
+}
+
+impl PythonRenderer {
+    fn start(scene: Scene, mujoco_defaults: bool) -> Result<Self> {
+        let python = project_files::candidates(PYTHON)
+            .into_iter()
+            .find(|p| p.exists())
+            .with_context(|| format!("{PYTHON} is missing; `make oracle-venv` installs it"))?;
+        let script = project_files::candidates(SCRIPT)
+            .into_iter()
+            .find(|p| p.exists())
+            .with_context(|| format!("{SCRIPT} not found"))?;
+        let (name, model, flags) = scene.python_args()?;
+        let mut command = Command::new(python);
+        // Headless, as idx renders: EGL (the bindings default to GLFW, which needs a display).
+        command.env("MUJOCO_GL", "egl");
+        command
+            .arg(script)
+            .args(["--scene", name, "--model"])
+            .arg(model)
+            .args(["--warm-up", &WARM_UP.to_string()])
+            .args(flags)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped());
+        if mujoco_defaults {
+            command.arg("--mujoco-defaults");
+        }
+        let mut child = command.spawn().context("starting the Python renderer")?;
+        let stdin = child.stdin.take().context("the Python renderer's stdin")?;
+        let stdout = BufReader::new(
+            child
+                .stdout
+                .take()
+                .context("the Python renderer's stdout")?,
         );
+        let mut renderer = PythonRenderer {
+            child,
+            stdin,
+            stdout,
+            mujoco: String::new(),
+        };
+        #[derive(serde::Deserialize)]
+        struct Ready {
+            mujoco: String,
+        }
+        let ready: Ready = renderer.reply()?;
+        renderer.mujoco = ready.mujoco;
+        Ok(renderer)
     }
-    #[derive(serde::Deserialize)]
-    struct Reply {
-        mujoco: String,
-        fps: Vec<f64>,
+
+    fn reply<T: serde::de::DeserializeOwned>(&mut self) -> Result<T> {
+        let mut line = String::new();
+        self.stdout.read_line(&mut line)?;
+        if line.is_empty() {
+            let status = self.child.wait()?;
+            bail!("the Python renderer stopped ({status}); its error is above");
+        }
+        serde_json::from_str(&line).with_context(|| format!("the Python renderer said {line:?}"))
     }
-    let reply: Reply = serde_json::from_slice(&output.stdout)?;
-    Ok((reply.mujoco, reply.fps))
+
+    /// Rendered env-steps/s over `steps` steps, and CPU seconds per env-step.
+    fn fps(&mut self, steps: usize) -> Result<(f64, f64)> {
+        writeln!(self.stdin, "{steps}")?;
+        self.stdin.flush()?;
+        #[derive(serde::Deserialize)]
+        struct Pass {
+            fps: f64,
+            cpu: f64,
+        }
+        let pass: Pass = self.reply()?;
+        Ok((pass.fps, pass.cpu))
+    }
 }
 
-/// One setting's medians: idx on one thread, Python on one thread, and their per-repeat ratios.
-#[derive(Default)]
+impl Drop for PythonRenderer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// One setting: idx on one thread and Python on one thread, each pass's env-steps/s and CPU
+/// seconds per env-step.
 struct Side {
-    idx: Vec<f64>,
-    python: Vec<f64>,
+    idx: Lockstep,
+    python: PythonRenderer,
+    idx_fps: Vec<f64>,
+    python_fps: Vec<f64>,
+    idx_cpu: Vec<f64>,
+    python_cpu: Vec<f64>,
 }
 
 impl Side {
-    fn measure(
-        &mut self,
-        scene: Scene,
-        settings: RenderSettings,
-        mujoco_defaults: bool,
-        steps: usize,
-    ) -> Result<String> {
-        self.idx.push(lockstep_fps(scene, 1, 1, steps, settings)?);
-        let (version, fps) = python_fps(scene, mujoco_defaults, steps)?;
-        self.python.extend(fps);
-        Ok(version)
+    fn new(scene: Scene, settings: RenderSettings, mujoco_defaults: bool) -> Result<Self> {
+        Ok(Side {
+            idx: Lockstep::new(scene, 1, 1, settings)?,
+            python: PythonRenderer::start(scene, mujoco_defaults)?,
+            idx_fps: Vec::new(),
+            python_fps: Vec::new(),
+            idx_cpu: Vec::new(),
+            python_cpu: Vec::new(),
+        })
     }
 
+    /// One pass of each, in the order `idx_first` says (alternated so that neither side always
+    /// follows the other).
+    fn measure(&mut self, steps: usize, idx_first: bool) -> Result<()> {
+        let (idx, python) = if idx_first {
+            let idx = self.idx.fps(steps)?;
+            (idx, self.python.fps(steps)?)
+        } else {
+            let python = self.python.fps(steps)?;
+            (self.idx.fps(steps)?, python)
+        };
+        self.idx_fps.push(idx.0);
+        self.idx_cpu.push(idx.1);
+        self.python_fps.push(python.0);
+        self.python_cpu.push(python.1);
+        Ok(())
+    }
+
+    /// The median of the pairs' ratios: each pair ran back to back, so a slow spell of the
+    /// machine slows both.
     fn ratio(&self) -> f64 {
         let ratios: Vec<f64> = self
-            .idx
+            .idx_fps
             .iter()
-            .zip(&self.python)
+            .zip(&self.python_fps)
             .map(|(a, b)| a / b)
             .collect();
         median(&ratios)
+    }
+
+    fn ratio_range(&self) -> (f64, f64) {
+        let ratios = self
+            .idx_fps
+            .iter()
+            .zip(&self.python_fps)
+            .map(|(a, b)| a / b);
+        ratios.fold((f64::INFINITY, 0.0), |(lo, hi), r| (lo.min(r), hi.max(r)))
     }
 }
 
@@ -244,39 +361,52 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
         ..fast
     };
     let cropping = matches!(scene, Scene::MetaWorld(_));
-    let (mut fast_side, mut reference_side) = (Side::default(), Side::default());
+    let mut fast_side = Side::new(scene, fast, false)?;
+    let mut reference_side = Side::new(scene, reference, true)?;
+    let mut all_threads = Lockstep::new(scene, 2 * threads, threads, fast)?;
+    let mut crop_side = cropping
+        .then(|| Lockstep::new(scene, 1, 1, cropped))
+        .transpose()?;
     let (mut all, mut crop) = (Vec::new(), Vec::new());
-    let mut version = String::new();
-    // Interleave the sides so that machine noise hits each.
-    for _ in 0..repeats {
-        version = fast_side.measure(scene, fast, false, steps)?;
-        reference_side.measure(scene, reference, true, steps)?;
-        all.push(lockstep_fps(scene, 2 * threads, threads, steps, fast)?);
-        if cropping {
-            crop.push(lockstep_fps(scene, 1, 1, steps, cropped)?);
+    // Interleave every measurement so that machine noise hits each.
+    for repeat in 0..repeats {
+        fast_side.measure(steps, repeat % 2 == 0)?;
+        reference_side.measure(steps, repeat % 2 == 1)?;
+        all.push(all_threads.fps(steps)?.0);
+        if let Some(side) = &mut crop_side {
+            crop.push(side.fps(steps)?.0);
         }
     }
     println!(
-        "medians of {repeats} repeats, env-steps/s; Python is mujoco {version}'s mujoco.Renderer"
+        "medians of {repeats} passes, env-steps/s; Python is mujoco {}'s mujoco.Renderer, each \
+         pass beside one of idx's",
+        fast_side.python.mujoco
     );
-    println!("| setting | idx, 1 thread | Python, 1 thread | ratio idx/Python |");
-    println!("|---|---|---|---|");
+    println!(
+        "| setting | idx, 1 thread | Python, 1 thread | ratio idx/Python (range) | CPU ms per \
+         env-step, idx / Python |"
+    );
+    println!("|---|---|---|---|---|");
     for (name, side) in [
         ("MuJoCo's defaults (idx's default)", &reference_side),
         ("render.fast", &fast_side),
     ] {
+        let (lo, hi) = side.ratio_range();
         println!(
-            "| {name} | {:.1} | {:.1} | {:.2} |",
-            median(&side.idx),
-            median(&side.python),
-            side.ratio()
+            "| {name} | {:.1} | {:.1} | {:.2} ({lo:.2}-{hi:.2}) | {:.1} / {:.1} |",
+            median(&side.idx_fps),
+            median(&side.python_fps),
+            side.ratio(),
+            1e3 * median(&side.idx_cpu),
+            1e3 * median(&side.python_cpu)
         );
     }
-    let (one, all) = (median(&fast_side.idx), median(&all));
+    let one = median(&fast_side.idx_fps);
     println!(
         "MuJoCo's defaults cost {:.1}x render.fast's time per env-step (idx, 1 thread)",
-        one / median(&reference_side.idx)
+        one / median(&reference_side.idx_fps)
     );
+    let all = median(&all);
     println!(
         "idx, {threads} threads, fast: {all:.1} env-steps/s ({:.2}x one thread)",
         all / one

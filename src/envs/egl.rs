@@ -55,6 +55,7 @@ struct Api {
     create_context: unsafe extern "C" fn(Handle, Handle, Handle, *const i32) -> Handle,
     create_pbuffer_surface: unsafe extern "C" fn(Handle, Handle, *const i32) -> Handle,
     make_current: unsafe extern "C" fn(Handle, Handle, Handle, Handle) -> u32,
+    get_current_context: unsafe extern "C" fn() -> Handle,
     destroy_context: unsafe extern "C" fn(Handle, Handle) -> u32,
     destroy_surface: unsafe extern "C" fn(Handle, Handle) -> u32,
     get_error: unsafe extern "C" fn() -> i32,
@@ -82,6 +83,7 @@ impl Api {
                 create_context: *library.get(b"eglCreateContext\0")?,
                 create_pbuffer_surface: *library.get(b"eglCreatePbufferSurface\0")?,
                 make_current: *library.get(b"eglMakeCurrent\0")?,
+                get_current_context: *library.get(b"eglGetCurrentContext\0")?,
                 destroy_context: *library.get(b"eglDestroyContext\0")?,
                 destroy_surface: *library.get(b"eglDestroySurface\0")?,
                 get_error: *library.get(b"eglGetError\0")?,
@@ -383,8 +385,13 @@ impl GlContext {
         })
     }
 
-    /// Makes the context current on the calling thread (the one that made it).
+    /// Makes the context current on the calling thread (the one that made it). A context that is
+    /// current already is left as it is, which spares EGL a rebinding on every frame.
     pub fn make_current(&self) -> Result<()> {
+        // SAFETY: eglGetCurrentContext only reads this thread's binding.
+        if unsafe { (self.api.get_current_context)() } == self.context {
+            return Ok(());
+        }
         // SAFETY: the handles were made together and are alive.
         let done = unsafe {
             (self.api.make_current)(self.display, self.surface, self.surface, self.context)

@@ -11,11 +11,15 @@ bindings' own `mujoco.Renderer`, on the same MuJoCo as idx (3.17.0), with idx's 
   reference's free camera at 120x120 (written into qpos, kinematics, render, restored), as D4RL's
   reference does.
 
-Prints one JSON line: {"mujoco": ..., "fps": [per repeat]}.
+It serves idx's benchmark, which alternates timed passes of its own and of this script so that
+both sides meet the same moments of a noisy machine: after building the scene and drawing
+--warm-up untimed frames it prints {"mujoco": version}, then for each line "N" on stdin renders N
+frames and prints {"fps": frames per second, "cpu": CPU seconds per frame, all threads}, until stdin closes.
 """
 
 import argparse
 import json
+import sys
 import time
 
 import mujoco
@@ -132,19 +136,22 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--scene", choices=SCENES, required=True)
     parser.add_argument("--model", required=True)
-    parser.add_argument("--frames", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warm-up", type=int, default=5)
     parser.add_argument("--hide-goal", action="store_true")
     parser.add_argument("--mujoco-defaults", action="store_true")
     args = parser.parse_args()
     frame = SCENES[args.scene](args, np.random.default_rng(0))
-    fps = []
-    for _ in range(args.repeats + 1):
-        start = time.perf_counter()
-        for _ in range(args.frames):
+    for _ in range(args.warm_up):
+        frame()
+    print(json.dumps({"mujoco": mujoco.__version__}), flush=True)
+    for line in sys.stdin:
+        frames = int(line)
+        start, cpu = time.perf_counter(), time.process_time()
+        for _ in range(frames):
             frame()
-        fps.append(args.frames / (time.perf_counter() - start))
-    print(json.dumps({"mujoco": mujoco.__version__, "fps": fps[1:]}))
+        seconds = time.perf_counter() - start
+        cpu = (time.process_time() - cpu) / frames
+        print(json.dumps({"fps": frames / seconds, "cpu": cpu}), flush=True)
 
 
 if __name__ == "__main__":
