@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check gpu-paper-cell demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -202,6 +202,11 @@ lint: $(STAMPS)/mujoco
 # `idx doctor --device cuda`, with the fix, where there is no GPU or CUDA plugin.
 gpu-check: export build
 	scripts/gpu-check
+
+# The paper's point-mass cell on one GPU: ID for as many of its 100k steps as fit 8 minutes, beside
+# Pixels+Aug and States, with the paper's numbers (scripts/gpu-paper-cell; pass CELL_ARGS='--minutes 20').
+gpu-paper-cell: export build python
+	scripts/gpu-paper-cell $(CELL_ARGS)
 
 # Rust/JAX train-step ratio for ID at 84 px, batch 256 (configs/point_mass.yaml).
 bench: setup export build

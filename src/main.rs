@@ -124,6 +124,9 @@ enum Command {
         /// Print every part (dataset, stage, head set, rollouts), not only the totals.
         #[arg(long)]
         details: bool,
+        /// Also write the estimate as JSON here: every part's seconds and train steps.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Put idx next to the reference implementation (a checkout of
     /// davidbrandfonbrener/imitation_pretraining): every network's output, every objective's
@@ -284,7 +287,8 @@ enum Import {
 
 #[derive(Subcommand)]
 enum Bench {
-    /// The same exported train step, run by JAX (jit in .venv) and by Rust, alternating A, B, A, B.
+    /// The same exported train step, run by JAX (jit in .venv) and by Rust, alternating A, B, A, B
+    /// (Rust alone on a GPU), with the achieved FLOP/s and its share of the device's peak.
     TrainStep {
         #[arg(long, value_enum, default_value = "id")]
         objective: Objective,
@@ -350,8 +354,8 @@ enum Bench {
         /// `point-mass`, a ported Meta-World task (e.g. pick-place or door-open), or `kitchen`.
         #[arg(long, default_value = "pick-place")]
         env: String,
-        /// Interleaved repeats of (idx and Python at each setting, all threads, and for Meta-World
-        /// `render.crop_viewport`).
+        /// Passes; each times idx and Python side by side at each setting (in alternating order),
+        /// then idx on all threads and, for Meta-World, `render.crop_viewport`.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
         /// Env-steps per environment in each repeat.
@@ -476,7 +480,15 @@ fn main() -> Result<()> {
             path,
             overrides,
             details,
-        } => idx::plan::plan(&path, &overrides.set, &artifacts_dir, cli.device, details),
+            json,
+        } => idx::plan::plan(
+            &path,
+            &overrides.set,
+            &artifacts_dir,
+            cli.device,
+            details,
+            json.as_deref(),
+        ),
         Command::Shapes {
             configs,
             sweeps,

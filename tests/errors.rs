@@ -301,37 +301,43 @@ fn overrides_are_checked_and_a_rerun_with_other_overrides_is_refused() {
     );
 }
 
-/// `scripts/gpu-check` (`make gpu-check`): a bad argument gets its usage, and on a machine without
-/// a GPU it stops at `idx doctor --device cuda` with a message that says so.
+/// `scripts/gpu-check` (`make gpu-check`) and `scripts/gpu-paper-cell` (`make gpu-paper-cell`): a
+/// bad argument gets the usage, and on a machine without a GPU each stops at `idx doctor --device
+/// cuda` with a message that says so.
 #[test]
-fn gpu_check_refuses_bad_arguments_and_a_machine_without_a_gpu() {
-    let script = |args: &[&str]| {
-        let output = Command::new(root().join("scripts/gpu-check"))
-            .args(args)
-            .env("IDX", env!("CARGO_BIN_EXE_idx"))
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&output.stdout).into_owned()
-            + &String::from_utf8_lossy(&output.stderr);
-        (output.status.code(), text)
-    };
-    let (code, text) = script(&["--bogus"]);
-    assert_eq!(code, Some(2), "{text}");
-    assert!(
-        text.contains("unknown argument '--bogus'") && text.contains("usage:"),
-        "{text}"
-    );
-    if Path::new("/dev/nvidia0").exists() {
-        return; // A GPU machine runs the real check with `make gpu-check`.
+fn gpu_scripts_refuse_bad_arguments_and_a_machine_without_a_gpu() {
+    for name in ["gpu-check", "gpu-paper-cell"] {
+        let script = |args: &[&str]| {
+            let output = Command::new(root().join("scripts").join(name))
+                .args(args)
+                .env("IDX", env!("CARGO_BIN_EXE_idx"))
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&output.stdout).into_owned()
+                + &String::from_utf8_lossy(&output.stderr);
+            (output.status.code(), text)
+        };
+        let (code, text) = script(&["--bogus"]);
+        assert_eq!(code, Some(2), "{name}: {text}");
+        assert!(
+            text.contains("unknown argument '--bogus'") && text.contains("usage:"),
+            "{name}: {text}"
+        );
+        if Path::new("/dev/nvidia0").exists() {
+            continue; // A GPU machine runs the real scripts with `make gpu-check` and the cell.
+        }
+        let out = tempfile::tempdir().unwrap();
+        let (code, text) = script(&["--out", out.path().to_str().unwrap()]);
+        assert_eq!(code, Some(1), "{name}: {text}");
+        assert!(
+            text.contains("FAIL  gpus") && text.contains("no GPU is visible"),
+            "{name}: {text}"
+        );
+        assert!(
+            text.contains("idx doctor --device cuda failed"),
+            "{name}: {text}"
+        );
     }
-    let out = tempfile::tempdir().unwrap();
-    let (code, text) = script(&["--out", out.path().to_str().unwrap()]);
-    assert_eq!(code, Some(1), "{text}");
-    assert!(
-        text.contains("FAIL  gpus") && text.contains("no GPU is visible"),
-        "{text}"
-    );
-    assert!(text.contains("idx doctor --device cuda failed"), "{text}");
 }
 
 #[test]

@@ -416,3 +416,72 @@ fn a_full_disk_fails_cleanly_and_keeps_the_previous_checkpoint() {
     );
     assert!(!stage.join("done.json").exists());
 }
+
+/// `scripts/gpu-paper-cell --device cpu` (`make gpu-paper-cell`'s script), shortened: the step
+/// count comes from the plan's rate measured here and the time budget, ID pretrains exactly that
+/// many steps, and the table puts ID, Pixels+Aug and States beside the paper's numbers.
+#[test]
+fn the_paper_cell_runs_shortened_on_the_cpu() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("cell");
+    let mut script = Command::new(root().join("scripts/gpu-paper-cell"));
+    script
+        .env("IDX", env!("CARGO_BIN_EXE_idx"))
+        .args(["--device", "cpu", "--minutes", "0.05", "--out"])
+        .arg(&out);
+    for set in [
+        "render.fast=true",
+        "env.episode_steps=20",
+        "data.pretrain_episodes=10",
+        "data.finetune_episodes=2",
+        "data.finetune_seeds=1",
+        "finetune.steps=20",
+        "finetune.steps_overrides={pixels_aug: 3}",
+        "eval.episodes=20",
+    ] {
+        script.args(["--set", set]);
+    }
+    let output = succeeded(&mut script);
+    let text = String::from_utf8_lossy(&output.stderr).into_owned()
+        + &String::from_utf8_lossy(&output.stdout);
+    eprintln!("{text}");
+    // "ID pretraining: X ms per step ... N of the paper's 100,000 steps fit 0.05 minutes"
+    let steps: u64 = text
+        .split(" of the paper's 100,000 steps fit 0.05 minutes")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no step count printed:\n{text}"));
+    let per_step_ms: f64 = text
+        .split(" ms per step at batch 256")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert_eq!(steps, ((3.0e3 / per_step_ms) as u64).max(1), "{text}");
+
+    let config = Config::load(&root().join("configs/point_mass.yaml")).unwrap();
+    let key = config.pretrain_key(Objective::Id).unwrap();
+    let pretrained = idx::run::pretrain_dir(&out.join("run"), &key).join("checkpoint.json");
+    let checkpoint: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&pretrained).unwrap()).unwrap();
+    assert_eq!(checkpoint["step"], steps, "{}", pretrained.display());
+    let rows = common::summary_matching_evaluations(&out.join("run"));
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r["representation"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["id", "pixels_aug", "states"]);
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    for row in ["| id | ", "| pixels_aug | ", "| states | "] {
+        assert!(table.contains(row), "{table}");
+    }
+    assert!(
+        table.contains("| 0.72 |") && table.contains("| 0.24 |"),
+        "{table}"
+    );
+    assert!(
+        table.contains(&format!("ID pretrained {steps} steps")),
+        "{table}"
+    );
+}

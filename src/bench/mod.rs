@@ -3,18 +3,21 @@
 //! Both sides execute the module `make export` wrote (jax through its serialized `Exported`, Rust
 //! through PJRT), from the same init seed and on the same batch, each reading the metrics back to
 //! the host every step. Runs alternate A (jax), B (Rust), A, B so that machine noise hits both; the
-//! final `ratio` is the median over pairs of (Rust median / jax median) within the pair.
+//! final `ratio` is the median over pairs of (Rust median / jax median) within the pair. On a GPU,
+//! where jax here has no backend, Rust's steps are timed alone. Both report the achieved FLOP/s by
+//! XLA's cost analysis of the step, as a share of the device's peak ([`peak`]).
 
 use crate::config::Objective;
 use crate::jax_reference::{self, JaxServer};
 use crate::runtime::{Client, Device};
 use crate::train::{synthetic_batch, Learner, Schedule};
-use anyhow::{bail, Result};
+use anyhow::Result;
 use std::path::Path;
 use std::time::Instant;
 
 mod eval;
 mod heads;
+mod peak;
 mod render;
 mod sampler;
 
@@ -42,9 +45,6 @@ pub fn train_step(
     pairs: usize,
     steps: usize,
 ) -> Result<()> {
-    if device != Device::Cpu {
-        bail!("bench train-step compares against jax on the CPU; the venv's jax has no GPU backend here");
-    }
     let (config, artifacts) = crate::config::Config::open(config, &[], artifacts_dir)?;
     let set = artifacts.shape_set(&config.pretrain_key(objective)?)?;
     let schedule = Schedule {
@@ -52,21 +52,25 @@ pub fn train_step(
         total_steps: 100_000,
     };
     let batch = synthetic_batch(&set.batch, 1)?;
-    let inputs = tempfile_dir()?;
-    jax_reference::write_batches(&inputs, std::slice::from_ref(&batch))?;
-
     println!(
         "bench train-step: {} ({} parameters)",
         set.shape.key(),
         set.total_params()
     );
-    let mut jax = JaxServer::start(
-        &artifacts.dir,
-        &set.shape.key(),
-        &inputs,
-        config.seed,
-        schedule,
-    )?;
+    // jax here has only its CPU backend: on a GPU, Rust's steps are timed alone.
+    let inputs = tempfile_dir()?;
+    let mut jax = if device == Device::Cpu {
+        jax_reference::write_batches(&inputs, std::slice::from_ref(&batch))?;
+        Some(JaxServer::start(
+            &artifacts.dir,
+            &set.shape.key(),
+            &inputs,
+            config.seed,
+            schedule,
+        )?)
+    } else {
+        None
+    };
     let client = Client::open(device)?;
     let mut learner = Learner::new(&artifacts, &client, set, config.seed, schedule)?;
     let device_batch = batch.upload(&client)?;
@@ -74,7 +78,10 @@ pub fn train_step(
 
     let (mut jax_all, mut rust_all, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     for pair in 1..=pairs {
-        let jax_times = jax.time_steps(steps)?;
+        let jax_times = match jax.as_mut() {
+            Some(jax) => jax.time_steps(steps)?,
+            None => Vec::new(),
+        };
         let rust_times = (0..steps)
             .map(|_| {
                 let start = Instant::now();
@@ -83,32 +90,64 @@ pub fn train_step(
                     .map(|_| start.elapsed().as_secs_f64())
             })
             .collect::<Result<Vec<f64>>>()?;
-        let (a, b) = (median(&jax_times), median(&rust_times));
-        println!(
-            "pair {pair}: jax {a:.4} s/step  rust {b:.4} s/step  rust/jax {:.3}",
-            b / a
-        );
-        ratios.push(b / a);
+        let b = median(&rust_times);
+        if jax_times.is_empty() {
+            println!("pass {pair}: rust {b:.4} s/step");
+        } else {
+            let a = median(&jax_times);
+            println!(
+                "pair {pair}: jax {a:.4} s/step  rust {b:.4} s/step  rust/jax {:.3}",
+                b / a
+            );
+            ratios.push(b / a);
+        }
         jax_all.extend(jax_times);
         rust_all.extend(rust_times);
     }
     let _ = std::fs::remove_dir_all(&inputs);
-    println!(
-        "median jax  {:.4} s/step over {} steps",
-        median(&jax_all),
-        jax_all.len()
+    let rust = median(&rust_all);
+    if !jax_all.is_empty() {
+        println!(
+            "median jax  {:.4} s/step over {} steps",
+            median(&jax_all),
+            jax_all.len()
+        );
+    }
+    println!("median rust {rust:.4} s/step over {} steps", rust_all.len());
+    print_flop_rate(&learner, &client, device, rust)?;
+    if !jax_all.is_empty() {
+        println!("ratio of the medians {:.3}", rust / median(&jax_all));
+        // Each pair's two sides ran back to back, so their ratio cancels the machine's slow drift.
+        println!("ratio {:.3}", median(&ratios));
+    }
+    Ok(())
+}
+
+/// The achieved rate by XLA's FLOP count of the step, and its share of the device's peak.
+fn print_flop_rate(learner: &Learner, client: &Client, device: Device, seconds: f64) -> Result<()> {
+    let Some(flops) = learner.step_flops()? else {
+        println!("FLOP rate: the plugin gives no cost analysis");
+        return Ok(());
+    };
+    let achieved = flops / seconds / 1e9;
+    let kind = client.device_kind()?;
+    let peak = match device {
+        Device::Cpu => peak::this_cpu_peak(),
+        _ => peak::gpu_peak(&kind),
+    };
+    print!(
+        "FLOP rate: {:.2} GFLOP per step (XLA's cost analysis), {achieved:.1} GFLOP/s",
+        flops / 1e9
     );
-    println!(
-        "median rust {:.4} s/step over {} steps",
-        median(&rust_all),
-        rust_all.len()
-    );
-    println!(
-        "ratio of the medians {:.3}",
-        median(&rust_all) / median(&jax_all)
-    );
-    // Each pair's two sides ran back to back, so their ratio cancels the machine's slow drift.
-    println!("ratio {:.3}", median(&ratios));
+    match peak {
+        Some(peak) => println!(
+            ", {:.1} % of the device's peak {:.0} GFLOP/s ({})",
+            100.0 * achieved / peak.gflops,
+            peak.gflops,
+            peak.basis
+        ),
+        None => println!("; no peak listed for {kind} (docs/benchmarks.md)"),
+    }
     Ok(())
 }
 

@@ -328,6 +328,43 @@ impl Estimate {
         self.rows.iter().map(|(_, s)| s).sum()
     }
 
+    /// The estimate for scripts: every part with its seconds (and train steps), the stages'
+    /// totals and the datasets' bytes.
+    pub fn to_json(&self, device: &str) -> serde_json::Value {
+        let parts: Vec<serde_json::Value> = self
+            .rows
+            .iter()
+            .map(|(part, seconds)| {
+                let steps = match &part.work {
+                    Work::Train { steps, .. } => Some(*steps),
+                    _ => None,
+                };
+                serde_json::json!({
+                    "stage": part.stage,
+                    "name": part.name,
+                    "what": part.what,
+                    "work": describe(&part.work),
+                    "steps": steps,
+                    "seconds": seconds,
+                })
+            })
+            .collect();
+        let stages: serde_json::Map<String, serde_json::Value> = self
+            .by_stage()
+            .into_iter()
+            .map(|(stage, seconds)| (stage.to_string(), seconds.into()))
+            .collect();
+        serde_json::json!({
+            "device": device,
+            "runs": self.runs,
+            "total_seconds": self.total(),
+            "stages": stages,
+            "frames_raw_bytes": self.frames_raw,
+            "frames_stored_bytes": self.frames_stored,
+            "parts": parts,
+        })
+    }
+
     pub fn by_stage(&self) -> Vec<(&'static str, f64)> {
         let mut stages: Vec<(&'static str, f64)> = Vec::new();
         for (part, seconds) in &self.rows {
@@ -399,6 +436,7 @@ pub fn plan(
     artifacts_dir: &Path,
     device: Device,
     details: bool,
+    json: Option<&Path>,
 ) -> Result<()> {
     let configs = configs_of(path, overrides)?;
     let artifacts = Artifacts::open(artifacts_dir)?;
@@ -460,6 +498,10 @@ pub fn plan(
         "total     {} (one process at a time on this device)",
         hms(estimate.total())
     );
+    if let Some(json) = json {
+        let text = serde_json::to_vec_pretty(&estimate.to_json(rates.device_name()))?;
+        crate::atomic_file::write_atomic(json, &text)?;
+    }
     Ok(())
 }
 

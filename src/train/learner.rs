@@ -118,6 +118,16 @@ impl Learner {
         &self.client
     }
 
+    /// Floating-point operations of one train step by XLA's cost analysis, where the plugin gives one.
+    pub fn step_flops(&self) -> Result<Option<f64>> {
+        Ok(self.train.cost_analysis()?.and_then(|properties| {
+            properties
+                .into_iter()
+                .find(|(name, _)| name == "flops")
+                .map(|(_, flops)| flops)
+        }))
+    }
+
     /// One update on a device batch (in the manifest's batch order). Only the metrics come back.
     pub fn step(&mut self, batch: &[Buffer]) -> Result<Metrics> {
         let mut borrowed: Vec<&Buffer> = batch.iter().collect();
