@@ -626,7 +626,7 @@ fn main() -> Result<()> {
         ),
         Command::Bench {
             bench: Bench::Sampler { dir, sizes },
-        } => idx::bench::sampler(&dir, &sizes),
+        } => idx::bench::sampler(&dir, &sizes, cli.device),
         Command::Bench {
             bench:
                 Bench::Render {

@@ -39,6 +39,10 @@ pub struct SamplerBench {
     /// does) instead of synthetic ones.
     #[arg(long)]
     pub from: Option<std::path::PathBuf>,
+    /// Only the device-resident path against host-fed batches, on synthetic episodes held in
+    /// memory (no store written): `--episodes 1000` is pick-place's 251,000 frames (10.8 GB).
+    #[arg(long)]
+    pub device_resident_only: bool,
 }
 
 fn synthetic_episode(image: usize, length: usize, e: usize) -> Episode {
@@ -140,7 +144,26 @@ fn frame_bytes_on_disk(store: &Store, index: &Index) -> u64 {
         .sum()
 }
 
-pub fn sampler(dir: &Path, bench: &SamplerBench) -> Result<()> {
+pub fn sampler(dir: &Path, bench: &SamplerBench, device: Device) -> Result<()> {
+    if bench.device_resident_only {
+        let episodes: Vec<Episode> = (0..bench.episodes)
+            .map(|e| synthetic_episode(bench.image_size, bench.length, e))
+            .collect();
+        let specs = crate::batch_layout::transitions(
+            bench.batch as u32,
+            bench.image_size as u32,
+            4,
+            1,
+            18,
+            true,
+        );
+        return device_resident(bench, &episodes, &specs, device);
+    }
+    ensure!(
+        device == Device::Cpu,
+        "bench sampler times host stores; on {} use --device-resident-only",
+        device.name()
+    );
     let stores = match &bench.from {
         Some(from) => [
             ("raw", copied_store(&dir.join("from-raw"), from, false)?),
@@ -230,8 +253,7 @@ pub fn sampler(dir: &Path, bench: &SamplerBench) -> Result<()> {
     );
     // Loaded episodes are the same arrays from either store, so the device-resident path (and the
     // host-fed one) sees no difference once the store is loaded: only the load time above.
-    device_resident(bench, &in_memory, &specs)?;
-    Ok(())
+    device_resident(bench, &in_memory, &specs, device)
 }
 
 /// Batches reaching the device, host-fed (sampled on the host, every array copied) against
@@ -242,6 +264,7 @@ fn device_resident(
     bench: &SamplerBench,
     episodes: &Vec<Episode>,
     specs: &[TensorSpec],
+    device: Device,
 ) -> Result<()> {
     let sampler = TransitionSampler::new(episodes)?;
     let observations: usize = episodes.iter().map(|e| e.len() + 1).sum();
@@ -273,7 +296,7 @@ fn device_resident(
         );
         return Ok(());
     };
-    let client = Client::open(Device::Cpu)?;
+    let client = Client::open(device)?;
     let dataset = DeviceDataset::upload(&client, set, episodes, &set.shape.key())?;
     let gather = Gather::new(&artifacts, &client, set, &dataset, specs)?;
     let timed = |f: &mut dyn FnMut(u64) -> Result<()>| -> Result<f64> {
