@@ -174,6 +174,8 @@ struct Target {
     platform_version: String,
     device: &'static str,
     device_kind: String,
+    /// The device description's attributes (a GPU's compute capability and core count).
+    device_attributes: String,
     host_cpu: String,
 }
 
@@ -195,6 +197,7 @@ impl Target {
             platform_version,
             device: client.device.name(),
             device_kind: client.device_kind()?,
+            device_attributes: client.device_attributes()?.join(", "),
             host_cpu: host_cpu(),
         })
     }
@@ -220,6 +223,7 @@ fn key_for(target: &Target, module: &[u8], options: Option<&[u8]>) -> [u8; 32] {
     field(target.platform_version.as_bytes());
     field(target.device.as_bytes());
     field(target.device_kind.as_bytes());
+    field(target.device_attributes.as_bytes());
     field(target.host_cpu.as_bytes());
     digest.finalize().into()
 }
@@ -285,6 +289,7 @@ mod tests {
             platform_version: "12.8".into(),
             device: "cuda",
             device_kind: "NVIDIA H100 80GB HBM3".into(),
+            device_attributes: "compute_capability=9.0, core_count=132".into(),
             host_cpu: "model name: Intel Xeon Platinum 8480+\nflags: avx512f".into(),
         };
         let module = b"module";
@@ -300,6 +305,12 @@ mod tests {
             ..h100.clone()
         };
         assert_ne!(key, key_for(&older_cpu, module, None));
+        // The same kind's text at another compute capability.
+        let other_capability = Target {
+            device_attributes: "compute_capability=8.0, core_count=132".into(),
+            ..h100.clone()
+        };
+        assert_ne!(key, key_for(&other_capability, module, None));
         // An entry stored under one key is refused under the other.
         let stored = entry(&key, b"compiled program");
         assert_eq!(read_entry(&stored, &key_for(&a100, module, None)), None);

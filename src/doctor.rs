@@ -83,8 +83,13 @@ fn plugin(device: Device) -> Result<String> {
     let client = Client::open(device)?;
     let (platform, version) = client.platform()?;
     let (major, minor) = client.plugin().version;
+    let mut device_text = client.device_kind()?;
+    let attributes = client.device_attributes()?;
+    if !attributes.is_empty() {
+        device_text = format!("{device_text}: {}", attributes.join(", "));
+    }
     Ok(format!(
-        "{}: {} (PJRT C API {major}.{minor}, platform {platform} {version})",
+        "{}: {} (PJRT C API {major}.{minor}, platform {platform} {version}, device {device_text})",
         device.name(),
         path.display()
     ))

@@ -75,7 +75,7 @@ pub fn cpu_peak(cores: usize, cpuinfo: &str, max_khz: Option<f64>) -> Option<Pea
     })
 }
 
-/// This machine's CPU peak, from `/proc/cpuinfo` and cpufreq's maximum clock.
+/// The host CPU's peak, from `/proc/cpuinfo` and cpufreq's maximum clock.
 pub fn this_cpu_peak() -> Option<Peak> {
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").ok()?;
     let max_khz = std::fs::read_to_string("/sys/devices/system/cpu/cpu0/cpufreq/cpuinfo_max_freq")

@@ -155,23 +155,50 @@ impl Client {
         &self.inner.plugin
     }
 
+    fn device_description(&self) -> Result<*mut ffi::PJRT_DeviceDescription> {
+        let plugin = &self.inner.plugin;
+        let mut description = args!(PJRT_Device_GetDescription_Args);
+        description.device = self.inner.device;
+        plugin.check("PJRT_Device_GetDescription", unsafe {
+            (plugin.api().PJRT_Device_GetDescription.unwrap())(&mut description)
+        })?;
+        Ok(description.device_description)
+    }
+
     /// The device's kind as the plugin reports it (the GPU's model, e.g. `NVIDIA H100 80GB HBM3`;
     /// `cpu` on the CPU plugin), part of what identifies a compiled executable.
     pub fn device_kind(&self) -> Result<String> {
         let plugin = &self.inner.plugin;
         let api = plugin.api();
-        let mut description = args!(PJRT_Device_GetDescription_Args);
-        description.device = self.inner.device;
-        plugin.check("PJRT_Device_GetDescription", unsafe {
-            (api.PJRT_Device_GetDescription.unwrap())(&mut description)
-        })?;
         let mut kind = args!(PJRT_DeviceDescription_Kind_Args);
-        kind.device_description = description.device_description;
+        kind.device_description = self.device_description()?;
         plugin.check("PJRT_DeviceDescription_Kind", unsafe {
             (api.PJRT_DeviceDescription_Kind.unwrap())(&mut kind)
         })?;
         // SAFETY: the description owns the string for the client's lifetime; it is copied here.
         Ok(unsafe { owned_string(kind.device_kind, kind.device_kind_size) })
+    }
+
+    /// The device description's attributes as `name=value`, sorted (for CUDA, e.g.
+    /// `compute_capability=9.0` and `core_count=132`); empty where the plugin reports none.
+    pub fn device_attributes(&self) -> Result<Vec<String>> {
+        let plugin = &self.inner.plugin;
+        let Some(attributes) = plugin.api().PJRT_DeviceDescription_Attributes else {
+            return Ok(Vec::new());
+        };
+        let mut args = args!(PJRT_DeviceDescription_Attributes_Args);
+        args.device_description = self.device_description()?;
+        plugin.check("PJRT_DeviceDescription_Attributes", unsafe {
+            attributes(&mut args)
+        })?;
+        // SAFETY: the description owns the attributes for the client's lifetime; copied here.
+        let values = unsafe { super::plugin::named_values(args.attributes, args.num_attributes) };
+        let mut text: Vec<String> = values
+            .into_iter()
+            .map(|(name, value)| format!("{name}={value}"))
+            .collect();
+        text.sort();
+        Ok(text)
     }
 
     /// The platform's name and version as the plugin reports them (e.g. `cpu`, `<unknown>`), part

@@ -140,29 +140,12 @@ impl Executable {
             args.executable = executable;
             let call = unsafe { analyse(&mut args) };
             plugin.check("PJRT_Executable_GetCostAnalysis", call)?;
-            if args.num_properties == 0 {
-                return Ok(Some(Vec::new()));
-            }
             // SAFETY: the executable owns the properties until it is destroyed, after `f` returns.
             let properties =
-                unsafe { std::slice::from_raw_parts(args.properties, args.num_properties) };
-            let numeric = properties.iter().filter_map(|p| {
-                // SAFETY: the name is the plugin's string of `name_size` bytes; the union's
-                // member is the one `type_` names.
-                let name = unsafe { super::plugin::owned_string(p.name, p.name_size) };
-                let value = unsafe {
-                    match p.type_ {
-                        ffi::PJRT_NamedValue_Type::PJRT_NamedValue_kFloat => {
-                            p.__bindgen_anon_1.float_value as f64
-                        }
-                        ffi::PJRT_NamedValue_Type::PJRT_NamedValue_kInt64 => {
-                            p.__bindgen_anon_1.int64_value as f64
-                        }
-                        _ => return None,
-                    }
-                };
-                Some((name, value))
-            });
+                unsafe { super::plugin::named_values(args.properties, args.num_properties) };
+            let numeric = properties
+                .into_iter()
+                .filter_map(|(name, value)| Some((name, value.number()?)));
             Ok(Some(numeric.collect()))
         })
     }

@@ -266,6 +266,73 @@ fn site_packages(venv: &Path) -> Vec<PathBuf> {
     found
 }
 
+/// A value of a PJRT named-value list (device attributes, cost analysis), copied out.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NamedValue {
+    Text(String),
+    Int(i64),
+    Ints(Vec<i64>),
+    Float(f32),
+    Bool(bool),
+}
+
+impl NamedValue {
+    /// The value as a number, for the numeric kinds.
+    pub fn number(&self) -> Option<f64> {
+        match self {
+            NamedValue::Int(v) => Some(*v as f64),
+            NamedValue::Float(v) => Some(*v as f64),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for NamedValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NamedValue::Text(v) => write!(f, "{v}"),
+            NamedValue::Int(v) => write!(f, "{v}"),
+            NamedValue::Ints(v) => write!(f, "{v:?}"),
+            NamedValue::Float(v) => write!(f, "{v}"),
+            NamedValue::Bool(v) => write!(f, "{v}"),
+        }
+    }
+}
+
+/// Copies of the `count` named values PJRT returned at `values`.
+///
+/// # Safety
+/// `values` points to `count` named values whose names and payloads are alive for the call.
+pub(crate) unsafe fn named_values(
+    values: *const ffi::PJRT_NamedValue,
+    count: usize,
+) -> Vec<(String, NamedValue)> {
+    use ffi::PJRT_NamedValue_Type as Type;
+    if count == 0 || values.is_null() {
+        return Vec::new();
+    }
+    // SAFETY: as the caller guarantees; the union member read is the one `type_` names.
+    unsafe { std::slice::from_raw_parts(values, count) }
+        .iter()
+        .map(|v| unsafe {
+            let name = owned_string(v.name, v.name_size);
+            let value = match v.type_ {
+                Type::PJRT_NamedValue_kString => {
+                    NamedValue::Text(owned_string(v.__bindgen_anon_1.string_value, v.value_size))
+                }
+                Type::PJRT_NamedValue_kInt64 => NamedValue::Int(v.__bindgen_anon_1.int64_value),
+                Type::PJRT_NamedValue_kInt64List => NamedValue::Ints(
+                    std::slice::from_raw_parts(v.__bindgen_anon_1.int64_array_value, v.value_size)
+                        .to_vec(),
+                ),
+                Type::PJRT_NamedValue_kFloat => NamedValue::Float(v.__bindgen_anon_1.float_value),
+                Type::PJRT_NamedValue_kBool => NamedValue::Bool(v.__bindgen_anon_1.bool_value),
+            };
+            (name, value)
+        })
+        .collect()
+}
+
 /// A C string view for PJRT's (pointer, size) string arguments.
 pub(crate) fn c_str(s: &str) -> (*const c_char, usize) {
     (s.as_ptr() as *const c_char, s.len())
@@ -279,4 +346,36 @@ pub(crate) unsafe fn owned_string(ptr: *const c_char, len: usize) -> String {
     // SAFETY: as the caller guarantees.
     String::from_utf8_lossy(unsafe { std::slice::from_raw_parts(ptr as *const u8, len) })
         .into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn named_values_are_copied_by_their_kind() {
+        let (kind, count) = ("compute_capability", "core_count");
+        let mut text = args!(PJRT_NamedValue);
+        (text.name, text.name_size) = c_str(kind);
+        text.type_ = ffi::PJRT_NamedValue_Type::PJRT_NamedValue_kString;
+        text.__bindgen_anon_1.string_value = c_str("9.0").0;
+        text.value_size = 3;
+        let mut int = args!(PJRT_NamedValue);
+        (int.name, int.name_size) = c_str(count);
+        int.type_ = ffi::PJRT_NamedValue_Type::PJRT_NamedValue_kInt64;
+        int.__bindgen_anon_1.int64_value = 132;
+        let list = [text, int];
+        // SAFETY: both values and the strings they point to live through the call.
+        let values = unsafe { named_values(list.as_ptr(), list.len()) };
+        assert_eq!(
+            values,
+            [
+                (kind.to_string(), NamedValue::Text("9.0".into())),
+                (count.to_string(), NamedValue::Int(132)),
+            ]
+        );
+        assert_eq!(values[1].1.number(), Some(132.0));
+        assert_eq!(values[0].1.number(), None);
+        assert!(unsafe { named_values(std::ptr::null(), 0) }.is_empty());
+    }
 }
