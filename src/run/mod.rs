@@ -20,6 +20,7 @@
 
 mod csv_log;
 mod evaluate;
+mod fits;
 mod heads;
 mod keys;
 mod layout;
@@ -169,6 +170,7 @@ impl Run {
             )
         })?;
         check_stages(&config)?;
+        fits::check_device_frames(&config, client)?;
         let dir = options
             .out
             .clone()

@@ -201,6 +201,19 @@ impl Client {
         Ok(text)
     }
 
+    /// The most the device's allocator may hold, where the plugin reports a limit (a CUDA
+    /// client's share of its GPU, `IDX_GPU_MEMORY_FRACTION`); None on the CPU plugin.
+    pub fn memory_limit(&self) -> Option<u64> {
+        let plugin = &self.inner.plugin;
+        let stats = plugin.api().PJRT_Device_MemoryStats?;
+        let mut args = args!(PJRT_Device_MemoryStats_Args);
+        args.device = self.inner.device;
+        plugin
+            .check("PJRT_Device_MemoryStats", unsafe { stats(&mut args) })
+            .ok()?;
+        (args.bytes_limit_is_set && args.bytes_limit > 0).then_some(args.bytes_limit as u64)
+    }
+
     /// The platform's name and version as the plugin reports them (e.g. `cpu`, `<unknown>`), part
     /// of what identifies a compiled executable.
     pub fn platform(&self) -> Result<(String, String)> {
