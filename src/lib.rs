@@ -14,6 +14,7 @@ pub mod config;
 pub mod data;
 pub mod doctor;
 pub mod envs;
+pub mod host_memory;
 pub mod interrupt;
 pub mod jax_reference;
 pub mod npy;

@@ -57,6 +57,9 @@ enum Command {
         /// Stop after the pretraining stage.
         #[arg(long)]
         pretrain_only: bool,
+        /// Start even where the plan's estimate passes a day (asked on a terminal only).
+        #[arg(long)]
+        yes: bool,
         /// Keep datasets and encoders under this shared root, keyed by what determines them
         /// (`idx sweep` passes it to its runs).
         #[arg(long, hide = true)]
@@ -106,6 +109,9 @@ enum Command {
         /// running.
         #[arg(long, num_args = 0..=1, default_missing_value = "8")]
         slurm: Option<usize>,
+        /// Start even where the plan's estimate passes a day (asked on a terminal only).
+        #[arg(long)]
+        yes: bool,
     },
     /// The paper's figures (PNG, SVG) and markdown tables from a sweep directory's finished runs.
     Report {
@@ -127,6 +133,9 @@ enum Command {
         /// Also write the estimate as JSON here: every part's seconds and train steps.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Runs at once on the node (as `idx sweep --workers`): prints the node's memory totals.
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
     },
     /// Put idx next to the reference implementation (a checkout of
     /// davidbrandfonbrener/imitation_pretraining): every network's output, every objective's
@@ -411,8 +420,24 @@ fn main() -> Result<()> {
             resume,
             threads,
             pretrain_only,
+            yes,
             shared,
         } => {
+            // A sweep's runs (`--shared`) were planned by the sweep.
+            if shared.is_none() {
+                let loaded = idx::config::Config::load_with(&config, &overrides.set)?;
+                let out = out
+                    .clone()
+                    .unwrap_or_else(|| loaded.default_run_dir(&overrides.set));
+                let start = idx::plan::Start {
+                    out: &out,
+                    shared: None,
+                    workers: 1,
+                    yes,
+                };
+                let client = idx::runtime::Client::open(cli.device)?;
+                idx::plan::before_start(&config, &overrides.set, &artifacts_dir, &client, &start)?;
+            }
             let options = idx::run::RunOptions {
                 out,
                 resume,
@@ -450,7 +475,22 @@ fn main() -> Result<()> {
             threads,
             shard,
             slurm,
+            yes,
         } => {
+            if slurm.is_none() {
+                let loaded = idx::sweep::Sweep::load_with(&sweep, &overrides.set)?;
+                let out = out
+                    .clone()
+                    .unwrap_or_else(|| idx::sweep::default_out(&loaded));
+                let start = idx::plan::Start {
+                    out: &out,
+                    shared: Some(&out.join("shared")),
+                    workers,
+                    yes,
+                };
+                let client = idx::runtime::Client::open(cli.device)?;
+                idx::plan::before_start(&sweep, &overrides.set, &artifacts_dir, &client, &start)?;
+            }
             let options = idx::sweep::SweepOptions {
                 out,
                 workers,
@@ -481,13 +521,17 @@ fn main() -> Result<()> {
             overrides,
             details,
             json,
+            workers,
         } => idx::plan::plan(
             &path,
             &overrides.set,
             &artifacts_dir,
             cli.device,
-            details,
-            json.as_deref(),
+            &idx::plan::PlanOptions {
+                details,
+                json,
+                workers,
+            },
         ),
         Command::Shapes {
             configs,

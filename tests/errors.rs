@@ -395,3 +395,74 @@ fn a_run_directory_without_its_rendering_is_refused() {
     );
     assert!(!out.join("data").exists(), "nothing may be generated");
 }
+
+/// A run whose datasets need more disk than is free, and a sweep whose workers' device-resident
+/// frames need more memory than the host has, are refused before any work, naming the fix; the
+/// plan's figures come first.
+#[test]
+fn runs_that_the_disk_or_memory_cannot_hold_are_refused_before_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    // More raw 48 px point-mass episodes (101 frames each) than the disk has room for.
+    let free = Command::new("df")
+        .args(["-B1", "--output=avail"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let free: u64 = String::from_utf8_lossy(&free.stdout)
+        .lines()
+        .nth(1)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let episodes = format!("data.pretrain_episodes={}", free / (101 * 48 * 48 * 3) + 1);
+    let (ok, err) = idx(
+        &[
+            "run",
+            &smoke(),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            &episodes,
+            "--set",
+            "data.compress=false",
+        ],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("the datasets still to write take")
+            && err.contains(&format!("free under {}", out.display()))
+            && err.contains("another --out"),
+        "{err}"
+    );
+    assert!(
+        err.contains("disk: ") && err.contains("memory: peak host RAM"),
+        "{err}"
+    );
+    assert!(!out.exists(), "{err}");
+    let sweep_out = dir.path().join("sweep");
+    let (ok, err) = idx(
+        &[
+            "sweep",
+            "sweeps/smoke.yaml",
+            "--set",
+            "pretrain.device_frames=808",
+            "--workers",
+            "100000",
+            "--out",
+            sweep_out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("100000 runs at once would each hold")
+            && err.contains("than the host's available memory")
+            && err.contains("--set pretrain.device_frames=null"),
+        "{err}"
+    );
+    assert!(err.contains("node, 100000 runs at once"), "{err}");
+    assert!(!sweep_out.exists(), "{err}");
+}

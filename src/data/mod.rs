@@ -24,5 +24,5 @@ pub use kitchen_import::{import_kitchen, ImportSummary};
 pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
 pub use select::{materialize, relay_selections, Selection};
-pub use source::{EpisodeSource, StreamedStore};
+pub use source::{EpisodeSource, StreamedStore, STREAM_CACHE_BYTES};
 pub use store::{DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -7,16 +7,21 @@
 //! Each part's time comes from a rate measured on the device (`rates`), so an estimate is counts
 //! divided by rates; start-up, compilation (cached) and writing files are not in it.
 
+mod memory;
 mod rates;
+mod start;
 
 use crate::artifacts::{Artifacts, ShapeKey};
 use crate::config::{Config, Objective, Override, Representation};
 use crate::runtime::Device;
 use anyhow::{Context, Result};
 use std::collections::BTreeSet;
+use std::io::Write;
 use std::path::Path;
 
+pub use memory::StageMemory;
 pub use rates::{EnvLoad, Rates};
+pub use start::{before_start, Start};
 
 /// One piece of work of a run, in the units its rate is measured in.
 #[derive(Clone, Debug, PartialEq)]
@@ -321,6 +326,18 @@ pub struct Estimate {
     /// measured zstd ratio).
     pub frames_raw: f64,
     pub frames_stored: f64,
+    /// Each dataset to generate, once: its directory name under a sweep's shared root (its plan
+    /// hash), its name in a run, and its stored bytes.
+    pub datasets: Vec<Dataset>,
+    /// The stage peaks of the run that needs the most host memory, and its name.
+    pub memory: Vec<StageMemory>,
+    pub memory_run: String,
+}
+
+pub struct Dataset {
+    pub shared: String,
+    pub name: String,
+    pub stored_bytes: f64,
 }
 
 impl Estimate {
@@ -383,8 +400,17 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
     let mut rows = Vec::new();
     let mut shared_skipped = 0;
     let (mut frames_raw, mut frames_stored) = (0.0, 0.0);
+    let mut datasets = Vec::new();
+    let (mut memory, mut memory_run) = (Vec::new(), String::new());
+    let device = rates.device();
     for config in configs {
-        for part in parts_of(config)? {
+        let parts = parts_of(config)?;
+        let stages = memory::of_run(config, &parts, device, rates)?;
+        let host = |stages: &[StageMemory]| memory::peak(stages).0;
+        if memory.is_empty() || host(&stages) > host(&memory) || host(&stages).is_nan() {
+            (memory, memory_run) = (stages, config.name.clone());
+        }
+        for part in parts {
             if let Some(key) = &part.shared_as {
                 if !seen.insert(key.clone()) {
                     shared_skipped += 1;
@@ -394,11 +420,18 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
             if let Work::Generate { frames, .. } = part.work {
                 let raw = frames as f64 * (config.env.image_size as f64).powi(2) * 3.0;
                 let compress = config.data.as_ref().is_none_or(|d| d.compress);
-                frames_raw += raw;
-                frames_stored += match compress {
+                let stored = match compress {
                     true => raw / rates.frame_ratio(config)?,
                     false => raw,
                 };
+                frames_raw += raw;
+                frames_stored += stored;
+                let shared = part.shared_as.as_deref().unwrap_or_default();
+                datasets.push(Dataset {
+                    shared: shared.trim_start_matches("data ").to_string(),
+                    name: part.name.clone(),
+                    stored_bytes: stored,
+                });
             }
             let seconds = rates.seconds(config, &part.work)?;
             rows.push((part, seconds));
@@ -410,6 +443,9 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
         shared_skipped,
         frames_raw,
         frames_stored,
+        datasets,
+        memory,
+        memory_run,
     })
 }
 
@@ -429,14 +465,14 @@ fn configs_of(path: &Path, overrides: &[Override]) -> Result<Vec<Config>> {
     }
 }
 
-/// `idx plan`: prints the work of a config or sweep and its estimated time on `device`.
+/// `idx plan`: prints the work of a config or sweep and its estimated time, memory and disk on
+/// `device`, for `workers` runs at once.
 pub fn plan(
     path: &Path,
     overrides: &[Override],
     artifacts_dir: &Path,
     device: Device,
-    details: bool,
-    json: Option<&Path>,
+    options: &PlanOptions,
 ) -> Result<()> {
     let configs = configs_of(path, overrides)?;
     let artifacts = Artifacts::open(artifacts_dir)?;
@@ -451,57 +487,157 @@ pub fn plan(
     let mut rates = Rates::open(&artifacts, device)?;
     let estimate = estimate(&configs, &mut rates)?;
     rates.save()?;
-    println!(
+    let mut out = std::io::stdout().lock();
+    print_header(&mut out, path, &estimate, &rates)?;
+    if options.details {
+        for (part, seconds) in &estimate.rows {
+            writeln!(
+                out,
+                "  {:<9} {:<58} {}  {}",
+                part.stage,
+                part.what,
+                describe(&part.work),
+                hms(*seconds)
+            )?;
+        }
+    }
+    print_figures(
+        &mut out,
+        &estimate,
+        rates.device(),
+        options.workers,
+        options.details,
+    )?;
+    if let Some(json) = &options.json {
+        let text = serde_json::to_vec_pretty(&estimate.to_json(rates.device_name()))?;
+        crate::atomic_file::write_atomic(json, &text)?;
+    }
+    Ok(())
+}
+
+/// `idx plan`'s choices beside the config.
+pub struct PlanOptions {
+    /// Print every part, and every stage's memory.
+    pub details: bool,
+    /// Also write the estimate as JSON here.
+    pub json: Option<std::path::PathBuf>,
+    /// Runs at once on the node (a sweep's `--workers`): the node's totals.
+    pub workers: usize,
+}
+
+fn print_header(
+    out: &mut dyn Write,
+    path: &Path,
+    estimate: &Estimate,
+    rates: &Rates,
+) -> Result<()> {
+    writeln!(
+        out,
         "plan: {} ({} run{}) on {}; rates from {}",
         path.display(),
         estimate.runs,
         if estimate.runs == 1 { "" } else { "s" },
         rates.device_name(),
         rates.path().display()
-    );
-    if details {
-        for (part, seconds) in &estimate.rows {
-            println!(
-                "  {:<9} {:<58} {}  {}",
-                part.stage,
-                part.what,
-                describe(&part.work),
-                hms(*seconds)
-            );
-        }
-    }
+    )?;
+    Ok(())
+}
+
+/// The plan's work, disk, memory and time, as `idx plan` and every run print them.
+fn print_figures(
+    out: &mut dyn Write,
+    estimate: &Estimate,
+    device: Device,
+    workers: usize,
+    details: bool,
+) -> Result<()> {
     let mut totals = Totals::default();
     for (part, _) in &estimate.rows {
         totals.add(&part.work);
     }
-    println!(
+    writeln!(
+        out,
         "work: {} env-steps rendered for data, {} train steps, {} encoder calls, {} rollout env-steps",
         totals.generate, totals.train, totals.encode, totals.rollout
-    );
+    )?;
     if estimate.shared_skipped > 0 {
-        println!(
+        writeln!(
+            out,
             "shared parts counted once: {} repeats left out",
             estimate.shared_skipped
-        );
+        )?;
     }
-    println!(
-        "disk: {} of dataset frames raw, {} as stored ({:.0}x: zstd at each env's measured ratio, \
-         where data.compress)",
-        size(estimate.frames_raw),
-        size(estimate.frames_stored),
-        estimate.frames_raw / estimate.frames_stored.max(1.0)
-    );
+    match estimate.frames_stored.is_nan() {
+        true => writeln!(
+            out,
+            "disk: {} of dataset frames raw; their zstd size is not measured yet on this env \
+             (`idx plan` measures it)",
+            size(estimate.frames_raw)
+        ),
+        false => writeln!(
+            out,
+            "disk: {} of dataset frames raw, {} as stored ({:.0}x: zstd at each env's measured \
+             ratio, where data.compress)",
+            size(estimate.frames_raw),
+            size(estimate.frames_stored),
+            estimate.frames_raw / estimate.frames_stored.max(1.0)
+        ),
+    }?;
+    let (host, device_bytes) = memory::peak(&estimate.memory);
+    let on = match estimate.runs {
+        1 => String::new(),
+        _ => format!(" (of its runs, {}'s)", estimate.memory_run),
+    };
+    match device {
+        Device::Cpu => writeln!(
+            out,
+            "memory: peak host RAM {}{on}; on the CPU the graphs' buffers and device-resident \
+             frames are host memory",
+            size(host)
+        ),
+        _ => writeln!(
+            out,
+            "memory: peak host RAM {}, device memory {}{on}",
+            size(host),
+            size(device_bytes)
+        ),
+    }?;
+    if details {
+        for stage in &estimate.memory {
+            writeln!(
+                out,
+                "  {:<9} host {:>9}  device {:>9}",
+                stage.stage,
+                size(stage.host),
+                size(stage.device)
+            )?;
+        }
+    }
+    if workers > 1 {
+        let per_gpu = match device {
+            Device::Cpu => String::new(),
+            _ => format!(", device memory {} on each GPU", size(device_bytes)),
+        };
+        writeln!(
+        out,
+            "node, {workers} runs at once: host RAM up to {} ({workers} x the largest run's peak){per_gpu}",
+            size(workers as f64 * host)
+        )?;
+    }
     for (stage, seconds) in estimate.by_stage() {
-        println!("  {stage:<9} {}", hms(seconds));
+        writeln!(out, "  {stage:<9} {}", hms(seconds))?;
     }
-    println!(
-        "total     {} (one process at a time on this device)",
-        hms(estimate.total())
-    );
-    if let Some(json) = json {
-        let text = serde_json::to_vec_pretty(&estimate.to_json(rates.device_name()))?;
-        crate::atomic_file::write_atomic(json, &text)?;
-    }
+    match estimate.total().is_nan() {
+        true => writeln!(
+            out,
+            "total     not measured yet on this device: `idx plan` measures its rates once"
+        ),
+        false => writeln!(
+            out,
+            "total     {} (one process at a time on this device)",
+            hms(estimate.total())
+        ),
+    }?;
     Ok(())
 }
 
@@ -539,17 +675,24 @@ fn describe(work: &Work) -> String {
     }
 }
 
-/// Bytes as `12.3 GB` or `45.6 MB`.
+/// Bytes as `12.3 GB`, `45.6 MB` or `7.8 kB`, or `unmeasured`.
 fn size(bytes: f64) -> String {
-    if bytes >= 1e9 {
+    if bytes.is_nan() {
+        "unmeasured".into()
+    } else if bytes >= 1e9 {
         format!("{:.1} GB", bytes / 1e9)
-    } else {
+    } else if bytes >= 1e6 {
         format!("{:.1} MB", bytes / 1e6)
+    } else {
+        format!("{:.1} kB", bytes / 1e3)
     }
 }
 
 /// Seconds as `1h02m`, `3m05s` or `12.3s`.
 pub fn hms(seconds: f64) -> String {
+    if seconds.is_nan() {
+        return "unmeasured".into();
+    }
     let s = seconds.max(0.0);
     if s >= 3600.0 {
         format!(

@@ -3,6 +3,8 @@
 //! per device and kept in `rates.json` (under `$IDX_CACHE`, else beside the artifacts), so a
 //! second plan of the same shapes measures nothing. A measurement runs the real graphs on
 //! synthetic batches, and the real environments on random actions, for about a second each.
+//! Memory is kept the same way: each graph's device bytes by XLA's buffer assignment, the
+//! resident bytes a set of environments adds, and the process's own when its client has opened.
 
 use super::Work;
 use crate::artifacts::{Artifacts, ShapeKey};
@@ -52,11 +54,27 @@ pub struct Rates<'a> {
     path: PathBuf,
     /// Every device's table (so saving keeps the others'), by identity, then item.
     all: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Measure what is not kept yet (`idx plan`), or leave it unknown, NaN (the plan a run prints
+    /// off a terminal measures nothing).
+    measure: bool,
+    /// This process's resident bytes once its client had opened.
+    process_bytes: Option<f64>,
 }
 
 impl<'a> Rates<'a> {
     /// The rates of `device`, read from `rates.json` if it holds any.
     pub fn open(artifacts: &'a Artifacts, device: Device) -> Result<Rates<'a>> {
+        Rates::with_client(artifacts, Client::open(device)?, true)
+    }
+
+    /// The rates of `client`'s device; with `measure` false, what `rates.json` does not hold yet
+    /// is unknown (NaN) instead of measured.
+    pub fn with_client(
+        artifacts: &'a Artifacts,
+        client: Client,
+        measure: bool,
+    ) -> Result<Rates<'a>> {
+        let process_bytes = resident_bytes();
         let dir = crate::compile_cache::CompileCache::from_env()
             .dir()
             .map_or_else(|| artifacts.dir.clone(), Path::to_path_buf);
@@ -71,7 +89,6 @@ impl<'a> Rates<'a> {
             }),
             Err(_) => BTreeMap::new(),
         };
-        let client = Client::open(device)?;
         let (platform, version) = client.platform()?;
         let threads = crate::envs::default_threads();
         // The plugin's platform and version, and the env worker threads (rendering on CPU).
@@ -86,11 +103,17 @@ impl<'a> Rates<'a> {
             identity,
             path,
             all,
+            measure,
+            process_bytes,
         })
     }
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    pub fn device(&self) -> Device {
+        self.client().device
     }
 
     pub fn device_name(&self) -> &str {
@@ -128,18 +151,70 @@ impl<'a> Rates<'a> {
         })
     }
 
-    /// A cached value, or `measure`'s (then cached).
+    /// A cached value, or `measure`'s (then cached), or NaN where this plan measures nothing.
+    /// A negative value is kept for "the plugin cannot tell", and read back as NaN.
     fn cached(&mut self, item: String, measure: impl FnOnce(&Self) -> Result<f64>) -> Result<f64> {
         if let Some(&value) = self.all.get(&self.identity).and_then(|t| t.get(&item)) {
-            return Ok(value);
+            return Ok(if value < 0.0 { f64::NAN } else { value });
+        }
+        if !self.measure {
+            return Ok(f64::NAN);
         }
         eprintln!("plan: measuring {item}");
         let value = measure(self).with_context(|| format!("measuring {item}"))?;
+        self.keep(item, value);
+        Ok(if value < 0.0 { f64::NAN } else { value })
+    }
+
+    fn keep(&mut self, item: String, value: f64) {
         self.all
             .entry(self.identity.clone())
             .or_default()
             .insert(item, value);
-        Ok(value)
+    }
+
+    /// Bytes one graph of a shape set holds on the device while it runs (XLA's buffer
+    /// assignment: arguments, outputs, temporaries and code), NaN where the plugin cannot tell.
+    pub fn graph_memory(&mut self, shape: &ShapeKey, graph: &str) -> Result<f64> {
+        self.cached(format!("memory {graph} {}", shape.key()), |rates| {
+            let set = rates.artifacts.shape_set(shape)?;
+            let executable = rates.artifacts.compile(rates.client(), set, graph)?;
+            Ok(executable
+                .memory_stats()?
+                .map_or(-1.0, |stats| stats.while_running() as f64))
+        })
+    }
+
+    /// The resident bytes of an idx process before any work: the XLA client and its plugin. It
+    /// costs only a reading, so it is kept even where this plan measures nothing else.
+    pub fn process_memory(&mut self) -> Result<f64> {
+        let item = "memory process".to_string();
+        if let (false, Some(bytes)) = (self.kept(&item), self.process_bytes) {
+            self.keep(item.clone(), bytes);
+        }
+        self.cached(item, |_| Ok(-1.0))
+    }
+
+    fn kept(&self, item: &str) -> bool {
+        self.all
+            .get(&self.identity)
+            .is_some_and(|t| t.contains_key(item))
+    }
+
+    /// The resident bytes `load`'s lockstep environments add (models, data, renderers).
+    pub fn env_memory(&mut self, config: &Config, load: &EnvLoad) -> Result<f64> {
+        let item = env_memory_item(config, load);
+        self.cached(item, |_| {
+            let setup = crate::envs::setup(&config.env, (&config.render).into())?;
+            let before = resident_bytes();
+            let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
+            let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
+                .map(|i| (i, (setup.context_of)(i)))
+                .collect();
+            envs.reset(&starts)?;
+            envs.observe()?;
+            Ok(growth(before, resident_bytes()))
+        })
     }
 
     fn client(&self) -> &Client {
@@ -218,14 +293,17 @@ impl<'a> Rates<'a> {
             load.envs,
             load.threads
         );
-        self.cached(item, |_| {
+        let memory = std::cell::Cell::new(None);
+        let seconds = self.cached(item, |_| {
             let setup = crate::envs::setup(&config.env, (&config.render).into())?;
+            let before = resident_bytes();
             let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
             let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
                 .map(|i| (i, (setup.context_of)(i)))
                 .collect();
             envs.reset(&starts)?;
             envs.observe()?;
+            memory.set(Some(growth(before, resident_bytes())));
             let action_dim = config.env.action_dim as usize;
             let mut rng = SplitMix64::new(0);
             let mut step = || -> Result<()> {
@@ -246,7 +324,37 @@ impl<'a> Rates<'a> {
                 steps += 1;
             }
             Ok(start.elapsed().as_secs_f64() / (steps * load.envs) as f64)
-        })
+        })?;
+        // The same environments' memory, measured on the way.
+        if let Some(bytes) = memory.get() {
+            let item = env_memory_item(config, load);
+            if !self.kept(&item) {
+                self.keep(item, bytes);
+            }
+        }
+        Ok(seconds)
+    }
+}
+
+fn env_memory_item(config: &Config, load: &EnvLoad) -> String {
+    format!(
+        "memory env {} {} envs {} threads",
+        frames_name(config),
+        load.envs,
+        load.threads
+    )
+}
+
+/// This process's resident bytes, where /proc tells.
+fn resident_bytes() -> Option<f64> {
+    crate::host_memory::resident().map(|b| b as f64)
+}
+
+/// The bytes added between two readings, -1 (unknown) where either is missing.
+fn growth(before: Option<f64>, after: Option<f64>) -> f64 {
+    match (before, after) {
+        (Some(before), Some(after)) => (after - before).max(0.0),
+        _ => -1.0,
     }
 }
 

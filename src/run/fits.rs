@@ -11,9 +11,9 @@ pub fn check_device_frames(config: &Config, client: &Client) -> Result<()> {
     let Some(frames) = config.pretrain.as_ref().and_then(|p| p.device_frames) else {
         return Ok(());
     };
-    let bytes = frames as u64 * (config.env.image_size as u64).pow(2) * 3;
+    let bytes = device_frame_bytes(config);
     let room = match client.device {
-        Device::Cpu => available_host_memory().map(|b| (b, "the host's available memory")),
+        Device::Cpu => crate::host_memory::available().map(|b| (b, "the host's available memory")),
         _ => client.memory_limit().map(|b| {
             (
                 b,
@@ -33,6 +33,51 @@ pub fn check_device_frames(config: &Config, client: &Client) -> Result<()> {
     }
 }
 
+/// Refuses `workers` runs at once on the CPU whose device-resident pretraining sets together
+/// exceed the host's available memory (on CUDA each worker has a GPU of its own, which each run
+/// checks for itself).
+pub fn check_workers_device_frames(
+    configs: &[&Config],
+    device: Device,
+    workers: usize,
+) -> Result<()> {
+    let each = configs
+        .iter()
+        .map(|c| device_frame_bytes(c))
+        .max()
+        .unwrap_or(0);
+    if device != Device::Cpu || workers < 2 || each == 0 {
+        return Ok(());
+    }
+    let Some(available) = crate::host_memory::available() else {
+        return Ok(());
+    };
+    let total = workers as u64 * each;
+    if total <= available {
+        return Ok(());
+    }
+    bail!(
+        "{workers} runs at once would each hold {:.2} GB of device-resident pretraining frames in \
+         this CPU's memory, {:.1} GB in all, more than the host's available memory, {:.1} GB: run \
+         `--workers {}`, or `--set pretrain.device_frames=null` to sample on the host",
+        each as f64 / 1e9,
+        total as f64 / 1e9,
+        available as f64 / 1e9,
+        (available / each).max(1)
+    )
+}
+
+/// Bytes of a config's device-resident pretraining set, 0 where it has none.
+fn device_frame_bytes(config: &Config) -> u64 {
+    config
+        .pretrain
+        .as_ref()
+        .and_then(|p| p.device_frames)
+        .map_or(0, |rows| {
+            rows as u64 * (config.env.image_size as u64).pow(2) * 3
+        })
+}
+
 /// Why `bytes` of frames do not fit `room` (its bytes and what it is), or None where they do or
 /// the room is unknown.
 fn refusal(bytes: u64, room: Option<(u64, &str)>) -> Option<String> {
@@ -44,14 +89,6 @@ fn refusal(bytes: u64, room: Option<(u64, &str)>) -> Option<String> {
             room as f64 / 1e9
         )
     })
-}
-
-/// `MemAvailable` of `/proc/meminfo`, in bytes.
-fn available_host_memory() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }
 
 #[cfg(test)]
@@ -68,6 +105,5 @@ mod tests {
             None
         );
         assert_eq!(refusal(pick_place, None), None);
-        assert!(available_host_memory().unwrap() > 0);
     }
 }

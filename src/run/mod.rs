@@ -33,6 +33,7 @@ mod train_loop;
 
 pub use csv_log::{column_by_step, last_value};
 pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
+pub use fits::check_workers_device_frames;
 pub use keys::{
     objective_stream, pretrain_stream, shared_dataset, shared_pretrain_key, step_seed,
     training_batch_seed, validation_batch_seed,

@@ -12,6 +12,25 @@ use std::sync::Arc;
 /// Used where the exporter wrote no options of jax's own for the device.
 const DEFAULT_COMPILE_OPTIONS: &[u8] = &[0x1a, 0x04, 0x20, 0x01, 0x28, 0x01];
 
+/// Device bytes of a compiled program, by XLA's buffer assignment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MemoryStats {
+    pub arguments: u64,
+    pub outputs: u64,
+    /// Outputs written into donated arguments' buffers.
+    pub aliased: u64,
+    pub temporaries: u64,
+    pub code: u64,
+}
+
+impl MemoryStats {
+    /// The bytes live while the program runs: its arguments, the outputs that do not reuse a
+    /// donated argument's buffer, its temporaries and its code.
+    pub fn while_running(&self) -> u64 {
+        self.arguments + self.outputs.saturating_sub(self.aliased) + self.temporaries + self.code
+    }
+}
+
 pub struct Executable {
     client: Arc<ClientInner>,
     raw: *mut ffi::PJRT_LoadedExecutable,
@@ -147,6 +166,33 @@ impl Executable {
                 .into_iter()
                 .filter_map(|(name, value)| Some((name, value.number()?)));
             Ok(Some(numeric.collect()))
+        })
+    }
+
+    /// XLA's buffer assignment of the compiled program on its device. `None` where the plugin does
+    /// not offer the entry point.
+    pub fn memory_stats(&self) -> Result<Option<MemoryStats>> {
+        let Some(stats) = self
+            .client
+            .plugin
+            .api()
+            .PJRT_Executable_GetCompiledMemoryStats
+        else {
+            return Ok(None);
+        };
+        self.with_executable(|plugin, executable| {
+            let mut args = args!(PJRT_Executable_GetCompiledMemoryStats_Args);
+            args.executable = executable;
+            let call = unsafe { stats(&mut args) };
+            plugin.check("PJRT_Executable_GetCompiledMemoryStats", call)?;
+            let bytes = |b: i64| b.max(0) as u64;
+            Ok(Some(MemoryStats {
+                arguments: bytes(args.argument_size_in_bytes),
+                outputs: bytes(args.output_size_in_bytes),
+                aliased: bytes(args.alias_size_in_bytes),
+                temporaries: bytes(args.temp_size_in_bytes),
+                code: bytes(args.generated_code_size_in_bytes),
+            }))
         })
     }
 

@@ -26,6 +26,6 @@ mod tensor;
 pub use buffer::{Buffer, ElementType};
 pub use client::{bytes_of, Client, ClientOptions, GPU_MEMORY_FRACTION};
 pub use error::{Result, RuntimeError};
-pub use executable::Executable;
+pub use executable::{Executable, MemoryStats};
 pub use plugin::{Device, Plugin};
 pub use tensor::TensorSpec;

@@ -88,6 +88,10 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
         })?;
     }
     let out = options.out.clone().unwrap_or_else(|| default_out(&sweep));
+    if options.slurm.is_none() {
+        let configs: Vec<&crate::config::Config> = sweep.runs.iter().map(|r| &r.config).collect();
+        crate::run::check_workers_device_frames(&configs, options.device, options.workers)?;
+    }
     write_plan(&out, &sweep)?;
     if let Some(tasks) = options.slurm {
         let script = slurm::write_script(path, &out, &sweep, tasks, options)?;
