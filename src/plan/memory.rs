@@ -5,7 +5,8 @@
 //! its device-resident copy, the demos being finetuned on. A part's device bytes are its graphs'
 //! own by XLA's buffer assignment; its host bytes are the environments it steps and the frames in
 //! flight. On the CPU the device is host memory, so both add up in the host figure. Every idx
-//! process also holds its own resident bytes from the start (the XLA client and its plugin).
+//! process also holds its own resident bytes from the start (the XLA client and its plugin), and
+//! after its first environments the heap keeps their bytes.
 
 use super::rates::Rates;
 use super::{Part, Work};
@@ -32,27 +33,47 @@ pub fn of_run(
     let frame = (config.env.image_size as f64).powi(2) * 3.0;
     let steps = crate::envs::setup(&config.env, (&config.render).into())?.max_steps as f64;
     let mut stages: Vec<StageMemory> = Vec::new();
+    // The largest environments' bytes of each stage: the heap keeps them after the environments
+    // are gone (their many small allocations are not handed back), so later stages hold them too.
+    let mut envs: Vec<f64> = Vec::new();
     for part in parts {
         let (host, device_bytes) = part_memory(config, &part.work, frame, steps, rates)?;
-        match stages.iter_mut().find(|s| s.stage == part.stage) {
-            Some(stage) => {
-                stage.host = largest(stage.host, host);
-                stage.device = largest(stage.device, device_bytes);
+        let env_bytes = match &part.work {
+            Work::Generate { load, .. } | Work::Rollout { load, .. } => {
+                rates.env_memory(config, load)?
             }
-            None => stages.push(StageMemory {
-                stage: part.stage,
-                host,
-                device: device_bytes,
-            }),
+            _ => 0.0,
+        };
+        match stages.iter().position(|s| s.stage == part.stage) {
+            Some(i) => {
+                stages[i].host = largest(stages[i].host, host);
+                stages[i].device = largest(stages[i].device, device_bytes);
+                envs[i] = largest(envs[i], env_bytes);
+            }
+            None => {
+                stages.push(StageMemory {
+                    stage: part.stage,
+                    host,
+                    device: device_bytes,
+                });
+                envs.push(env_bytes);
+            }
         }
     }
-    for stage in &mut stages {
+    let mut kept: f64 = 0.0;
+    for (stage, env_bytes) in stages.iter_mut().zip(envs) {
         let (host, device_bytes) = held_by_stage(config, stage.stage, frame, steps);
-        stage.host += process + host;
+        // A stage's own environments reuse what the heap kept.
+        let reused = match kept.is_nan() {
+            true => f64::NAN,
+            false => (kept - env_bytes).max(0.0),
+        };
+        stage.host += process + host + reused;
         stage.device += device_bytes;
         if device == Device::Cpu {
             stage.host += stage.device;
         }
+        kept = largest(kept, env_bytes);
     }
     Ok(stages)
 }

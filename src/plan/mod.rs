@@ -405,12 +405,7 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
     let device = rates.device();
     for config in configs {
         let parts = parts_of(config)?;
-        let stages = memory::of_run(config, &parts, device, rates)?;
-        let host = |stages: &[StageMemory]| memory::peak(stages).0;
-        if memory.is_empty() || host(&stages) > host(&memory) || host(&stages).is_nan() {
-            (memory, memory_run) = (stages, config.name.clone());
-        }
-        for part in parts {
+        for part in parts.clone() {
             if let Some(key) = &part.shared_as {
                 if !seen.insert(key.clone()) {
                     shared_skipped += 1;
@@ -435,6 +430,12 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
             }
             let seconds = rates.seconds(config, &part.work)?;
             rows.push((part, seconds));
+        }
+        // After the rates: measuring an env-step measures its environments' memory on the way.
+        let stages = memory::of_run(config, &parts, device, rates)?;
+        let host = |stages: &[StageMemory]| memory::peak(stages).0;
+        if memory.is_empty() || host(&stages) > host(&memory) || host(&stages).is_nan() {
+            (memory, memory_run) = (stages, config.name.clone());
         }
     }
     Ok(Estimate {

@@ -204,17 +204,7 @@ impl<'a> Rates<'a> {
     /// The resident bytes `load`'s lockstep environments add (models, data, renderers).
     pub fn env_memory(&mut self, config: &Config, load: &EnvLoad) -> Result<f64> {
         let item = env_memory_item(config, load);
-        self.cached(item, |_| {
-            let setup = crate::envs::setup(&config.env, (&config.render).into())?;
-            let before = resident_bytes();
-            let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
-            let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
-                .map(|i| (i, (setup.context_of)(i)))
-                .collect();
-            envs.reset(&starts)?;
-            envs.observe()?;
-            Ok(growth(before, resident_bytes()))
-        })
+        self.cached(item, |_| Ok(started_envs(config, load)?.2))
     }
 
     fn client(&self) -> &Client {
@@ -295,15 +285,8 @@ impl<'a> Rates<'a> {
         );
         let memory = std::cell::Cell::new(None);
         let seconds = self.cached(item, |_| {
-            let setup = crate::envs::setup(&config.env, (&config.render).into())?;
-            let before = resident_bytes();
-            let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
-            let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
-                .map(|i| (i, (setup.context_of)(i)))
-                .collect();
-            envs.reset(&starts)?;
-            envs.observe()?;
-            memory.set(Some(growth(before, resident_bytes())));
+            let (setup, envs, bytes) = started_envs(config, load)?;
+            memory.set(Some(bytes));
             let action_dim = config.env.action_dim as usize;
             let mut rng = SplitMix64::new(0);
             let mut step = || -> Result<()> {
@@ -334,6 +317,21 @@ impl<'a> Rates<'a> {
         }
         Ok(seconds)
     }
+}
+
+/// `load`'s lockstep environments of `config`'s env, reset and observed once, with the resident
+/// bytes they added (-1 where /proc cannot tell).
+fn started_envs(config: &Config, load: &EnvLoad) -> Result<(crate::envs::EnvSetup, VecEnv, f64)> {
+    let setup = crate::envs::setup(&config.env, (&config.render).into())?;
+    let before = resident_bytes();
+    let envs = VecEnv::new(setup.factory.clone(), load.envs, load.threads)?;
+    let starts: Vec<(u64, Vec<f64>)> = (0..load.envs as u64)
+        .map(|i| (i, (setup.context_of)(i)))
+        .collect();
+    envs.reset(&starts)?;
+    envs.observe()?;
+    let bytes = growth(before, resident_bytes());
+    Ok((setup, envs, bytes))
 }
 
 fn env_memory_item(config: &Config, load: &EnvLoad) -> String {

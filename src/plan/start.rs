@@ -120,7 +120,7 @@ fn free_bytes(path: &Path) -> Option<f64> {
     let mut stats: libc::statvfs = unsafe { std::mem::zeroed() };
     // SAFETY: a NUL-terminated path and a statvfs the call fills.
     let status = unsafe { libc::statvfs(c_path.as_ptr(), &mut stats) };
-    (status == 0).then(|| stats.f_bavail as f64 * stats.f_frsize as f64)
+    (status == 0).then_some(stats.f_bavail as f64 * stats.f_frsize as f64)
 }
 
 #[cfg(test)]
