@@ -90,9 +90,10 @@ impl DeviceDataset {
         }
         let frame_bytes = specs[0].num_elements() / capacity;
         let (action_dim, target_dim) = (specs[1].shape[1] as usize, specs[2].shape[1] as usize);
-        // Zeroed by the allocator, so the padding's pages stay untouched and cost no memory until
-        // the upload's copy reads them: the host holds the dataset's frames, not the capacity.
-        let mut frames = vec![0u8; capacity * frame_bytes];
+        // Zeroed pages: the padding's stay untouched and cost no memory, on the host and on the
+        // CPU device, which uses these pages in place.
+        let mut pages = crate::runtime::HostPages::zeroed(capacity * frame_bytes)?;
+        let frames = pages.as_mut_slice();
         let mut filled = 0;
         let mut frame = Vec::with_capacity(frame_bytes);
         let mut actions = Vec::with_capacity(capacity * action_dim);
@@ -127,19 +128,24 @@ impl DeviceDataset {
         );
         actions.resize(capacity * action_dim, 0.0);
         targets.resize(capacity * target_dim, 0.0);
-        let bytes = [frames.as_slice(), bytes_of(&actions), bytes_of(&targets)];
-        let arrays = specs
-            .iter()
-            .zip(bytes)
-            .map(|(spec, bytes)| Ok(client.upload(bytes, spec.element_type()?, &spec.shape)?))
-            .collect::<Result<Vec<_>>>()
-            .with_context(|| {
-                format!(
-                    "uploading the pretraining set ({:.2} GB) to the device; remove {origin} to \
+        let upload = || -> Result<Vec<Buffer>> {
+            let frames = client.upload_pages(pages, specs[0].element_type()?, &specs[0].shape)?;
+            let mut arrays = vec![frames];
+            for (spec, bytes) in specs[1..]
+                .iter()
+                .zip([bytes_of(&actions), bytes_of(&targets)])
+            {
+                arrays.push(client.upload(bytes, spec.element_type()?, &spec.shape)?);
+            }
+            Ok(arrays)
+        };
+        let arrays = upload().with_context(|| {
+            format!(
+                "uploading the pretraining set ({:.2} GB) to the device; remove {origin} to \
                      sample on the host",
-                    (capacity * (frame_bytes + 4 * (action_dim + target_dim))) as f64 / 1e9
-                )
-            })?;
+                (capacity * (frame_bytes + 4 * (action_dim + target_dim))) as f64 / 1e9
+            )
+        })?;
         Ok(DeviceDataset {
             arrays,
             specs,

@@ -62,7 +62,7 @@ pub fn of_run(
     }
     let mut kept: f64 = 0.0;
     for (stage, env_bytes) in stages.iter_mut().zip(envs) {
-        let (host, device_bytes) = held_by_stage(config, stage.stage, frame, steps);
+        let (host, device_bytes) = held_by_stage(config, device, stage.stage, frame, steps);
         // A stage's own environments reuse what the heap kept.
         let reused = match kept.is_nan() {
             true => f64::NAN,
@@ -112,7 +112,13 @@ fn part_memory(
 }
 
 /// What a stage holds throughout, beside its largest part: (host, device) bytes.
-fn held_by_stage(config: &Config, stage: &str, frame: f64, steps: f64) -> (f64, f64) {
+fn held_by_stage(
+    config: &Config,
+    device: Device,
+    stage: &str,
+    frame: f64,
+    steps: f64,
+) -> (f64, f64) {
     let Some(data) = &config.data else {
         return (0.0, 0.0);
     };
@@ -129,14 +135,21 @@ fn held_by_stage(config: &Config, stage: &str, frame: f64, steps: f64) -> (f64, 
                 false => bytes,
             };
             let mut host = in_memory(train) + in_memory(validation);
-            let mut device = 0.0;
+            let mut device_bytes = 0.0;
             if let Some(rows) = config.pretrain.as_ref().and_then(|p| p.device_frames) {
-                // The upload's host copy holds the dataset's frames; the device copy is the
-                // gather's whole capacity.
-                host += train.min(rows as f64 * frame);
-                device += rows as f64 * frame;
+                // The upload's pages hold the dataset's frames, padded with untouched zero pages
+                // to the gather's capacity. The CPU uses them in place; a GPU allocates the
+                // whole capacity.
+                let frames = train.min(rows as f64 * frame);
+                match device {
+                    Device::Cpu => device_bytes += frames,
+                    _ => {
+                        host += frames;
+                        device_bytes += rows as f64 * frame;
+                    }
+                }
             }
-            (host, device)
+            (host, device_bytes)
         }
         "probe" => {
             let episodes = config.probe.as_ref().map_or(0, |p| p.episodes)

@@ -592,9 +592,10 @@ fn print_figures(
     match device {
         Device::Cpu => writeln!(
             out,
-            "memory: peak host RAM {}{on}; on the CPU the graphs' buffers and device-resident \
-             frames are host memory",
-            size(host)
+            "memory: peak host RAM {}, peak device memory {}{on}; on the CPU the device's \
+             buffers are host memory, counted in the host figure",
+            size(host),
+            size(device_bytes)
         ),
         _ => writeln!(
             out,

@@ -49,13 +49,20 @@ impl ElementType {
 pub struct Buffer {
     client: Arc<ClientInner>,
     pub(crate) raw: *mut ffi::PJRT_Buffer,
+    /// Host memory the device uses in place (a CPU buffer made by `Client::upload_pages`): freed
+    /// after the buffer, when its fields drop.
+    pub(crate) host: Option<super::HostPages>,
 }
 
 unsafe impl Send for Buffer {}
 
 impl Buffer {
     pub(crate) fn from_raw(client: Arc<ClientInner>, raw: *mut ffi::PJRT_Buffer) -> Buffer {
-        Buffer { client, raw }
+        Buffer {
+            client,
+            raw,
+            host: None,
+        }
     }
 
     pub fn dims(&self) -> Result<Vec<i64>> {

@@ -251,6 +251,44 @@ impl Client {
 
     /// Copies a host array to the device. `data` holds `dims` elements of `element_type`.
     pub fn upload(&self, data: &[u8], element_type: ElementType, dims: &[i64]) -> Result<Buffer> {
+        self.upload_with(
+            data,
+            element_type,
+            dims,
+            ffi::PJRT_HostBufferSemantics::PJRT_HostBufferSemantics_kImmutableOnlyDuringCall,
+        )
+    }
+
+    /// Puts `pages` on the device. The CPU uses them in place, with no copy (the buffer keeps
+    /// them), so pages never written stay free of memory on the device too; another device copies
+    /// them and they are freed.
+    pub fn upload_pages(
+        &self,
+        pages: super::HostPages,
+        element_type: ElementType,
+        dims: &[i64],
+    ) -> Result<Buffer> {
+        use ffi::PJRT_HostBufferSemantics::*;
+        if self.device != Device::Cpu {
+            return self.upload(pages.as_slice(), element_type, dims);
+        }
+        let mut buffer = self.upload_with(
+            pages.as_slice(),
+            element_type,
+            dims,
+            PJRT_HostBufferSemantics_kImmutableZeroCopy,
+        )?;
+        buffer.host = Some(pages);
+        Ok(buffer)
+    }
+
+    fn upload_with(
+        &self,
+        data: &[u8],
+        element_type: ElementType,
+        dims: &[i64],
+        semantics: ffi::PJRT_HostBufferSemantics,
+    ) -> Result<Buffer> {
         let expected = dims.iter().product::<i64>() as usize * element_type.size();
         if data.len() != expected {
             return Err(RuntimeError::Usage(format!(
@@ -265,13 +303,18 @@ impl Client {
         args.type_ = element_type.to_pjrt();
         args.dims = dims.as_ptr();
         args.num_dims = dims.len();
-        args.host_buffer_semantics =
-            ffi::PJRT_HostBufferSemantics::PJRT_HostBufferSemantics_kImmutableOnlyDuringCall;
+        args.host_buffer_semantics = semantics;
         args.device = self.inner.device;
         let call = unsafe { (plugin.api().PJRT_Client_BufferFromHostBuffer.unwrap())(&mut args) };
         plugin.check("PJRT_Client_BufferFromHostBuffer", call)?;
         let buffer = Buffer::from_raw(self.inner.clone(), args.buffer);
-        plugin.await_event(args.done_with_host_buffer)?;
+        match semantics {
+            // Done with the host memory only when the buffer is destroyed: the buffer keeps it.
+            ffi::PJRT_HostBufferSemantics::PJRT_HostBufferSemantics_kImmutableZeroCopy => {
+                plugin.release_event(args.done_with_host_buffer)
+            }
+            _ => plugin.await_event(args.done_with_host_buffer)?,
+        }
         Ok(buffer)
     }
 

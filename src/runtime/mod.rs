@@ -18,6 +18,7 @@ mod buffer;
 mod client;
 mod error;
 mod executable;
+mod host_pages;
 #[rustfmt::skip]
 mod ffi;
 mod plugin;
@@ -27,5 +28,6 @@ pub use buffer::{Buffer, ElementType};
 pub use client::{bytes_of, Client, ClientOptions, GPU_MEMORY_FRACTION};
 pub use error::{Result, RuntimeError};
 pub use executable::{Executable, MemoryStats};
+pub use host_pages::HostPages;
 pub use plugin::{Device, Plugin};
 pub use tensor::TensorSpec;
