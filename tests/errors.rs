@@ -396,9 +396,9 @@ fn a_run_directory_without_its_rendering_is_refused() {
     assert!(!out.join("data").exists(), "nothing may be generated");
 }
 
-/// A run whose datasets need more disk than is free, and a sweep whose workers' device-resident
-/// frames need more memory than the host has, are refused before any work, naming the fix; the
-/// plan's figures come first.
+/// A run and a sweep whose datasets need more disk than is free, and a sweep whose workers'
+/// device-resident frames need more memory than the host has, are refused before any work, naming
+/// the fix; the plan's figures come first.
 #[test]
 fn runs_that_the_disk_or_memory_cannot_hold_are_refused_before_work() {
     let dir = tempfile::tempdir().unwrap();
@@ -442,7 +442,28 @@ fn runs_that_the_disk_or_memory_cannot_hold_are_refused_before_work() {
         "{err}"
     );
     assert!(!out.exists(), "{err}");
+    // A sweep's datasets, shared by its runs, the same.
     let sweep_out = dir.path().join("sweep");
+    let (ok, err) = idx(
+        &[
+            "sweep",
+            "sweeps/smoke.yaml",
+            "--out",
+            sweep_out.to_str().unwrap(),
+            "--set",
+            &episodes,
+            "--set",
+            "data.compress=false",
+        ],
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("the datasets still to write take")
+            && err.contains(&format!("free under {}", sweep_out.display())),
+        "{err}"
+    );
+    assert!(!sweep_out.exists(), "{err}");
     let (ok, err) = idx(
         &[
             "sweep",
