@@ -75,6 +75,20 @@ enum Command {
         #[arg(long)]
         shared: Option<PathBuf>,
     },
+    /// The plan a sweep prints before it starts, and its refusals, in a process of its own: a
+    /// sweep on a GPU runs it so that its own process never opens the workers' GPUs.
+    #[command(hide = true)]
+    StartCheck {
+        sweep: PathBuf,
+        #[command(flatten)]
+        overrides: Overrides,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        workers: usize,
+        #[arg(long)]
+        yes: bool,
+    },
     /// Generate the config's datasets (pretraining, finetuning, validation splits) with the experts.
     Generate {
         config: PathBuf,
@@ -423,9 +437,11 @@ fn main() -> Result<()> {
             yes,
             shared,
         } => {
+            // A config mistake is reported before the plugin starts.
+            let loaded = idx::config::Config::load_with(&config, &overrides.set)?;
+            let client = idx::runtime::Client::open(cli.device)?;
             // A sweep's runs (`--shared`) were planned by the sweep.
             if shared.is_none() {
-                let loaded = idx::config::Config::load_with(&config, &overrides.set)?;
                 let out = out
                     .clone()
                     .unwrap_or_else(|| loaded.default_run_dir(&overrides.set));
@@ -435,7 +451,6 @@ fn main() -> Result<()> {
                     workers: 1,
                     yes,
                 };
-                let client = idx::runtime::Client::open(cli.device)?;
                 idx::plan::before_start(&config, &overrides.set, &artifacts_dir, &client, &start)?;
             }
             let options = idx::run::RunOptions {
@@ -448,7 +463,7 @@ fn main() -> Result<()> {
                 shared,
                 overrides: overrides.set,
             };
-            idx::run::run(&config, &options).map(|_| ())
+            idx::run::run_on(&client, &config, &options).map(|_| ())
         }
         Command::RunGroup {
             dirs,
@@ -482,14 +497,16 @@ fn main() -> Result<()> {
                 let out = out
                     .clone()
                     .unwrap_or_else(|| idx::sweep::default_out(&loaded));
-                let start = idx::plan::Start {
+                SweepStart {
+                    sweep: &sweep,
+                    overrides: &overrides.set,
+                    artifacts_dir: &artifacts_dir,
+                    device: cli.device,
                     out: &out,
-                    shared: Some(&out.join("shared")),
                     workers,
                     yes,
-                };
-                let client = idx::runtime::Client::open(cli.device)?;
-                idx::plan::before_start(&sweep, &overrides.set, &artifacts_dir, &client, &start)?;
+                }
+                .check()?;
             }
             let options = idx::sweep::SweepOptions {
                 out,
@@ -510,6 +527,22 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
+        Command::StartCheck {
+            sweep,
+            overrides,
+            out,
+            workers,
+            yes,
+        } => SweepStart {
+            sweep: &sweep,
+            overrides: &overrides.set,
+            artifacts_dir: &artifacts_dir,
+            device: cli.device,
+            out: &out,
+            workers,
+            yes,
+        }
+        .check_here(),
         Command::Generate {
             config,
             overrides,
@@ -682,5 +715,68 @@ fn main() -> Result<()> {
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),
+    }
+}
+
+/// What a sweep's plan and refusals before it starts (`idx::plan::before_start`) need.
+struct SweepStart<'a> {
+    sweep: &'a std::path::Path,
+    overrides: &'a [idx::config::Override],
+    artifacts_dir: &'a std::path::Path,
+    device: Device,
+    out: &'a std::path::Path,
+    workers: usize,
+    yes: bool,
+}
+
+impl SweepStart<'_> {
+    /// On the CPU in this process; on a GPU in a child `idx start-check`, which shares this
+    /// terminal: a GPU client, once open, holds every visible GPU for the life of its process,
+    /// and the sweep's workers need them.
+    fn check(&self) -> Result<()> {
+        match self.device {
+            Device::Cpu => self.check_here(),
+            _ => self.check_in_child(),
+        }
+    }
+
+    fn check_here(&self) -> Result<()> {
+        let start = idx::plan::Start {
+            out: self.out,
+            shared: Some(&self.out.join("shared")),
+            workers: self.workers,
+            yes: self.yes,
+        };
+        let client = idx::runtime::Client::open(self.device)?;
+        idx::plan::before_start(
+            self.sweep,
+            self.overrides,
+            self.artifacts_dir,
+            &client,
+            &start,
+        )
+    }
+
+    fn check_in_child(&self) -> Result<()> {
+        let mut command = std::process::Command::new(std::env::current_exe()?);
+        command
+            .arg("--artifacts")
+            .arg(self.artifacts_dir)
+            .arg("--device")
+            .arg(self.device.name())
+            .arg("start-check")
+            .arg(self.sweep)
+            .arg("--out")
+            .arg(self.out)
+            .args(["--workers", &self.workers.to_string()]);
+        for o in self.overrides {
+            command.arg("--set").arg(format!("{}={}", o.key, o.value));
+        }
+        if self.yes {
+            command.arg("--yes");
+        }
+        let status = command.status()?;
+        anyhow::ensure!(status.success(), "not started: the check above refused it");
+        Ok(())
     }
 }

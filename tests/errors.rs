@@ -417,53 +417,29 @@ fn runs_that_the_disk_or_memory_cannot_hold_are_refused_before_work() {
         .parse()
         .unwrap();
     let episodes = format!("data.pretrain_episodes={}", free / (101 * 48 * 48 * 3) + 1);
-    let (ok, err) = idx(
-        &[
-            "run",
-            &smoke(),
-            "--out",
-            out.to_str().unwrap(),
-            "--set",
-            &episodes,
-            "--set",
-            "data.compress=false",
-        ],
-        &[],
-    );
-    assert!(!ok);
-    assert!(
-        err.contains("the datasets still to write take")
-            && err.contains(&format!("free under {}", out.display()))
-            && err.contains("another --out"),
-        "{err}"
-    );
-    assert!(
-        err.contains("disk: ") && err.contains("memory: peak host RAM"),
-        "{err}"
-    );
-    assert!(!out.exists(), "{err}");
-    // A sweep's datasets, shared by its runs, the same.
+    // A run's datasets, and a sweep's, shared by its runs.
     let sweep_out = dir.path().join("sweep");
-    let (ok, err) = idx(
-        &[
-            "sweep",
-            "sweeps/smoke.yaml",
-            "--out",
-            sweep_out.to_str().unwrap(),
-            "--set",
-            &episodes,
-            "--set",
-            "data.compress=false",
-        ],
-        &[],
-    );
-    assert!(!ok);
-    assert!(
-        err.contains("the datasets still to write take")
-            && err.contains(&format!("free under {}", sweep_out.display())),
-        "{err}"
-    );
-    assert!(!sweep_out.exists(), "{err}");
+    for (command, config, out) in [
+        ("run", smoke(), &out),
+        ("sweep", "sweeps/smoke.yaml".into(), &sweep_out),
+    ] {
+        let set = ["--set", &episodes, "--set", "data.compress=false"];
+        let mut args = vec![command, &config, "--out", out.to_str().unwrap()];
+        args.extend(set);
+        let (ok, err) = idx(&args, &[]);
+        assert!(!ok);
+        assert!(
+            err.contains("the datasets still to write take")
+                && err.contains(&format!("free under {}", out.display()))
+                && err.contains("another --out"),
+            "{err}"
+        );
+        assert!(
+            err.contains("disk: ") && err.contains("memory: peak host RAM"),
+            "{err}"
+        );
+        assert!(!out.exists(), "{err}");
+    }
     let (ok, err) = idx(
         &[
             "sweep",

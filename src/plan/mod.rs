@@ -412,6 +412,9 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
                     continue;
                 }
             }
+            // The rate first: measuring the frames' ratio makes environments whose freed memory
+            // the env-step's own would reuse, hiding it from the memory measured with the rate.
+            let seconds = rates.seconds(config, &part.work)?;
             if let Work::Generate { frames, .. } = part.work {
                 let raw = frames as f64 * (config.env.image_size as f64).powi(2) * 3.0;
                 let compress = config.data.as_ref().is_none_or(|d| d.compress);
@@ -428,7 +431,6 @@ pub fn estimate(configs: &[Config], rates: &mut Rates) -> Result<Estimate> {
                     stored_bytes: stored,
                 });
             }
-            let seconds = rates.seconds(config, &part.work)?;
             rows.push((part, seconds));
         }
         // After the rates: measuring an env-step measures its environments' memory on the way.

@@ -1,6 +1,7 @@
 //! The plan that `idx run` and `idx sweep` print before their first step, and the refusals made
 //! there: datasets the disk cannot hold, and, on a terminal without `--yes`, an estimate past a
-//! day. On a terminal the rates it lacks are measured (and kept, as `idx plan` keeps them); off
+//! day. A sweep on a GPU plans in a child process (`idx start-check`), so that its own process
+//! never opens the GPUs its workers are given. On a terminal the rates it lacks are measured (and kept, as `idx plan` keeps them); off
 //! one (a batch job, a sweep's log) it prints what was measured before and measures nothing.
 
 use super::{configs_of, estimate, print_figures, print_header, size, Estimate, Rates};
@@ -90,12 +91,16 @@ fn check_disk(estimate: &Estimate, start: &Start) -> Result<()> {
             !dir.join("index.json").exists()
         })
         .collect();
-    let stored: f64 = pending.iter().map(|d| d.stored_bytes).sum();
+    // Datasets whose compressed size is not measured yet count nothing: the sum is a lower bound.
+    let stored: f64 = pending
+        .iter()
+        .map(|d| d.stored_bytes)
+        .filter(|b| b.is_finite())
+        .sum();
     let Some(free) = free_bytes(start.out) else {
         return Ok(());
     };
-    // Unmeasured compression: the raw frames bound what the datasets take.
-    if stored.is_nan() || stored <= free {
+    if stored <= free {
         return Ok(());
     }
     bail!(

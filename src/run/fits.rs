@@ -5,13 +5,14 @@ use crate::config::Config;
 use crate::runtime::{Client, Device};
 use anyhow::{bail, Result};
 
-/// Refuses a run whose `pretrain.device_frames` (the exported capacity, allocated whole) exceeds
-/// what the device may allocate: a CUDA client's limit, or on the CPU the host's available memory.
+/// Refuses a run whose device-resident pretraining set exceeds what the device may allocate: on
+/// a GPU the exported capacity against the client's limit, on the CPU the set's frames against
+/// the host's available memory.
 pub fn check_device_frames(config: &Config, client: &Client) -> Result<()> {
     let Some(frames) = config.pretrain.as_ref().and_then(|p| p.device_frames) else {
         return Ok(());
     };
-    let bytes = device_frame_bytes(config);
+    let bytes = device_frame_bytes(config, client.device)?;
     let room = match client.device {
         Device::Cpu => crate::host_memory::available().map(|b| (b, "the host's available memory")),
         _ => client.memory_limit().map(|b| {
@@ -23,7 +24,8 @@ pub fn check_device_frames(config: &Config, client: &Client) -> Result<()> {
     };
     match refusal(bytes, room) {
         Some(why) => bail!(
-            "pretrain.device_frames of {}: {frames} frames of {px}x{px} px take {why}: set \
+            "pretrain.device_frames of {}: the device-resident set of up to {frames} frames of \
+             {px}x{px} px takes {why}: set \
              `--set pretrain.device_frames=null` to sample on the host, run fewer workers on this \
              node, or choose a device with more memory",
             config.path.display(),
@@ -41,11 +43,10 @@ pub fn check_workers_device_frames(
     device: Device,
     workers: usize,
 ) -> Result<()> {
-    let each = configs
-        .iter()
-        .map(|c| device_frame_bytes(c))
-        .max()
-        .unwrap_or(0);
+    let mut each = 0;
+    for config in configs {
+        each = each.max(device_frame_bytes(config, device)?);
+    }
     if device != Device::Cpu || workers < 2 || each == 0 {
         return Ok(());
     }
@@ -67,15 +68,23 @@ pub fn check_workers_device_frames(
     )
 }
 
-/// Bytes of a config's device-resident pretraining set, 0 where it has none.
-fn device_frame_bytes(config: &Config) -> u64 {
-    config
-        .pretrain
-        .as_ref()
-        .and_then(|p| p.device_frames)
-        .map_or(0, |rows| {
-            rows as u64 * (config.env.image_size as u64).pow(2) * 3
-        })
+/// Bytes a config's device-resident pretraining set takes on `device`, 0 where it has none: a GPU
+/// allocates the gather's whole capacity; the CPU uses the upload's pages in place, whose padding
+/// costs nothing, so there it is the frames the pretraining set will hold, at most the capacity.
+fn device_frame_bytes(config: &Config, device: Device) -> Result<u64> {
+    let Some(rows) = config.pretrain.as_ref().and_then(|p| p.device_frames) else {
+        return Ok(0);
+    };
+    let frame = (config.env.image_size as u64).pow(2) * 3;
+    let mut rows = rows as u64;
+    if let (Device::Cpu, Some(data)) = (device, &config.data) {
+        let steps = crate::envs::setup(&config.env, (&config.render).into())?.max_steps as u64;
+        let episodes = data.max_episodes.map_or(data.pretrain_episodes, |cap| {
+            cap.min(data.pretrain_episodes)
+        });
+        rows = rows.min(episodes as u64 * (steps + 1));
+    }
+    Ok(rows * frame)
 }
 
 /// Why `bytes` of frames do not fit `room` (its bytes and what it is), or None where they do or

@@ -102,8 +102,16 @@ struct Run {
 pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<RepresentationSummary>> {
     // A config mistake is reported before the plugin starts.
     crate::config::Config::load_with(config_path, &options.overrides)?;
-    let client = Client::open(options.device)?;
-    let run = Run::open(config_path, options, &client)?;
+    run_on(&Client::open(options.device)?, config_path, options)
+}
+
+/// [`run`] on a client already open for `options.device`.
+pub fn run_on(
+    client: &Client,
+    config_path: &Path,
+    options: &RunOptions,
+) -> Result<Vec<RepresentationSummary>> {
+    let run = Run::open(config_path, options, client)?;
     run.pretrain_all()?;
     run.probe_all()?;
     if options.pretrain_only {

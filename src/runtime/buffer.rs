@@ -49,9 +49,11 @@ impl ElementType {
 pub struct Buffer {
     client: Arc<ClientInner>,
     pub(crate) raw: *mut ffi::PJRT_Buffer,
-    /// Host memory the device uses in place (a CPU buffer made by `Client::upload_pages`): freed
-    /// after the buffer, when its fields drop.
+    /// Host memory the device uses in place (a CPU buffer made by `Client::upload_pages`), and
+    /// the event that says the device is done with it: awaited after the buffer is destroyed,
+    /// before the memory is freed with the fields.
     pub(crate) host: Option<super::HostPages>,
+    pub(crate) host_done: *mut ffi::PJRT_Event,
 }
 
 unsafe impl Send for Buffer {}
@@ -62,6 +64,7 @@ impl Buffer {
             client,
             raw,
             host: None,
+            host_done: std::ptr::null_mut(),
         }
     }
 
@@ -129,5 +132,7 @@ impl Drop for Buffer {
         let mut args = args!(PJRT_Buffer_Destroy_Args);
         args.buffer = self.raw;
         unsafe { (self.client.plugin.api().PJRT_Buffer_Destroy.unwrap())(&mut args) };
+        // An error here leaves nothing to free; the pages outlive it either way.
+        let _ = self.client.plugin.await_event(self.host_done);
     }
 }

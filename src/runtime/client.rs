@@ -282,6 +282,8 @@ impl Client {
         Ok(buffer)
     }
 
+    /// A host buffer's upload. The event that fires when the plugin is done with the host memory
+    /// is awaited here, except for a zero-copy buffer, which keeps it.
     fn upload_with(
         &self,
         data: &[u8],
@@ -307,11 +309,11 @@ impl Client {
         args.device = self.inner.device;
         let call = unsafe { (plugin.api().PJRT_Client_BufferFromHostBuffer.unwrap())(&mut args) };
         plugin.check("PJRT_Client_BufferFromHostBuffer", call)?;
-        let buffer = Buffer::from_raw(self.inner.clone(), args.buffer);
+        let mut buffer = Buffer::from_raw(self.inner.clone(), args.buffer);
         match semantics {
             // Done with the host memory only when the buffer is destroyed: the buffer keeps it.
             ffi::PJRT_HostBufferSemantics::PJRT_HostBufferSemantics_kImmutableZeroCopy => {
-                plugin.release_event(args.done_with_host_buffer)
+                buffer.host_done = args.done_with_host_buffer
             }
             _ => plugin.await_event(args.done_with_host_buffer)?,
         }

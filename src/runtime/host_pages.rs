@@ -70,17 +70,29 @@ impl Drop for HostPages {
 mod tests {
     use super::*;
 
+    /// Resident pages of the mapping, by the kernel's own count (`mincore`).
+    fn resident_pages(pages: &HostPages) -> usize {
+        let page = 4096;
+        let mut flags = vec![0u8; pages.len.div_ceil(page)];
+        // SAFETY: a page-aligned mapping of `len` bytes and one flag byte per page.
+        let status = unsafe {
+            libc::mincore(
+                pages.ptr as *mut libc::c_void,
+                pages.len,
+                flags.as_mut_ptr(),
+            )
+        };
+        assert_eq!(status, 0);
+        flags.iter().filter(|f| *f & 1 == 1).count()
+    }
+
     #[test]
     fn untouched_pages_cost_nothing_and_read_as_zero() {
-        let before = crate::host_memory::resident().unwrap();
         let mut pages = HostPages::zeroed(1 << 30).unwrap();
+        assert_eq!(pages.as_slice().as_ptr() as usize % 4096, 0);
         pages.as_mut_slice()[12345] = 7;
-        let grown = crate::host_memory::resident()
-            .unwrap()
-            .saturating_sub(before);
-        assert!(grown < 64 << 20, "1 GB mapping made {grown} bytes resident");
+        assert_eq!(resident_pages(&pages), 1);
         assert_eq!(pages.as_slice()[12345], 7);
         assert_eq!(pages.as_slice()[(1 << 30) - 1], 0);
-        assert_eq!(pages.as_slice().as_ptr() as usize % 4096, 0);
     }
 }

@@ -197,18 +197,10 @@ impl Plugin {
         let result = self.check("PJRT_Event_Await", unsafe {
             (api.PJRT_Event_Await.unwrap())(&mut wait)
         });
-        self.release_event(event);
-        result
-    }
-
-    /// Frees an event without waiting for it (one that fires only when its buffer is gone).
-    pub(crate) fn release_event(&self, event: *mut ffi::PJRT_Event) {
-        if event.is_null() {
-            return;
-        }
         let mut destroy = args!(PJRT_Event_Destroy_Args);
         destroy.event = event;
-        unsafe { (self.api().PJRT_Event_Destroy.unwrap())(&mut destroy) };
+        unsafe { (api.PJRT_Event_Destroy.unwrap())(&mut destroy) };
+        result
     }
 }
 
