@@ -459,6 +459,17 @@ fn the_paper_cell_runs_shortened_on_the_cpu() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert_eq!(steps, ((3.0e3 / per_step_ms) as u64).max(1), "{text}");
+    // The plan it read holds the memory figures too: pretraining's graphs on the device.
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();
+    let pretrain = plan["memory"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["stage"] == "pretrain")
+        .unwrap();
+    assert!(pretrain["device_bytes"].as_f64().unwrap() > 1e6, "{plan}");
+    assert!(plan["peak_host_bytes"].as_f64().unwrap() > 1e8, "{plan}");
 
     let config = Config::load(&root().join("configs/point_mass.yaml")).unwrap();
     let key = config.pretrain_key(Objective::Id).unwrap();

@@ -346,7 +346,7 @@ impl Estimate {
     }
 
     /// The estimate for scripts: every part with its seconds (and train steps), the stages'
-    /// totals and the datasets' bytes.
+    /// totals, the datasets' bytes, and the largest run's memory by stage (null where unmeasured).
     pub fn to_json(&self, device: &str) -> serde_json::Value {
         let parts: Vec<serde_json::Value> = self
             .rows
@@ -371,6 +371,18 @@ impl Estimate {
             .into_iter()
             .map(|(stage, seconds)| (stage.to_string(), seconds.into()))
             .collect();
+        let memory: Vec<serde_json::Value> = self
+            .memory
+            .iter()
+            .map(|m| {
+                serde_json::json!({
+                    "stage": m.stage,
+                    "host_bytes": m.host,
+                    "device_bytes": m.device,
+                })
+            })
+            .collect();
+        let (host, device_bytes) = memory::peak(&self.memory);
         serde_json::json!({
             "device": device,
             "runs": self.runs,
@@ -378,6 +390,10 @@ impl Estimate {
             "stages": stages,
             "frames_raw_bytes": self.frames_raw,
             "frames_stored_bytes": self.frames_stored,
+            "peak_host_bytes": host,
+            "peak_device_bytes": device_bytes,
+            "memory_run": self.memory_run,
+            "memory": memory,
             "parts": parts,
         })
     }
