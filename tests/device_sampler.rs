@@ -1,6 +1,7 @@
 //! Device-resident sampling (`pretrain.device_frames`): the exported gather builds, on the device,
 //! exactly the batch the host sampler builds from the same draws (o, o', the clamped n-step action
-//! stack and the target, byte for byte), for every pretraining batch layout; a dataset larger than
+//! stack and the target, byte for byte), for every pretraining batch layout, from a set moved to
+//! the device (the host's episodes keep no frames); a dataset larger than
 //! the device arrays is refused with the size it needs. `tests/run.rs` checks that a whole
 //! pretraining stage trains identically on both paths.
 
@@ -58,7 +59,12 @@ fn check_config(config: &str, episodes: Vec<Episode>) {
     let first = artifacts
         .shape_set(&config.gather_key(&stages[0]).unwrap())
         .unwrap();
-    let dataset = DeviceDataset::upload(&client, first, &episodes, "device_frames").unwrap();
+    // Moved to the device: the host copy keeps no frames, and its lengths still draw the picks.
+    let mut moved = episodes.clone();
+    let dataset =
+        DeviceDataset::upload_moving(&client, first, &mut moved, "device_frames").unwrap();
+    assert!(moved.iter().all(|e| e.frames.is_empty()));
+    let moved_sampler = TransitionSampler::new(&moved).unwrap();
     for key in &stages {
         let set = artifacts.shape_set(key).unwrap();
         let gather_set = artifacts
@@ -70,7 +76,7 @@ fn check_config(config: &str, episodes: Vec<Episode>) {
                 .sample(&set.batch, &mut SplitMix64::new(seed))
                 .unwrap();
             let indices = gather
-                .sample(&dataset.rows, &sampler, &mut SplitMix64::new(seed))
+                .sample(&dataset.rows, &moved_sampler, &mut SplitMix64::new(seed))
                 .unwrap();
             let device = gather.batch(&client, &dataset, &indices).unwrap();
             assert_eq!(device.len(), host.0.len());

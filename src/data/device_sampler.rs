@@ -60,6 +60,27 @@ impl RowIndex {
     }
 }
 
+/// The episodes an upload reads: kept as they are, or moved (each one's frames freed once copied).
+enum Episodes<'a> {
+    Kept(&'a dyn EpisodeSource),
+    Moved(&'a mut dyn EpisodeSource),
+}
+
+impl Episodes<'_> {
+    fn get(&self) -> &dyn EpisodeSource {
+        match self {
+            Episodes::Kept(source) => *source,
+            Episodes::Moved(source) => &**source,
+        }
+    }
+
+    fn release(&mut self, e: usize) {
+        if let Episodes::Moved(source) = self {
+            source.release_frames(e);
+        }
+    }
+}
+
 /// The dataset's pixels, actions and targets on the device, zero-padded to the gather's capacity.
 pub struct DeviceDataset {
     arrays: Vec<Buffer>,
@@ -77,8 +98,29 @@ impl DeviceDataset {
         source: &dyn EpisodeSource,
         origin: &str,
     ) -> Result<DeviceDataset> {
+        DeviceDataset::build(client, gather, Episodes::Kept(source), origin)
+    }
+
+    /// As [`DeviceDataset::upload`], freeing each episode's frames in `source` once copied, so
+    /// that the host never holds the set's frames twice; `source` keeps lengths, actions and
+    /// targets, enough to sample transitions for the gather.
+    pub fn upload_moving(
+        client: &Client,
+        gather: &ShapeSet,
+        source: &mut dyn EpisodeSource,
+        origin: &str,
+    ) -> Result<DeviceDataset> {
+        DeviceDataset::build(client, gather, Episodes::Moved(source), origin)
+    }
+
+    fn build(
+        client: &Client,
+        gather: &ShapeSet,
+        mut episodes: Episodes,
+        origin: &str,
+    ) -> Result<DeviceDataset> {
         let specs = gather.graph("gather")?.inputs[..3].to_vec();
-        let rows = RowIndex::of(source);
+        let rows = RowIndex::of(episodes.get());
         let capacity = specs[0].shape[0] as usize;
         if rows.rows() > capacity {
             bail!(
@@ -98,7 +140,8 @@ impl DeviceDataset {
         let mut frame = Vec::with_capacity(frame_bytes);
         let mut actions = Vec::with_capacity(capacity * action_dim);
         let mut targets = Vec::with_capacity(capacity * target_dim);
-        for e in 0..source.num_episodes() {
+        for e in 0..episodes.get().num_episodes() {
+            let source = episodes.get();
             let len = source.len(e);
             for t in 0..=len {
                 frame.clear();
@@ -118,6 +161,7 @@ impl DeviceDataset {
             // The last observation is never a transition's start: its rows are padding.
             actions.extend(std::iter::repeat_n(0.0, action_dim));
             targets.extend(std::iter::repeat_n(0.0, target_dim));
+            episodes.release(e);
         }
         ensure!(
             filled == rows.rows() * frame_bytes

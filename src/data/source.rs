@@ -19,11 +19,18 @@ pub trait EpisodeSource: Sync {
     fn action(&self, e: usize, t: usize) -> &[f32];
     fn action_dim(&self) -> usize;
     fn target(&self, e: usize, t: usize) -> &[f32];
+    /// Frees episode e's frames, keeping its length, actions and targets, once they live on the
+    /// device (`DeviceDataset::upload_moving`). A streamed store holds none to free.
+    fn release_frames(&mut self, _e: usize) {}
 }
 
 impl EpisodeSource for Vec<Episode> {
     fn num_episodes(&self) -> usize {
         self.as_slice().len()
+    }
+
+    fn release_frames(&mut self, e: usize) {
+        self[e].frames = Vec::new();
     }
 
     fn len(&self, e: usize) -> usize {

@@ -137,16 +137,20 @@ fn held_by_stage(
             let mut host = in_memory(train) + in_memory(validation);
             let mut device_bytes = 0.0;
             if let Some(rows) = config.pretrain.as_ref().and_then(|p| p.device_frames) {
-                // The upload's pages hold the dataset's frames, padded with untouched zero pages
-                // to the gather's capacity. The CPU uses them in place; a GPU allocates the
-                // whole capacity.
+                // The upload moves the frames into pages padded with untouched zero pages to the
+                // gather's capacity, freeing each episode's as it goes. The CPU uses the pages in
+                // place, so the set's frames are held once; a GPU allocates the whole capacity,
+                // and the host's pages go once copied.
                 let frames = train.min(rows as f64 * frame);
                 match device {
-                    Device::Cpu => device_bytes += frames,
-                    _ => {
-                        host += frames;
-                        device_bytes += rows as f64 * frame;
+                    Device::Cpu => {
+                        // A streamed set's cache is not the set's frames, and stays.
+                        if in_memory(train) == train {
+                            host -= train;
+                        }
+                        device_bytes += frames;
                     }
+                    _ => device_bytes += rows as f64 * frame,
                 }
             }
             (host, device_bytes)

@@ -76,11 +76,11 @@ impl Run {
             eprintln!("pretraining: every stage done, skipped");
             return Ok(());
         }
-        let train_episodes = self.source("pretrain")?;
+        let mut train_episodes = self.source("pretrain")?;
         let val_episodes = self.source("pretrain-eval")?;
+        let device_dataset = self.device_dataset(&keys, train_episodes.as_mut())?;
         let train_sampler = TransitionSampler::new(train_episodes.as_ref())?;
         let val_sampler = TransitionSampler::new(val_episodes.as_ref())?;
-        let device_dataset = self.device_dataset(&keys, train_episodes.as_ref())?;
         for key in &keys {
             let set = self.artifacts.shape_set(key)?;
             let dir = self.pretrain_dir(key);
@@ -149,17 +149,22 @@ impl Run {
     }
 
     /// The pretraining set uploaded to the device, when `pretrain.device_frames` asks for it.
+    /// Where every stage gathers its batches there, `episodes` keep no frames afterwards: the
+    /// host does not hold them twice.
     pub(super) fn device_dataset(
         &self,
         keys: &[ShapeKey],
-        episodes: &dyn EpisodeSource,
+        episodes: &mut dyn EpisodeSource,
     ) -> Result<Option<DeviceDataset>> {
         let Some(gather_key) = keys.first().and_then(|k| self.config.gather_key(k)) else {
             return Ok(None);
         };
         let set = self.artifacts.shape_set(&gather_key)?;
         let origin = format!("pretrain.device_frames of {}", self.config.path.display());
-        let dataset = DeviceDataset::upload(&self.client, set, episodes, &origin)?;
+        let dataset = match keys.iter().all(|k| self.config.gather_key(k).is_some()) {
+            true => DeviceDataset::upload_moving(&self.client, set, episodes, &origin)?,
+            false => DeviceDataset::upload(&self.client, set, episodes, &origin)?,
+        };
         eprintln!(
             "pretrain: {} observations on the device ({} rows allocated); batches are gathered there",
             dataset.rows.rows(),
