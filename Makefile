@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint bench gpu-check gpu-paper-cell demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint fuzz chaos bench gpu-check gpu-paper-cell demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -192,6 +192,30 @@ test: setup $(STAMPS)/oracle export build python
 	$(PY) -m pytest -q jax_export tests/python
 	cargo test --release --locked
 	$(MAKE) lint
+
+# Fuzzing one reader of outside bytes (src/fuzz/targets.rs lists them) for SECONDS: coverage-guided,
+# libFuzzer with AddressSanitizer through cargo-fuzz, where a nightly toolchain and cargo-fuzz are
+# installed; otherwise tests/fuzz.rs's seeded mutation engine, with a fresh seed. `make test` runs
+# every reader for a few thousand inputs. Crashes land in fuzz/artifacts/reader/.
+READER ?= store-shapes
+SECONDS ?= 60
+fuzz: $(STAMPS)/mujoco export
+	@if cargo +nightly fuzz --version >/dev/null 2>&1; then \
+	  mkdir -p fuzz/corpus/$(READER); \
+	  IDX_FUZZ_READER=$(READER) IDX_FUZZ_CORPUS=fuzz/corpus/$(READER) cargo +nightly fuzz run reader \
+	    fuzz/corpus/$(READER) -- -max_total_time=$(SECONDS) -rss_limit_mb=4096 -timeout=10; \
+	else \
+	  echo "no nightly cargo-fuzz: the stable mutation engine instead (not coverage-guided)"; \
+	  IDX_FUZZ_READER=$(READER) IDX_FUZZ_SECONDS=$(SECONDS) IDX_FUZZ_SEED=$$(date +%s) \
+	    cargo test --release --locked --test fuzz every_reader -- --nocapture; \
+	fi
+
+# Random SIGKILLs of idx generate, idx run and a 2-worker idx sweep, each resumed and compared
+# byte for byte with an uninterrupted run (tests/chaos.rs); `make test` makes 2 kills of each.
+KILLS ?= 10
+CHAOS_SEED ?= $(shell date +%s)
+chaos: $(STAMPS)/mujoco export build
+	IDX_CHAOS_KILLS=$(KILLS) IDX_CHAOS_SEED=$(CHAOS_SEED) cargo test --release --locked --test chaos -- --nocapture
 
 lint: $(STAMPS)/mujoco
 	scripts/check-wording

@@ -23,9 +23,16 @@ pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
     let mut file =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    file.write_all(bytes)
-        .and_then(|_| file.sync_all())
-        .with_context(|| format!("writing {}", path.display()))
+    match file.write_all(bytes).and_then(|_| file.sync_all()) {
+        Err(e) if crate::free_space::is_full(&e) => Err(e).with_context(|| {
+            format!(
+                "writing {}: {}",
+                path.display(),
+                crate::free_space::full_disk_hint(path)
+            )
+        }),
+        other => other.with_context(|| format!("writing {}", path.display())),
+    }
 }
 
 /// Syncs a directory, so that a rename inside it survives a crash.

@@ -101,12 +101,35 @@ pub fn load(dir: &Path, expected_key: &str) -> Result<Checkpoint> {
         layout.safetensors_sha256
     );
     let file = crate::safetensors::Tensors::parse(&tensors, file)?;
+    ensure!(
+        layout.num_params <= layout.order.len(),
+        "{}: {} parameters of {} arrays",
+        sidecar.display(),
+        layout.num_params,
+        layout.order.len()
+    );
     let mut arrays = Vec::new();
     let mut specs = Vec::new();
-    for name in &layout.order {
+    for (i, name) in layout.order.iter().enumerate() {
+        ensure!(
+            !layout.order[..i].contains(name),
+            "{}: {name} is listed twice",
+            sidecar.display()
+        );
         let (spec, bytes) = file
             .get(name)?
             .with_context(|| format!("{}: no tensor {name}", tensors.display()))?;
+        check_finite(&tensors, &spec, bytes)?;
+        if name == "step" && spec.dtype == "int32" && spec.shape.is_empty() {
+            let step = i32::from_le_bytes(bytes.try_into().context("a 4-byte int32")?);
+            ensure!(
+                u64::try_from(step).ok() == Some(layout.step),
+                "{}: the step array says {step}, {} says {}; the pair is from two saves",
+                tensors.display(),
+                sidecar.display(),
+                layout.step
+            );
+        }
         arrays.push(bytes.to_vec());
         specs.push(spec);
     }
@@ -115,4 +138,25 @@ pub fn load(dir: &Path, expected_key: &str) -> Result<Checkpoint> {
         arrays,
         specs,
     })
+}
+
+/// Refuses a float32 array holding a NaN or an infinity: a learner never saves one (a
+/// non-finite loss stops training first), so it is damage, or a diverged run's state.
+pub fn check_finite(file: &Path, spec: &TensorSpec, bytes: &[u8]) -> Result<()> {
+    if spec.dtype != "float32" {
+        return Ok(());
+    }
+    let bad = bytes
+        .chunks_exact(4)
+        .position(|c| !f32::from_le_bytes(c.try_into().expect("4 bytes")).is_finite());
+    if let Some(i) = bad {
+        anyhow::bail!(
+            "{}: {} holds a non-finite value at flat index {i} (shape {:?}); the file is corrupt \
+             or its run diverged",
+            file.display(),
+            spec.name,
+            spec.shape
+        );
+    }
+    Ok(())
 }

@@ -101,10 +101,15 @@ impl CompileCache {
             }
         }
         let executable = client.compile(module, name, options)?;
-        // A plugin that cannot serialize still runs; it only loses the warm start.
+        // A plugin that cannot serialize still runs, and so does a process that cannot keep the
+        // entry (a full disk, a read-only cache): it only loses the warm start.
         if let Ok(payload) = executable.serialize() {
-            store_entry(&path, &key, &payload)
-                .with_context(|| format!("writing compile cache entry {}", path.display()))?;
+            if let Err(e) = store_entry(&path, &key, &payload) {
+                eprintln!(
+                    "warning: compile cache entry {} not kept ({e:#}); the graph runs compiled",
+                    path.display()
+                );
+            }
         }
         Ok((executable, origin))
     }
@@ -146,7 +151,7 @@ impl CompileCache {
         Ok(paths.len())
     }
 
-    fn entry_paths(&self) -> Result<Vec<PathBuf>> {
+    pub(crate) fn entry_paths(&self) -> Result<Vec<PathBuf>> {
         let Some(dir) = &self.dir else {
             return Ok(Vec::new());
         };
@@ -246,7 +251,7 @@ pub fn host_cpu() -> String {
 }
 
 /// The payload of a whole entry written for `key`, or None if any check fails.
-fn read_entry<'a>(bytes: &'a [u8], key: &[u8; 32]) -> Option<&'a [u8]> {
+pub(crate) fn read_entry<'a>(bytes: &'a [u8], key: &[u8; 32]) -> Option<&'a [u8]> {
     let header = bytes.get(..HEADER_LEN)?;
     let payload = &bytes[HEADER_LEN..];
     let length = u64::from_le_bytes(header[40..48].try_into().ok()?);

@@ -163,15 +163,9 @@ fn cache() -> Result<String> {
 }
 
 fn disk(runs_dir: &Path) -> Result<String> {
-    // The nearest existing ancestor: runs/ itself may not exist yet.
-    let mut dir = runs_dir;
-    while !dir.exists() {
-        dir = dir.parent().unwrap_or(Path::new("."));
-        if dir.as_os_str().is_empty() {
-            dir = Path::new(".");
-        }
-    }
-    let free = free_bytes(dir).with_context(|| format!("statvfs {}", dir.display()))?;
+    let dir = crate::free_space::existing_ancestor(runs_dir);
+    let free = crate::free_space::free_bytes(&dir)
+        .with_context(|| format!("statvfs {}", dir.display()))?;
     let gb = free as f64 / 1e9;
     anyhow::ensure!(
         gb >= MIN_FREE_GB,
@@ -180,15 +174,4 @@ fn disk(runs_dir: &Path) -> Result<String> {
         dir.display()
     );
     Ok(format!("{gb:.0} GB free under {}", dir.display()))
-}
-
-fn free_bytes(dir: &Path) -> std::io::Result<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let path = std::ffi::CString::new(dir.as_os_str().as_bytes())?;
-    // SAFETY: statvfs fills the struct for a valid, NUL-terminated path.
-    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(path.as_ptr(), &mut stat) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(stat.f_bavail as u64 * stat.f_frsize as u64)
 }

@@ -14,6 +14,8 @@ pub mod config;
 pub mod data;
 pub mod doctor;
 pub mod envs;
+pub mod free_space;
+pub mod fuzz;
 pub mod host_memory;
 pub mod interrupt;
 pub mod jax_reference;

@@ -72,6 +72,11 @@ fn expect_shape(
     Ok(())
 }
 
+/// Reads and checks the play-to-policy arrays in `from`, keeping nothing (the fuzz target).
+pub(crate) fn check_relay(from: &Path) -> Result<()> {
+    read_relay(from).map(drop)
+}
+
 /// Reads and checks the play-to-policy arrays in `from`, returning the episodes to keep.
 fn read_relay(from: &Path) -> Result<(Vec<RelayEpisode>, ImportSummary)> {
     ensure!(

@@ -7,7 +7,7 @@ mod device_sampler;
 mod episode;
 mod generate;
 mod host_batch;
-mod kitchen_import;
+pub(crate) mod kitchen_import;
 mod plan;
 mod sampler;
 mod select;

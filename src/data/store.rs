@@ -357,7 +357,7 @@ impl Store {
                     .max(1)
             }
         };
-        (entry.length + 1) * row + 4096
+        (entry.length.saturating_add(1).saturating_mul(row)).saturating_add(4096)
     }
 
     /// Reads one episode without its pixels (an empty `frames`), verifying the files it reads.
@@ -389,6 +389,30 @@ impl Store {
                 crate::npy::decode(&bytes, &path.display().to_string())?,
             );
         }
+        let (t, info) = (entry.length, &self.info);
+        let t1 = t.saturating_add(1);
+        let size = info.image_size;
+        let expected: [(&str, Vec<usize>, &str); 5] = [
+            ("actions.npy", vec![t, info.action_dim], "float32"),
+            ("states.npy", vec![t1, info.state_dim], "float32"),
+            ("targets.npy", vec![t1, info.target_dim], "float32"),
+            ("success.npy", vec![t1], "uint8"),
+            ("pixels.npy", vec![t1, size, size, 3], "uint8"),
+        ];
+        for (file, shape, dtype) in expected {
+            let Some(array) = arrays.get(file) else {
+                continue;
+            };
+            ensure!(
+                array.shape == shape && array.dtype == dtype,
+                "{}: {file} is {} {:?}; the index ({} transitions) and dataset.json say {dtype} \
+                 {shape:?}; the dataset is corrupt: regenerate it",
+                dir.display(),
+                array.dtype,
+                array.shape,
+                t
+            );
+        }
         let get = |file: &str| {
             arrays
                 .get(file)
@@ -398,17 +422,7 @@ impl Store {
         let states = get("states.npy")?;
         let targets = get("targets.npy")?;
         let frames = match with_pixels {
-            true => {
-                let pixels = get("pixels.npy")?;
-                ensure!(
-                    pixels.shape[0] == entry.length + 1,
-                    "{}: {} frames on disk, the index says {}",
-                    dir.display(),
-                    pixels.shape[0],
-                    entry.length + 1
-                );
-                pixels.data.clone()
-            }
+            true => get("pixels.npy")?.data.clone(),
             false => Vec::new(),
         };
         let episode = Episode {

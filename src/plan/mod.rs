@@ -8,7 +8,7 @@
 //! divided by rates; start-up, compilation (cached) and writing files are not in it.
 
 mod memory;
-mod rates;
+pub(crate) mod rates;
 mod start;
 
 use crate::artifacts::{Artifacts, ShapeKey};

@@ -21,6 +21,16 @@ use std::time::{Duration, Instant};
 /// How long each measurement runs, at least (after one untimed warm-up).
 const MEASURE: Duration = Duration::from_millis(1500);
 
+/// Every device's kept rates in `path` (none where it does not exist yet), by identity, then item.
+pub fn read_rates(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, f64>>> {
+    match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .with_context(|| format!("{} is unreadable", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(BTreeMap::new()),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 /// Lockstep environments stepped together: a dataset's generation or a policy's evaluation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EnvLoad {
@@ -79,16 +89,10 @@ impl<'a> Rates<'a> {
             .dir()
             .map_or_else(|| artifacts.dir.clone(), Path::to_path_buf);
         let path = dir.join("rates.json");
-        let all = match std::fs::read(&path) {
-            Ok(bytes) => serde_json::from_slice(&bytes).unwrap_or_else(|e| {
-                eprintln!(
-                    "plan: {} is unreadable ({e}); measuring again",
-                    path.display()
-                );
-                BTreeMap::new()
-            }),
-            Err(_) => BTreeMap::new(),
-        };
+        let all = read_rates(&path).unwrap_or_else(|e| {
+            eprintln!("plan: {e:#}; measuring again");
+            BTreeMap::new()
+        });
         let (platform, version) = client.platform()?;
         let threads = crate::envs::default_threads();
         // The plugin's platform and version, and the env worker threads (rendering on CPU).

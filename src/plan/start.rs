@@ -97,7 +97,7 @@ fn check_disk(estimate: &Estimate, start: &Start) -> Result<()> {
         .map(|d| d.stored_bytes)
         .filter(|b| b.is_finite())
         .sum();
-    let Some(free) = free_bytes(start.out) else {
+    let Ok(free) = crate::free_space::free_bytes(start.out).map(|b| b as f64) else {
         return Ok(());
     };
     if stored <= free {
@@ -112,22 +112,6 @@ fn check_disk(estimate: &Estimate, start: &Start) -> Result<()> {
     )
 }
 
-/// Bytes free to this user on the filesystem of `path`, or of its nearest existing parent.
-fn free_bytes(path: &Path) -> Option<f64> {
-    let mut dir = path.to_path_buf();
-    while !dir.exists() {
-        dir = match dir.parent() {
-            Some(parent) if !parent.as_os_str().is_empty() => parent.to_path_buf(),
-            _ => std::path::PathBuf::from("."),
-        };
-    }
-    let c_path = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).ok()?;
-    let mut stats: libc::statvfs = unsafe { std::mem::zeroed() };
-    // SAFETY: a NUL-terminated path and a statvfs the call fills.
-    let status = unsafe { libc::statvfs(c_path.as_ptr(), &mut stats) };
-    (status == 0).then_some(stats.f_bavail as f64 * stats.f_frsize as f64)
-}
-
 #[cfg(test)]
 mod tests {
     use super::past_a_day;
@@ -139,11 +123,5 @@ mod tests {
         assert_eq!(past_a_day(2.0 * 86_400.0, true, true), (true, false));
         assert_eq!(past_a_day(2.0 * 86_400.0, false, false), (true, false));
         assert_eq!(past_a_day(f64::NAN, true, false), (false, false));
-    }
-
-    #[test]
-    fn free_disk_is_read_from_the_nearest_existing_directory() {
-        let free = super::free_bytes(std::path::Path::new("runs/not/there/yet")).unwrap();
-        assert!(free > 0.0);
     }
 }

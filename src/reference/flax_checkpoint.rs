@@ -263,6 +263,9 @@ pub fn import(reference: &Path, set: &ShapeSet, out: &Path) -> Result<Imported> 
                         "{path}: {} {:?}, idx {} wants {} {:?}",
                         array.dtype, array.shape, spec.name, spec.dtype, spec.shape
                     ));
+                } else {
+                    checkpoint::check_finite(&source, spec, &array.data)
+                        .with_context(|| format!("{path} (idx {})", spec.name))?;
                 }
                 data.push(array.data.clone());
             }

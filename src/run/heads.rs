@@ -29,7 +29,7 @@ use crate::runtime::Buffer;
 use crate::seeded::SplitMix64;
 use crate::stage_lock::StageLock;
 use crate::train::{load_params, Inference, Learner, Schedule};
-use anyhow::{Context, Result};
+use anyhow::{ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::btree_map::{BTreeMap, Entry};
 use std::path::{Path, PathBuf};
@@ -245,8 +245,30 @@ fn load<'a>(head: Head<'a>, encoder: Option<&Encoder>) -> Result<Loaded<'a>> {
 
 /// The measured cost of one train step per head, by width, for one device and shape.
 #[derive(Default, Serialize, Deserialize)]
-struct WidthTimes {
+pub struct WidthTimes {
     seconds_per_head_step: BTreeMap<usize, f64>,
+}
+
+/// The measured head widths in `path` (none where it does not exist yet). Every time must be a
+/// positive number of seconds: the fastest width is chosen by them.
+pub fn read_head_widths(path: &Path) -> Result<BTreeMap<String, WidthTimes>> {
+    let all: BTreeMap<String, WidthTimes> = match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: not a head width table", path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => BTreeMap::new(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    for (key, times) in &all {
+        for (width, &seconds) in &times.seconds_per_head_step {
+            ensure!(
+                seconds.is_finite() && seconds > 0.0 && *width > 0,
+                "{}: {key}: width {width} has {seconds} s per head step, not a measured time; \
+                 delete the file to measure again",
+                path.display()
+            );
+        }
+    }
+    Ok(all)
 }
 
 /// `finetune.head_width`, or the measured fastest width per head among those that `jobs` heads
@@ -266,11 +288,7 @@ fn choose_width(run: &Run, single: &ShapeSet, sample: &Loaded, jobs: usize) -> R
     let path = run.stage_root().join("head_widths.json");
     // One measurement at a time, so that two sweep workers do not time each other.
     let _lock = StageLock::acquire(&path)?;
-    let mut all: BTreeMap<String, WidthTimes> = match std::fs::read(&path) {
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .with_context(|| format!("{}: not a head width table", path.display()))?,
-        Err(_) => BTreeMap::new(),
-    };
+    let mut all = read_head_widths(&path)?;
     let key = format!("{} {}", run.client.device.name(), single.shape.key());
     let times = all.entry(key.clone()).or_default();
     for &width in &candidates {

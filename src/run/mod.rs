@@ -21,7 +21,7 @@
 mod csv_log;
 mod evaluate;
 mod fits;
-mod heads;
+pub(crate) mod heads;
 mod keys;
 mod layout;
 mod policy_data;

@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+pub mod same_files;
+
 /// The repository root: tests run the binary on the configs checked in there.
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -81,3 +83,31 @@ pub fn summary_matching_evaluations(run_dir: &Path) -> Vec<serde_json::Value> {
     }
     rows
 }
+
+/// configs/smoke.yaml pretraining ID alone and finetuning `representations` (e.g. `[id, states]`),
+/// with `more` text replacements, written to `path`.
+pub fn smoke_with_id_only(path: &Path, representations: &str, more: &[(&str, &str)]) -> String {
+    let mut text = std::fs::read_to_string(root().join("configs/smoke.yaml"))
+        .unwrap()
+        .replace("objectives: [id, bc, fd_i, fd_e, cont]", "objectives: [id]")
+        .replace(
+            "representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]",
+            &format!("representations: {representations}"),
+        );
+    for (from, to) in more {
+        assert!(text.contains(from), "smoke.yaml has no {from:?}");
+        text = text.replace(from, to);
+    }
+    std::fs::write(path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// `idx sweep` on the smoke sweep with 2 workers of 1 thread each (add `--out`).
+pub const SMOKE_SWEEP: [&str; 6] = [
+    "sweep",
+    "sweeps/smoke.yaml",
+    "--workers",
+    "2",
+    "--threads",
+    "1",
+];

@@ -1,0 +1,145 @@
+//! Random kills, compared bit for bit: `idx generate`, `idx run` and a 2-worker `idx sweep` are
+//! killed with SIGKILL at seeded random moments, resumed after each kill, and their every file
+//! then compared with an uninterrupted run's, byte for byte (tests/common/same_files.rs names
+//! what is left out: timing fields, logs and measured head widths).
+//!
+//! `IDX_CHAOS_KILLS` (default 2 per command) and `IDX_CHAOS_SEED` choose the kills; `make chaos
+//! KILLS=N` runs more.
+
+use idx::seeded::SplitMix64;
+use std::os::unix::process::CommandExt;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::same_files::assert_same_files;
+use common::{root, succeeded};
+
+fn idx(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
+    command.current_dir(root()).args(args);
+    command
+}
+
+fn kills() -> (u64, usize) {
+    let seed = std::env::var("IDX_CHAOS_SEED").map_or(1, |s| s.parse().expect("IDX_CHAOS_SEED"));
+    let count = std::env::var("IDX_CHAOS_KILLS").map_or(2, |s| s.parse().expect("IDX_CHAOS_KILLS"));
+    (seed, count)
+}
+
+/// Runs `command` (made afresh for each start, `resume` after the first), killing its whole
+/// process group with SIGKILL after each of `moments`, then lets it finish. Returns what each
+/// kill met.
+fn run_with_kills(command: impl Fn(bool) -> Command, moments: &[Duration]) -> Vec<String> {
+    let mut report = Vec::new();
+    for (i, &moment) in moments.iter().enumerate() {
+        let mut child = command(i > 0)
+            .process_group(0)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        let finished = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break Some(status);
+            }
+            if start.elapsed() >= moment {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        match finished {
+            Some(status) => {
+                assert!(
+                    status.success(),
+                    "start {i} failed before its kill: {status}"
+                );
+                report.push(format!(
+                    "kill {i} at {moment:.2?}: the command had finished"
+                ));
+            }
+            None => {
+                // SAFETY: kill(2) of the child's process group (it leads it: process_group(0)).
+                assert_eq!(
+                    unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) },
+                    0
+                );
+                child.wait().unwrap();
+                report.push(format!("kill {i} at {moment:.2?}"));
+            }
+        }
+    }
+    succeeded(&mut command(!moments.is_empty()));
+    report
+}
+
+/// Seeded kill moments for a command whose uninterrupted run takes `span`: the k-th start (from
+/// 0) is killed within the first 1/(k+1) of it, as each resumed start has less left to do.
+fn moments(span: Duration, seed: u64, count: usize) -> Vec<Duration> {
+    let mut rng = SplitMix64::new(seed);
+    (0..count)
+        .map(|k| span.mul_f64((0.05 + 0.9 * rng.uniform_f64()) / (k + 1) as f64))
+        .collect()
+}
+
+/// The kill moments are fractions of an uninterrupted run's time: one test at a time, so that
+/// the two agree.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `args` whole (timed), then again with kills and resumes, and compares.
+fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u64) {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (base_seed, count) = kills();
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    let killed = tmp.path().join("killed");
+    let command = |out: &Path, resuming: bool| {
+        let mut command = idx(args);
+        command.args(out_flag).arg(out);
+        if resuming {
+            command.args(resume);
+        }
+        command
+    };
+    let start = Instant::now();
+    succeeded(&mut command(&whole, false));
+    let span = start.elapsed();
+    let moments = moments(span, base_seed ^ seed, count);
+    let report = run_with_kills(|resuming| command(&killed, resuming), &moments);
+    let compared = assert_same_files(&whole, &killed, what);
+    eprintln!(
+        "{what}: uninterrupted {span:.1?}; {}; {compared} files compared, 0 differ",
+        report.join(", ")
+    );
+}
+
+#[test]
+fn killed_generation_resumes_to_the_same_datasets() {
+    check(
+        "idx generate",
+        &["--out"],
+        &["generate", "configs/smoke.yaml"],
+        &[],
+        11,
+    );
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = common::smoke_with_id_only(&tmp.path().join("chaos.yaml"), "[id, states]", &[]);
+    check("idx run", &["--out"], &["run", &config], &["--resume"], 12);
+}
+
+#[test]
+fn killed_sweep_resumes_to_the_same_files() {
+    check(
+        "idx sweep --workers 2",
+        &["--out"],
+        &common::SMOKE_SWEEP,
+        &[],
+        13,
+    );
+}
