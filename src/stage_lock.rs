@@ -16,32 +16,61 @@ pub struct StageLock {
 impl StageLock {
     /// Blocks until the lock of `stage_dir` is free, saying so if another process holds it.
     pub fn acquire(stage_dir: &Path) -> Result<StageLock> {
-        let path = lock_path(stage_dir);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("creating {}", parent.display()))?;
+        if let Some(lock) = StageLock::try_acquire(stage_dir)? {
+            return Ok(lock);
         }
-        let file = File::options()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        let fd = file.as_raw_fd();
+        eprintln!(
+            "{}: another worker is building it; waiting",
+            stage_dir.display()
+        );
+        let file = open_lock(stage_dir)?;
         // SAFETY: flock on a descriptor this function owns; it touches no memory.
-        if unsafe { libc::flock(fd, libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-            eprintln!(
-                "{}: another worker is building it; waiting",
-                stage_dir.display()
-            );
-            // SAFETY: as above.
-            if unsafe { libc::flock(fd, libc::LOCK_EX) } != 0 {
-                return Err(std::io::Error::last_os_error())
-                    .with_context(|| format!("locking {}", path.display()));
-            }
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) } != 0 {
+            return Err(unsupported(
+                &lock_path(stage_dir),
+                std::io::Error::last_os_error(),
+            ));
         }
         Ok(StageLock { _file: file })
     }
+
+    /// The lock of `stage_dir` if no other process holds it, else `None`, without waiting.
+    pub fn try_acquire(stage_dir: &Path) -> Result<Option<StageLock>> {
+        let file = open_lock(stage_dir)?;
+        // SAFETY: flock on a descriptor this function owns; it touches no memory.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
+            return Ok(Some(StageLock { _file: file }));
+        }
+        let error = std::io::Error::last_os_error();
+        match error.raw_os_error() {
+            Some(libc::EWOULDBLOCK) => Ok(None),
+            _ => Err(unsupported(&lock_path(stage_dir), error)),
+        }
+    }
+}
+
+/// A lock the file system refused (not one another process holds).
+fn unsupported(path: &Path, error: std::io::Error) -> anyhow::Error {
+    anyhow::Error::new(error).context(format!(
+        "locking {}: this file system does not lock files across processes (Lustre mounted without \
+         `-o flock`, NFS with `nolock`?); keep runs and a sweep's shared/ on one that does \
+         (docs/reliability.md)",
+        path.display()
+    ))
+}
+
+fn open_lock(stage_dir: &Path) -> Result<File> {
+    let path = lock_path(stage_dir);
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    File::options()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))
 }
 
 fn lock_path(stage_dir: &Path) -> PathBuf {

@@ -67,12 +67,43 @@ fn run_with_kills(command: impl Fn(bool) -> Command, moments: &[Duration]) -> Ve
                     0
                 );
                 child.wait().unwrap();
+                // As a requeued job starts after the old one is gone: every process of the
+                // group has exited (a worker can take a moment, inside a sync, to die).
+                let start = Instant::now();
+                while live_members(child.id()) > 0 {
+                    assert!(
+                        start.elapsed() < Duration::from_secs(60),
+                        "the group outlived SIGKILL"
+                    );
+                    std::thread::sleep(Duration::from_millis(10));
+                }
                 report.push(format!("kill {i} at {moment:.2?}"));
             }
         }
     }
     succeeded(&mut command(!moments.is_empty()));
     report
+}
+
+/// Processes of process group `group` that have not exited (zombies, whose files are closed and
+/// locks released, do not count: an init that does not reap would keep them).
+fn live_members(group: u32) -> usize {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .filter_map(|e| std::fs::read_to_string(e.path().join("stat")).ok())
+        .filter(|stat| {
+            // pid (comm) state ppid pgrp …: the fields after the command's closing parenthesis.
+            let fields: Vec<&str> = stat
+                .rsplit_once(')')
+                .map_or("", |(_, rest)| rest)
+                .split_whitespace()
+                .collect();
+            fields.len() > 2 && fields[0] != "Z" && fields[2] == group.to_string()
+        })
+        .count()
 }
 
 /// Seeded kill moments for a command whose uninterrupted run takes `span`: the k-th start (from
@@ -110,7 +141,8 @@ fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u6
     let report = run_with_kills(|resuming| command(&killed, resuming), &moments);
     let compared = assert_same_files(&whole, &killed, what);
     eprintln!(
-        "{what}: uninterrupted {span:.1?}; {}; {compared} files compared, 0 differ",
+        "{what}: uninterrupted {span:.1?}; IDX_CHAOS_SEED={base_seed}: {}; {compared} files \
+         compared, 0 differ",
         report.join(", ")
     );
 }

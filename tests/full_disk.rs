@@ -119,8 +119,8 @@ fn a_checkpoint_or_cache_entry_on_a_full_disk_loses_nothing() {
         &tmp.path().join("pretrain.yaml"),
         "[id]",
         &[(
-            "  checkpoint_every: 50\nfinetune:",
-            "  checkpoint_every: 20\nfinetune:",
+            "  checkpoint_every: 50\n  # Device-resident",
+            "  checkpoint_every: 20\n  # Device-resident",
         )],
     );
     let config = config.as_str();

@@ -193,7 +193,7 @@ fn plan_counts_what_the_run_did(config: &Config, out: &Path) {
     assert!(expected.iter().all(|s| stages.contains(s)), "{stages:?}");
 }
 
-/// Pretraining ID alone, 120 steps with a checkpoint every 20, streaming its data from disk
+/// Pretraining ID alone, 120 steps with a checkpoint every 50, streaming its data from disk
 /// (`in_memory_gb: 0`; the smoke run above samples from memory), on 6 of its 8 episodes
 /// (`max_episodes`), sampled on the device as
 /// smoke.yaml's `device_frames` asks, or on the host without it.
@@ -215,10 +215,6 @@ fn resume_config(dir: &Path, device: bool) -> PathBuf {
         .replace(
             "  steps: 150\n  batch_size: 16\n  # The",
             "  steps: 120\n  batch_size: 16\n  # The",
-        )
-        .replace(
-            "  checkpoint_every: 50\nfinetune:",
-            "  checkpoint_every: 20\nfinetune:",
         )
         .replace(
             "representations: [id, bc, fd_i, fd_e, cont, pixels_aug, states]",

@@ -97,6 +97,8 @@ struct Run {
     resume: bool,
     threads: usize,
     setup: EnvSetup,
+    /// Held while this process works in `dir`: a second process on it is refused.
+    _in_use: StageLock,
 }
 
 pub fn run(config_path: &Path, options: &RunOptions) -> Result<Vec<RepresentationSummary>> {
@@ -185,6 +187,18 @@ impl Run {
             .clone()
             .unwrap_or_else(|| config.default_run_dir(&options.overrides));
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        // A sweep's worker waits (another sweep on the same grid, or a killed worker still
+        // exiting); anyone else is refused.
+        let in_use = match options.shared {
+            Some(_) => StageLock::acquire(&dir.join(".run"))?,
+            None => StageLock::try_acquire(&dir.join(".run"))?.with_context(|| {
+                format!(
+                    "{} is in use by another idx process (a run, or a sweep's worker): wait for \
+                     it to end, or choose another --out",
+                    dir.display()
+                )
+            })?,
+        };
         let resolved = serde_yaml::to_string(&config)?;
         let resolved_path = dir.join("config.yaml");
         refuse_fast_rendered_run(&resolved_path)?;
@@ -246,6 +260,7 @@ impl Run {
             resume: options.resume,
             threads,
             setup,
+            _in_use: in_use,
         })
     }
 }

@@ -102,12 +102,17 @@ pub fn smoke_with_id_only(path: &Path, representations: &str, more: &[(&str, &st
     path.to_str().unwrap().to_string()
 }
 
-/// `idx sweep` on the smoke sweep with 2 workers of 1 thread each (add `--out`).
-pub const SMOKE_SWEEP: [&str; 6] = [
+/// `idx sweep` on the smoke sweep with 2 workers of 1 thread each (add `--out`), each head
+/// finetuned alone: with the width measured, where heads are kept (a run's own checkpoint, or a
+/// chunk shared with other runs' heads) depends on timings and on which runs a resumed sweep has
+/// left, though every head's results are the same.
+pub const SMOKE_SWEEP: [&str; 8] = [
     "sweep",
     "sweeps/smoke.yaml",
     "--workers",
     "2",
     "--threads",
     "1",
+    "--set",
+    "finetune.head_width=1",
 ];
