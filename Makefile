@@ -196,7 +196,8 @@ test: setup $(STAMPS)/oracle export build python
 # Fuzzing one reader of outside bytes (src/fuzz/targets.rs lists them) for SECONDS: coverage-guided,
 # libFuzzer with AddressSanitizer through cargo-fuzz, where a nightly toolchain and cargo-fuzz are
 # installed; otherwise tests/fuzz.rs's seeded mutation engine, with a fresh seed. `make test` runs
-# every reader for a few thousand inputs. Crashes land in fuzz/artifacts/reader/.
+# every reader for a few thousand inputs. Inputs that break a rule land in fuzz/artifacts/reader/
+# (libFuzzer) or target/tmp/fuzz-failures/ (the stable engine).
 READER ?= store-shapes
 SECONDS ?= 60
 fuzz: $(STAMPS)/mujoco export

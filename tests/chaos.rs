@@ -138,11 +138,15 @@ fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u6
     succeeded(&mut command(&whole, false));
     let span = start.elapsed();
     let moments = moments(span, base_seed ^ seed, count);
+    eprintln!("{what}: IDX_CHAOS_SEED={base_seed}, kills at {moments:.2?}");
     let report = run_with_kills(|resuming| command(&killed, resuming), &moments);
+    assert!(
+        report.iter().any(|r| !r.ends_with("had finished")),
+        "{what}: no kill met a running command: {report:?}"
+    );
     let compared = assert_same_files(&whole, &killed, what);
     eprintln!(
-        "{what}: uninterrupted {span:.1?}; IDX_CHAOS_SEED={base_seed}: {}; {compared} files \
-         compared, 0 differ",
+        "{what}: uninterrupted {span:.1?}; {}; {compared} files compared, 0 differ",
         report.join(", ")
     );
 }

@@ -48,7 +48,8 @@ fn a_second_run_on_a_busy_out_directory_is_refused() {
     let message = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "{message}");
     assert!(
-        message.contains("is in use by another idx process") && message.contains("run"),
+        message.contains("is in use by another idx process")
+            && message.contains(&out.display().to_string()),
         "{message}"
     );
     assert!(first.wait().unwrap().success());
@@ -117,7 +118,8 @@ fn two_shards_of_a_sweep_share_its_stages() {
             String::from_utf8_lossy(&output.stderr)
         );
     }
-    // One ID pretraining served both shards (and its log, compared below, has each step once).
+    // One ID pretraining stage served both shards; the comparison below shows it was built once
+    // (its log has each step once, its checkpoint is the lone sweep's).
     let pretrained: Vec<_> = std::fs::read_dir(out.join("shared").join("pretrain"))
         .unwrap()
         .map(|e| e.unwrap().path())

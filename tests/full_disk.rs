@@ -69,18 +69,23 @@ fn failed_full(output: Output, path: &str) -> String {
     message
 }
 
-/// Files whose name says they are temporary: what an interrupted write leaves, and no reader
-/// trusts.
-fn temporaries(dir: &Path) -> Vec<PathBuf> {
+/// Files and directories whose names say they are temporary (`.<name>.tmp` of an atomic write,
+/// `.tmp-<id>` of an episode being written): what an interrupted write leaves and no reader
+/// trusts. With `directories` false, only files.
+fn temporaries(dir: &Path, directories: bool) -> Vec<PathBuf> {
     let mut found = Vec::new();
     let mut pending = vec![dir.to_path_buf()];
     while let Some(next) = pending.pop() {
         for entry in std::fs::read_dir(&next).unwrap() {
             let path = entry.unwrap().path();
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let temporary = name.ends_with(".tmp") || name.starts_with(".tmp-");
             if path.is_dir() {
+                if temporary && directories {
+                    found.push(path.clone());
+                }
                 pending.push(path);
-            } else if name.ends_with(".tmp") {
+            } else if temporary {
                 found.push(path);
             }
         }
@@ -99,15 +104,26 @@ fn generation_on_a_full_disk_fails_clearly_and_completes_once_freed() {
         .arg(&out)
         .output()
         .unwrap();
-    failed_full(output, &disk.dir.display().to_string());
-    // No dataset looks finished: its index is written last.
-    let finished: Vec<_> = std::fs::read_dir(&out)
-        .unwrap()
-        .filter(|e| e.as_ref().unwrap().path().join("index.json").exists())
+    let message = failed_full(output, &disk.dir.display().to_string());
+    // The dataset being written when the disk filled has no index: it is not taken as whole.
+    let interrupted: Vec<PathBuf> = (std::fs::read_dir(&out).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|d| d.is_dir() && message.contains(&format!("{}/", d.display())))
         .collect();
-    assert!(finished.len() < 6, "every dataset claims to be whole");
+    assert_eq!(interrupted.len(), 1, "{message}");
+    assert!(!interrupted[0].join("index.json").exists());
+    assert!(
+        temporaries(&out, false).is_empty(),
+        "{:?}",
+        temporaries(&out, false)
+    );
     disk.grow(16 << 10);
     succeeded(idx(&["generate", "configs/smoke.yaml", "--out"]).arg(&out));
+    assert!(
+        temporaries(&out, true).is_empty(),
+        "{:?}",
+        temporaries(&out, true)
+    );
     assert_same_files(&whole, &out, "generation after a full disk");
 }
 
@@ -140,9 +156,9 @@ fn a_checkpoint_or_cache_entry_on_a_full_disk_loses_nothing() {
         "{log}"
     );
     assert!(
-        temporaries(&cache.dir).is_empty(),
+        temporaries(&cache.dir, true).is_empty(),
         "{:?}",
-        temporaries(&cache.dir)
+        temporaries(&cache.dir, true)
     );
 
     // The run's disk holds the datasets and little more: the first checkpoint does not fit.
@@ -155,9 +171,18 @@ fn a_checkpoint_or_cache_entry_on_a_full_disk_loses_nothing() {
     let message = failed_full(output, ".checkpoint.safetensors.tmp");
     let stage = out.join("pretrain").join("id-n1");
     assert!(!stage.join("done.json").exists(), "{message}");
-    assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
+    assert!(
+        temporaries(&out, false).is_empty(),
+        "{:?}",
+        temporaries(&out, false)
+    );
     disk.grow(64 << 10);
     succeeded(idx(&["run", config, "--pretrain-only", "--resume", "--out"]).arg(&out));
+    assert!(
+        temporaries(&out, true).is_empty(),
+        "{:?}",
+        temporaries(&out, true)
+    );
     assert_same_files(&whole, &out, "pretraining after a full disk");
 }
 
@@ -182,8 +207,17 @@ fn a_sweeps_shared_stage_on_a_full_disk_completes_once_freed() {
         logs.contains("is full (") && logs.contains(&shared.dir.display().to_string()),
         "{logs}"
     );
-    assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
+    assert!(
+        temporaries(&out, false).is_empty(),
+        "{:?}",
+        temporaries(&out, false)
+    );
     shared.grow(64 << 10);
     succeeded(&mut sweep(&out));
+    assert!(
+        temporaries(&out, true).is_empty(),
+        "{:?}",
+        temporaries(&out, true)
+    );
     assert_same_files(&whole, &out, "a sweep after a full shared disk");
 }

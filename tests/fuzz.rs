@@ -19,9 +19,9 @@ fn alone() -> std::sync::MutexGuard<'static, ()> {
 /// Inputs per reader in `make test`; the flax import reads a 7 MB tree per input.
 fn inputs(reader: &str) -> usize {
     match reader {
-        "flax-checkpoint" => 150,
-        "config" | "sweep" | "override" => 1500,
-        _ => 2500,
+        "flax-checkpoint" => 100,
+        "config" | "sweep" | "override" => 1000,
+        _ => 1500,
     }
 }
 

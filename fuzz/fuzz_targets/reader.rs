@@ -9,6 +9,9 @@ use libfuzzer_sys::fuzz_target;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
+#[global_allocator]
+static ALLOCATOR: fuzz::allocator::Counting = fuzz::allocator::Counting;
+
 struct Case {
     target: Target,
     dir: PathBuf,

@@ -101,7 +101,7 @@ impl StreamedStore {
                 let limit = store.decoded_limit(entry, "pixels.npy");
                 pixel_files.push(PixelFile::Compressed(path, limit));
             } else {
-                let data = (entry.length + 1) * frame_bytes;
+                let data = entry.length.saturating_add(1).saturating_mul(frame_bytes);
                 let header = (size as usize).checked_sub(data);
                 ensure!(
                     header.is_some_and(|h| h >= 10 && (h % 16 == 0)),

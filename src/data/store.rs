@@ -166,6 +166,11 @@ impl Store {
             index_path.display(),
             index.info.format
         );
+        ensure!(
+            index.info.action_dim > 0,
+            "{}: action_dim 0 (episode lengths are counted in actions); the index is corrupt",
+            index_path.display()
+        );
         let store = Store {
             dir: dir.to_path_buf(),
             info: index.info.clone(),

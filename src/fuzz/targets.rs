@@ -143,7 +143,7 @@ pub fn all() -> Vec<Target> {
             file: "checkpoint.json",
             seeds: |case| Ok(vec![checkpoint_files(case)?.1]),
             read: |case| checkpoint::load(case, SHAPE_KEY).map(drop),
-            names: |_| "checkpoint".into(),
+            names: |case| case.display().to_string(),
             rewrites_case: false,
         },
         Target {
@@ -376,6 +376,8 @@ fn override_key(case: &Path) -> String {
     };
     match text.split_once('=') {
         Some((key, _)) if !key.trim().is_empty() => key.trim().to_string(),
+        // An empty or keyless override: the refusal must say what the form is.
+        _ if text.trim().is_empty() => "KEY=VALUE".into(),
         _ => text.trim().to_string(),
     }
 }

@@ -219,7 +219,14 @@ pub fn import(reference: &Path, set: &ShapeSet, out: &Path) -> Result<Imported> 
             "{}: {path} is not an int32 scalar",
             source.display()
         );
-        steps.insert(field, i32::from_le_bytes(step.data[..4].try_into()?));
+        let bytes = (step.data.get(..4)).with_context(|| {
+            format!(
+                "{}: {path} holds {} bytes, not 4",
+                source.display(),
+                step.data.len()
+            )
+        })?;
+        steps.insert(field, i32::from_le_bytes(bytes.try_into()?));
     }
     let step = *steps
         .values()
