@@ -16,20 +16,13 @@ pub struct StageLock {
 impl StageLock {
     /// Blocks until the lock of `stage_dir` is free, saying so if another process holds it.
     pub fn acquire(stage_dir: &Path) -> Result<StageLock> {
-        if let Some(lock) = StageLock::try_acquire(stage_dir)? {
-            return Ok(lock);
-        }
-        eprintln!(
-            "{}: another worker is building it; waiting",
-            stage_dir.display()
-        );
         let file = open_lock(stage_dir)?;
-        // SAFETY: flock on a descriptor this function owns; it touches no memory.
-        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) } != 0 {
-            return Err(unsupported(
-                &lock_path(stage_dir),
-                std::io::Error::last_os_error(),
-            ));
+        if !lock(&file, libc::LOCK_NB, stage_dir)? {
+            eprintln!(
+                "{}: another worker is building it; waiting",
+                stage_dir.display()
+            );
+            lock(&file, 0, stage_dir)?;
         }
         Ok(StageLock { _file: file })
     }
@@ -37,15 +30,21 @@ impl StageLock {
     /// The lock of `stage_dir` if no other process holds it, else `None`, without waiting.
     pub fn try_acquire(stage_dir: &Path) -> Result<Option<StageLock>> {
         let file = open_lock(stage_dir)?;
-        // SAFETY: flock on a descriptor this function owns; it touches no memory.
-        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
-            return Ok(Some(StageLock { _file: file }));
-        }
-        let error = std::io::Error::last_os_error();
-        match error.raw_os_error() {
-            Some(libc::EWOULDBLOCK) => Ok(None),
-            _ => Err(unsupported(&lock_path(stage_dir), error)),
-        }
+        Ok(lock(&file, libc::LOCK_NB, stage_dir)?.then_some(StageLock { _file: file }))
+    }
+}
+
+/// An exclusive flock on `file`, waiting unless `flags` holds `LOCK_NB` (then false where another
+/// process holds it); an error where the file system refuses locks.
+fn lock(file: &File, flags: i32, stage_dir: &Path) -> Result<bool> {
+    // SAFETY: flock on a descriptor the caller owns; it touches no memory.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | flags) } == 0 {
+        return Ok(true);
+    }
+    let error = std::io::Error::last_os_error();
+    match error.raw_os_error() {
+        Some(libc::EWOULDBLOCK) if flags & libc::LOCK_NB != 0 => Ok(false),
+        _ => Err(unsupported(&lock_path(stage_dir), error)),
     }
 }
 

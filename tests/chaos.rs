@@ -14,13 +14,7 @@ use std::time::{Duration, Instant};
 
 mod common;
 use common::same_files::assert_same_files;
-use common::{root, succeeded};
-
-fn idx(args: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
-    command.current_dir(root()).args(args);
-    command
-}
+use common::{idx, succeeded};
 
 fn kills() -> (u64, usize) {
     let seed = std::env::var("IDX_CHAOS_SEED").map_or(1, |s| s.parse().expect("IDX_CHAOS_SEED"));
@@ -120,7 +114,7 @@ fn moments(span: Duration, seed: u64, count: usize) -> Vec<Duration> {
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Runs `args` whole (timed), then again with kills and resumes, and compares.
-fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u64) {
+fn check(what: &str, args: &[&str], resume: &[&str], seed: u64) {
     let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (base_seed, count) = kills();
     let tmp = tempfile::tempdir().unwrap();
@@ -128,7 +122,7 @@ fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u6
     let killed = tmp.path().join("killed");
     let command = |out: &Path, resuming: bool| {
         let mut command = idx(args);
-        command.args(out_flag).arg(out);
+        command.arg("--out").arg(out);
         if resuming {
             command.args(resume);
         }
@@ -153,29 +147,17 @@ fn check(what: &str, out_flag: &[&str], args: &[&str], resume: &[&str], seed: u6
 
 #[test]
 fn killed_generation_resumes_to_the_same_datasets() {
-    check(
-        "idx generate",
-        &["--out"],
-        &["generate", "configs/smoke.yaml"],
-        &[],
-        11,
-    );
+    check("idx generate", &["generate", "configs/smoke.yaml"], &[], 11);
 }
 
 #[test]
 fn killed_run_resumes_to_the_same_files() {
     let tmp = tempfile::tempdir().unwrap();
     let config = common::smoke_with_id_only(&tmp.path().join("chaos.yaml"), "[id, states]", &[]);
-    check("idx run", &["--out"], &["run", &config], &["--resume"], 12);
+    check("idx run", &["run", &config], &["--resume"], 12);
 }
 
 #[test]
 fn killed_sweep_resumes_to_the_same_files() {
-    check(
-        "idx sweep --workers 2",
-        &["--out"],
-        &common::SMOKE_SWEEP,
-        &[],
-        13,
-    );
+    check("idx sweep --workers 2", &common::SMOKE_SWEEP, &[], 13);
 }

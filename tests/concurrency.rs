@@ -4,18 +4,12 @@
 //! one sweep run alone.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 mod common;
 use common::same_files::assert_same_files;
-use common::{root, succeeded, SMOKE_SWEEP};
-
-fn idx(args: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
-    command.current_dir(root()).args(args);
-    command
-}
+use common::{idx, succeeded, SMOKE_SWEEP};
 
 fn wait_for(path: &Path, child: &mut std::process::Child) {
     let start = Instant::now();

@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 mod common;
 use common::same_files::assert_same_files;
-use common::{root, succeeded};
+use common::{idx, succeeded};
 
 /// A tmpfs of a given size, unmounted when dropped.
 struct Tmpfs {
@@ -51,12 +51,6 @@ impl Drop for Tmpfs {
     }
 }
 
-fn idx(args: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
-    command.current_dir(root()).args(args);
-    command
-}
-
 /// The command's stderr, which must say it failed for a full disk, naming `path` and the free
 /// space.
 fn failed_full(output: Output, path: &str) -> String {
@@ -72,25 +66,14 @@ fn failed_full(output: Output, path: &str) -> String {
 /// Files and directories whose names say they are temporary (`.<name>.tmp` of an atomic write,
 /// `.tmp-<id>` of an episode being written): what an interrupted write leaves and no reader
 /// trusts. With `directories` false, only files.
-fn temporaries(dir: &Path, directories: bool) -> Vec<PathBuf> {
-    let mut found = Vec::new();
-    let mut pending = vec![dir.to_path_buf()];
-    while let Some(next) = pending.pop() {
-        for entry in std::fs::read_dir(&next).unwrap() {
-            let path = entry.unwrap().path();
-            let name = path.file_name().unwrap().to_string_lossy().into_owned();
-            let temporary = name.ends_with(".tmp") || name.starts_with(".tmp-");
-            if path.is_dir() {
-                if temporary && directories {
-                    found.push(path.clone());
-                }
-                pending.push(path);
-            } else if temporary {
-                found.push(path);
-            }
-        }
-    }
-    found
+fn assert_no_temporaries(dir: &Path, directories: bool) {
+    let found: Vec<PathBuf> = (common::paths_under(dir).into_iter())
+        .filter(|path| {
+            let name = path.file_name().unwrap().to_string_lossy();
+            (name.ends_with(".tmp") || name.starts_with(".tmp-")) && (directories || path.is_file())
+        })
+        .collect();
+    assert!(found.is_empty(), "temporaries left: {found:?}");
 }
 
 #[test]
@@ -112,18 +95,10 @@ fn generation_on_a_full_disk_fails_clearly_and_completes_once_freed() {
         .collect();
     assert_eq!(interrupted.len(), 1, "{message}");
     assert!(!interrupted[0].join("index.json").exists());
-    assert!(
-        temporaries(&out, false).is_empty(),
-        "{:?}",
-        temporaries(&out, false)
-    );
+    assert_no_temporaries(&out, false);
     disk.grow(16 << 10);
     succeeded(idx(&["generate", "configs/smoke.yaml", "--out"]).arg(&out));
-    assert!(
-        temporaries(&out, true).is_empty(),
-        "{:?}",
-        temporaries(&out, true)
-    );
+    assert_no_temporaries(&out, true);
     assert_same_files(&whole, &out, "generation after a full disk");
 }
 
@@ -155,11 +130,7 @@ fn a_checkpoint_or_cache_entry_on_a_full_disk_loses_nothing() {
         log.contains("warning: compile cache entry") && log.contains("is full ("),
         "{log}"
     );
-    assert!(
-        temporaries(&cache.dir, true).is_empty(),
-        "{:?}",
-        temporaries(&cache.dir, true)
-    );
+    assert_no_temporaries(&cache.dir, true);
 
     // The run's disk holds the datasets and little more: the first checkpoint does not fit.
     let disk = Tmpfs::mount(&tmp.path().join("disk"), 1024);
@@ -171,18 +142,10 @@ fn a_checkpoint_or_cache_entry_on_a_full_disk_loses_nothing() {
     let message = failed_full(output, ".checkpoint.safetensors.tmp");
     let stage = out.join("pretrain").join("id-n1");
     assert!(!stage.join("done.json").exists(), "{message}");
-    assert!(
-        temporaries(&out, false).is_empty(),
-        "{:?}",
-        temporaries(&out, false)
-    );
+    assert_no_temporaries(&out, false);
     disk.grow(64 << 10);
     succeeded(idx(&["run", config, "--pretrain-only", "--resume", "--out"]).arg(&out));
-    assert!(
-        temporaries(&out, true).is_empty(),
-        "{:?}",
-        temporaries(&out, true)
-    );
+    assert_no_temporaries(&out, true);
     assert_same_files(&whole, &out, "pretraining after a full disk");
 }
 
@@ -207,17 +170,9 @@ fn a_sweeps_shared_stage_on_a_full_disk_completes_once_freed() {
         logs.contains("is full (") && logs.contains(&shared.dir.display().to_string()),
         "{logs}"
     );
-    assert!(
-        temporaries(&out, false).is_empty(),
-        "{:?}",
-        temporaries(&out, false)
-    );
+    assert_no_temporaries(&out, false);
     shared.grow(64 << 10);
     succeeded(&mut sweep(&out));
-    assert!(
-        temporaries(&out, true).is_empty(),
-        "{:?}",
-        temporaries(&out, true)
-    );
+    assert_no_temporaries(&out, true);
     assert_same_files(&whole, &out, "a sweep after a full shared disk");
 }

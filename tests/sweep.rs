@@ -5,17 +5,11 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant, SystemTime};
 
 mod common;
-use common::root;
-
-fn idx(args: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_idx"));
-    command.current_dir(root()).args(args);
-    command
-}
+use common::{idx, root};
 
 /// The modification time and bytes of every finished run's summary.
 fn finished(out: &Path) -> BTreeMap<String, (SystemTime, Vec<u8>)> {
@@ -254,22 +248,13 @@ fn dirs(path: &Path) -> Vec<PathBuf> {
 }
 
 fn glob_csvs(run: &Path) -> Vec<PathBuf> {
-    let mut found = Vec::new();
-    let mut stack = vec![run.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if path
-                .file_name()
-                .is_some_and(|n| n == "train.csv" || n == "val.csv")
-            {
-                found.push(path);
-            }
-        }
-    }
-    found
+    (common::paths_under(run).into_iter())
+        .filter(|p| {
+            p.is_file()
+                && p.file_name()
+                    .is_some_and(|n| n == "train.csv" || n == "val.csv")
+        })
+        .collect()
 }
 
 #[test]

@@ -190,7 +190,7 @@ pub fn all() -> Vec<Target> {
             name: "store-index",
             what: "a dataset's `index.json`, then every episode loaded",
             file: "data/index.json",
-            seeds: |case| Ok(vec![std::fs::read(small_store(case)?.join("index.json"))?]),
+            seeds: |case| store_file(case, "data/index.json"),
             read: read_store,
             names: |case| case.join("data").display().to_string(),
             rewrites_case: false,
@@ -199,10 +199,7 @@ pub fn all() -> Vec<Target> {
             name: "store-meta",
             what: "an episode's `meta.json`, then the dataset resumed and loaded",
             file: "data/episodes/000001/meta.json",
-            seeds: |case| {
-                let dir = small_store(case)?;
-                Ok(vec![std::fs::read(dir.join("episodes/000001/meta.json"))?])
-            },
+            seeds: |case| store_file(case, "data/episodes/000001/meta.json"),
             read: |case| {
                 let (store, _) = Store::open(&case.join("data"))?;
                 store.written()?;
@@ -215,12 +212,7 @@ pub fn all() -> Vec<Target> {
             name: "store-frames",
             what: "an episode's compressed frames (`pixels.npy.zst`)",
             file: "data/episodes/000000/pixels.npy.zst",
-            seeds: |case| {
-                let dir = small_store(case)?;
-                Ok(vec![std::fs::read(
-                    dir.join("episodes/000000/pixels.npy.zst"),
-                )?])
-            },
+            seeds: |case| store_file(case, "data/episodes/000000/pixels.npy.zst"),
             read: read_store,
             names: |_| "pixels.npy.zst".into(),
             rewrites_case: false,
@@ -229,20 +221,10 @@ pub fn all() -> Vec<Target> {
             name: "store-arrays",
             what: "an episode's `actions.npy`, the index's checksum made to match",
             file: "data/episodes/000000/actions.npy",
-            seeds: |case| {
-                let dir = small_store(case)?;
-                Ok(vec![std::fs::read(
-                    dir.join("episodes/000000/actions.npy"),
-                )?])
-            },
+            seeds: |case| store_file(case, "data/episodes/000000/actions.npy"),
             read: |case| {
-                let dir = case.join("data");
-                let path = dir.join("index.json");
-                let mut index: serde_json::Value = serde_json::from_slice(&std::fs::read(&path)?)?;
-                let actions = std::fs::read(dir.join("episodes/000000/actions.npy"))?;
-                index["episodes"][0]["sha256"]["actions.npy"] =
-                    crate::atomic_file::sha256_hex(&actions).into();
-                std::fs::write(&path, serde_json::to_vec_pretty(&index)?)?;
+                let actions = std::fs::read(case.join("data/episodes/000000/actions.npy"))?;
+                match_first_episodes_checksum(case, "actions.npy", &actions)?;
                 read_store(case)
             },
             names: |_| "000000".into(),
@@ -260,14 +242,9 @@ pub fn all() -> Vec<Target> {
             read: |case| {
                 let description = std::fs::read(case.join("array.desc"))?;
                 let (file, spec, data) = described_array(&description);
-                let dir = case.join("data");
                 let mut written = crate::npy::encode(&spec, &data)?;
-                let path = dir.join("index.json");
-                let mut index: serde_json::Value = serde_json::from_slice(&std::fs::read(&path)?)?;
-                index["episodes"][0]["sha256"][file] =
-                    crate::atomic_file::sha256_hex(&written).into();
-                std::fs::write(&path, serde_json::to_vec_pretty(&index)?)?;
-                let on_disk = dir.join("episodes/000000").join(file);
+                match_first_episodes_checksum(case, file, &written)?;
+                let on_disk = case.join("data/episodes/000000").join(file);
                 if file == "pixels.npy" {
                     written = crate::data::compressed::compress(&written)?;
                     std::fs::write(crate::data::compressed::compressed_path(&on_disk), written)?;
@@ -483,6 +460,22 @@ fn small_store(case: &Path) -> Result<PathBuf> {
     }
     store.finish()?;
     Ok(dir)
+}
+
+/// Seeds a two-episode dataset in `case/data` and returns `file` (relative to `case`) of it.
+fn store_file(case: &Path, file: &str) -> Result<Vec<Vec<u8>>> {
+    small_store(case)?;
+    Ok(vec![std::fs::read(case.join(file))?])
+}
+
+/// Sets the index's checksum of the first episode's `file` to that of `bytes` (its `.npy`
+/// contents), so that the checks behind the checksum are reached.
+fn match_first_episodes_checksum(case: &Path, file: &str, bytes: &[u8]) -> Result<()> {
+    let path = case.join("data/index.json");
+    let mut index: serde_json::Value = serde_json::from_slice(&std::fs::read(&path)?)?;
+    index["episodes"][0]["sha256"][file] = crate::atomic_file::sha256_hex(bytes).into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&index)?)?;
+    Ok(())
 }
 
 /// Opens and loads the dataset, then reads every frame and row as the samplers do: what a store

@@ -10,6 +10,29 @@ pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The `idx` binary, run from the repository root with `args`.
+pub fn idx(args: &[&str]) -> std::process::Command {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_idx"));
+    command.current_dir(root()).args(args);
+    command
+}
+
+/// Every file and directory under `dir`, at any depth.
+pub fn paths_under(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(next) = pending.pop() {
+        for entry in std::fs::read_dir(&next).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                pending.push(path.clone());
+            }
+            found.push(path);
+        }
+    }
+    found
+}
+
 /// Runs `command` and returns its output; fails with its stderr unless it exited successfully.
 pub fn succeeded(command: &mut std::process::Command) -> std::process::Output {
     let output = command

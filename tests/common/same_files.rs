@@ -22,27 +22,19 @@ pub const EXCLUDED: [(&str, &str); 3] = [
 /// own path replaced.
 fn comparable_files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     let mut files = BTreeMap::new();
-    let mut pending = vec![dir.to_path_buf()];
-    while let Some(next) = pending.pop() {
-        for entry in std::fs::read_dir(&next).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                pending.push(path);
-                continue;
-            }
-            let name = path.file_name().unwrap().to_string_lossy().into_owned();
-            if EXCLUDED.iter().any(|(end, _)| name.ends_with(end)) {
-                continue;
-            }
-            let bytes = std::fs::read(&path).unwrap();
-            let bytes = match name.as_str() {
-                "done.json" => without_wall_seconds(&bytes),
-                "train.csv" => without_column(&bytes, "steps_per_second"),
-                _ => bytes,
-            };
-            let relative = path.strip_prefix(dir).unwrap().to_path_buf();
-            files.insert(relative, replaced(&bytes, dir));
+    for path in super::paths_under(dir).into_iter().filter(|p| p.is_file()) {
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if EXCLUDED.iter().any(|(end, _)| name.ends_with(end)) {
+            continue;
         }
+        let bytes = std::fs::read(&path).unwrap();
+        let bytes = match name.as_str() {
+            "done.json" => without_wall_seconds(&bytes),
+            "train.csv" => without_column(&bytes, "steps_per_second"),
+            _ => bytes,
+        };
+        let relative = path.strip_prefix(dir).unwrap().to_path_buf();
+        files.insert(relative, replaced(&bytes, dir));
     }
     files
 }
