@@ -251,6 +251,14 @@ pub struct EvalConfig {
     /// Rollouts per finetuned policy (the paper: 100, kitchen 50).
     #[serde(default = "hundred")]
     pub episodes: usize,
+    /// Videos of each finetuned policy's first `videos` successful and first `videos` failed
+    /// rollouts, from the frames the policy saw (H.264 MP4 through ffmpeg); 0 for none.
+    #[serde(default = "two_videos")]
+    pub videos: usize,
+}
+
+fn two_videos() -> usize {
+    2
 }
 
 fn hundred() -> usize {
@@ -274,8 +282,26 @@ pub struct Config {
     /// were drawn (and one from before the reference's rendering was the default is refused).
     #[serde(default)]
     pub render: RenderConfig,
+    #[serde(default)]
+    pub log: LogConfig,
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// What a run writes besides its results.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    /// TensorBoard event files beside every stage's train.csv and val.csv, and the evaluation's
+    /// success rate, so that `tensorboard --logdir runs/` shows a sweep.
+    #[serde(default = "yes")]
+    pub tensorboard: bool,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        LogConfig { tensorboard: true }
+    }
 }
 
 /// How frames are drawn, where a faster way gives other pixels. The default draws exactly the

@@ -31,5 +31,7 @@ pub mod safetensors;
 pub mod seeded;
 pub mod stage_lock;
 pub mod sweep;
+pub mod tensorboard;
 pub mod train;
+pub mod video;
 pub mod weights;

@@ -24,8 +24,11 @@ fn kills() -> (u64, usize) {
 
 /// Runs `command` (made afresh for each start, `resume` after the first), killing its whole
 /// process group with SIGKILL after each of `moments`, then lets it finish. Returns what each
-/// kill met.
-fn run_with_kills(command: impl Fn(bool) -> Command, moments: &[Duration]) -> Vec<String> {
+/// kill met, or, where the first start finished before its kill, how long that start took.
+fn run_with_kills(
+    command: impl Fn(bool) -> Command,
+    moments: &[Duration],
+) -> Result<Vec<String>, Duration> {
     let mut report = Vec::new();
     for (i, &moment) in moments.iter().enumerate() {
         let mut child = command(i > 0)
@@ -50,6 +53,9 @@ fn run_with_kills(command: impl Fn(bool) -> Command, moments: &[Duration]) -> Ve
                     status.success(),
                     "start {i} failed before its kill: {status}"
                 );
+                if i == 0 {
+                    return Err(start.elapsed());
+                }
                 report.push(format!(
                     "kill {i} at {moment:.2?}: the command had finished"
                 ));
@@ -76,7 +82,7 @@ fn run_with_kills(command: impl Fn(bool) -> Command, moments: &[Duration]) -> Ve
         }
     }
     succeeded(&mut command(!moments.is_empty()));
-    report
+    Ok(report)
 }
 
 /// Processes of process group `group` that have not exited (zombies, whose files are closed and
@@ -130,10 +136,22 @@ fn check(what: &str, args: &[&str], resume: &[&str], seed: u64) {
     };
     let start = Instant::now();
     succeeded(&mut command(&whole, false));
-    let span = start.elapsed();
-    let moments = moments(span, base_seed ^ seed, count);
-    eprintln!("{what}: IDX_CHAOS_SEED={base_seed}, kills at {moments:.2?}");
-    let report = run_with_kills(|resuming| command(&killed, resuming), &moments);
+    let mut span = start.elapsed();
+    // The uninterrupted run fills the compile cache; a first start that finishes before its kill
+    // ran warm, and its own time sets the moments of a second try.
+    let report = loop {
+        let moments = moments(span, base_seed ^ seed, count);
+        eprintln!("{what}: IDX_CHAOS_SEED={base_seed}, kills at {moments:.2?}");
+        match run_with_kills(|resuming| command(&killed, resuming), &moments) {
+            Ok(report) => break report,
+            Err(warm) => {
+                assert!(warm < span, "{what}: a start outran its kill twice");
+                eprintln!("{what}: the first start finished in {warm:.1?}; again with its time");
+                std::fs::remove_dir_all(&killed).unwrap();
+                span = warm;
+            }
+        }
+    };
     assert!(
         report.iter().any(|r| !r.ends_with("had finished")),
         "{what}: no kill met a running command: {report:?}"

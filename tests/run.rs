@@ -134,6 +134,20 @@ fn smoke_config_runs_every_stage_and_representation() {
     assert!(table.contains("pixels_aug") && table.contains("states"));
     plan_counts_what_the_run_did(&config, &out);
 
+    // What a researcher looks at: rollout videos (2 per outcome, 4 rollouts per policy: at least
+    // 2 per policy), and TensorBoard's reader recovers every logged scalar.
+    let videos = common::check_videos(&out, config.env.image_size, 100);
+    eprintln!("{videos} rollout videos checked");
+    assert!(
+        videos >= 28,
+        "{videos} videos: at least 2 for each of 14 policies"
+    );
+    common::pytest_outputs(
+        "IDX_RUN_DIR",
+        &out,
+        "test_tensorboard_reads_back_every_scalar_of_the_csv_logs",
+    );
+
     // A rerun finds every stage done and changes nothing.
     let before = std::fs::read(out.join("summary.json")).unwrap();
     let output = succeeded(&mut idx_run(&config_path, &out, &[]));

@@ -438,6 +438,12 @@ mod tests {
             facts: serde_json::from_value(facts).unwrap(),
             representation: "id".into(),
             success: 0.5,
+            seed: crate::run::SeedResult {
+                seed_index: 0,
+                episodes: 2,
+                successes: 1,
+                videos: Vec::new(),
+            },
             train_loss: None,
             val_loss: None,
         }

@@ -9,6 +9,8 @@ pub struct Record {
     pub facts: RunFacts,
     pub representation: String,
     pub success: f64,
+    /// The policy's evaluation (its seed, counts and videos).
+    pub seed: crate::run::SeedResult,
     /// The last `actor_loss` of its train.csv (dropout on) and val.csv (the action-prediction
     /// probe, docs/reference.md §6).
     pub train_loss: Option<f64>,
@@ -38,6 +40,7 @@ pub(super) fn load(sweep_dir: &Path, runs: &[RunFacts]) -> Result<(Vec<Record>, 
                     facts: facts.clone(),
                     representation: row.representation.clone(),
                     success: seed.rate(),
+                    seed: seed.clone(),
                     train_loss: crate::run::last_value(&dir.join("train.csv"), "actor_loss"),
                     val_loss: crate::run::last_value(&dir.join("val.csv"), "actor_loss"),
                 });

@@ -1,5 +1,6 @@
 //! `idx report SWEEP_DIR`: the paper's figures (PNG and SVG) and markdown tables from a sweep's
-//! finished runs, and the action-prediction probe from their finetuning logs. Every number is a
+//! finished runs, and the action-prediction probe from their finetuning logs; `results.csv`, one
+//! row per finetuned policy; and `index.html`, a page of all of it with every run's videos. Every number is a
 //! mean ± standard error over finetuned policies: one per finetuning seed and context
 //! (`env.finetune_task`), as in the paper.
 //!
@@ -11,8 +12,10 @@
 mod chart;
 mod figures;
 mod load;
+mod page;
 mod pretraining;
 mod probes;
+mod results;
 mod tables;
 
 use crate::config::Representation;
@@ -104,5 +107,12 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let md = out.join("report.md");
     crate::atomic_file::write_atomic(&md, markdown.as_bytes())?;
     written.push(md);
+    let csv = out.join("results.csv");
+    crate::atomic_file::write_atomic(&csv, &results::results_csv(&records)?)?;
+    written.push(csv);
+    let html = out.join("index.html");
+    let page = page::index_html(out, sweep_dir, &runs, &records, &markdown);
+    crate::atomic_file::write_atomic(&html, page.as_bytes())?;
+    written.push(html);
     Ok(written)
 }

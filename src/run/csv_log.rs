@@ -9,6 +9,8 @@ pub struct CsvLog {
     path: PathBuf,
     writer: csv::Writer<std::fs::File>,
     columns: usize,
+    /// The rows an opened log kept from before (on resume), as (step, values).
+    kept: Vec<(u64, Vec<f64>)>,
 }
 
 impl CsvLog {
@@ -20,6 +22,7 @@ impl CsvLog {
             .collect();
         let mut text = csv::Writer::from_writer(Vec::new());
         text.write_record(&header)?;
+        let mut kept = Vec::new();
         if let (Some(step), Ok(file)) = (resume_from, std::fs::File::open(path)) {
             // Flexible: a row cut short by a kill lies past the checkpoint and is dropped below.
             let mut old = csv::ReaderBuilder::new().flexible(true).from_reader(file);
@@ -46,6 +49,8 @@ impl CsvLog {
                         header.len()
                     );
                     text.write_record(&record)?;
+                    let values = record.iter().skip(1).map(|v| v.parse().unwrap_or(f64::NAN));
+                    kept.push((row_step, values.collect()));
                 }
             }
         }
@@ -60,7 +65,13 @@ impl CsvLog {
                 .has_headers(false)
                 .from_writer(file),
             columns: columns.len(),
+            kept,
         })
+    }
+
+    /// The rows kept from before, as (step, values).
+    pub fn kept(&self) -> &[(u64, Vec<f64>)] {
+        &self.kept
     }
 
     pub fn row(&mut self, step: u64, values: &[f64]) -> Result<()> {

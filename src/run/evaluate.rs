@@ -1,7 +1,8 @@
 //! Policy rollouts: K environments step in lockstep with one batched policy call per step (the
 //! frozen encoder's `encode`, then the head's `act`), dropout off and actions clipped to [-1, 1].
 //! An episode succeeds if it is solved at any step. A vmapped head of S heads steps S × K
-//! environments, head h driving environments h·K..(h+1)·K.
+//! environments, head h driving environments h·K..(h+1)·K. A [`Recorder`] keeps the frames of the
+//! rollouts it wants, for videos.
 
 use crate::envs::{Observation, VecEnv};
 use crate::runtime::{bytes_of, Buffer};
@@ -78,12 +79,42 @@ pub struct Rollout {
     pub first_success: Option<usize>,
 }
 
+/// What keeps the frames of some rollouts: the evaluation's videos.
+pub trait Recorder {
+    /// Whether to keep the frames of the rollout from `starts[index]`; asked as its group starts.
+    fn wants(&self, index: usize) -> bool;
+    /// A finished rollout whose frames were kept: the policy's observations up to its first
+    /// success, or all of them.
+    fn finished(&mut self, index: usize, rollout: &Rollout, frames: Vec<Vec<u8>>) -> Result<()>;
+}
+
+/// No videos.
+impl Recorder for () {
+    fn wants(&self, _: usize) -> bool {
+        false
+    }
+    fn finished(&mut self, _: usize, _: &Rollout, _: Vec<Vec<u8>>) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// Rolls `policy` out from every (seed, context) in `starts`, in groups of the pool's size.
 pub fn evaluate(
     policy: &Policy,
     envs: &VecEnv,
     starts: &[(u64, Vec<f64>)],
     max_steps: usize,
+) -> Result<Vec<Rollout>> {
+    evaluate_recorded(policy, envs, starts, max_steps, &mut ())
+}
+
+/// As [`evaluate`], keeping the frames of the rollouts `recorder` wants.
+pub fn evaluate_recorded(
+    policy: &Policy,
+    envs: &VecEnv,
+    starts: &[(u64, Vec<f64>)],
+    max_steps: usize,
+    recorder: &mut dyn Recorder,
 ) -> Result<Vec<Rollout>> {
     ensure!(
         envs.len.is_multiple_of(policy.act.batch()),
@@ -92,12 +123,19 @@ pub fn evaluate(
         envs.len
     );
     let mut out = Vec::with_capacity(starts.len());
-    for group in starts.chunks(envs.len) {
+    for (g, group) in starts.chunks(envs.len).enumerate() {
+        let base = g * envs.len;
         envs.reset_padded(group)?;
         let mut first_success = vec![None; envs.len];
+        let kept: Vec<bool> = (0..group.len()).map(|j| recorder.wants(base + j)).collect();
+        let mut frames: Vec<Vec<Vec<u8>>> = vec![Vec::new(); group.len()];
         for step in 0..=max_steps {
             let observed = envs.observe()?;
-            for (first, (_, success)) in first_success.iter_mut().zip(&observed) {
+            for (j, (first, (obs, success))) in first_success.iter_mut().zip(&observed).enumerate()
+            {
+                if j < group.len() && kept[j] && first.is_none() {
+                    frames[j].push(obs.pixels.clone());
+                }
                 if *success && first.is_none() {
                     *first = Some(step);
                 }
@@ -107,16 +145,20 @@ pub fn evaluate(
             }
             envs.step(&policy.actions(&observed)?)?;
         }
-        out.extend(
-            group
-                .iter()
-                .zip(first_success)
-                .map(|((seed, _), first)| Rollout {
-                    seed: *seed,
-                    success: first.is_some(),
-                    first_success: first,
-                }),
-        );
+        let rollouts = group
+            .iter()
+            .zip(first_success)
+            .map(|((seed, _), first)| Rollout {
+                seed: *seed,
+                success: first.is_some(),
+                first_success: first,
+            });
+        for (j, (rollout, frames)) in rollouts.zip(frames).enumerate() {
+            if kept[j] {
+                recorder.finished(base + j, &rollout, frames)?;
+            }
+            out.push(rollout);
+        }
     }
     Ok(out)
 }

@@ -17,9 +17,10 @@
 //! <root>/finetune/<representation>-heads-<key>/   a chunk's checkpoint.* done.json
 //! ```
 
+use super::videos::{HeadVideos, Videos};
 use super::{
-    evaluate, feature_rows, finetune_dir, pixel_rows, short_key, state_rows, step_seed, train,
-    Policy, PolicyInput, Rollout, Rows, Run, SeedResult, Stage,
+    evaluate_recorded, feature_rows, finetune_dir, pixel_rows, short_key, state_rows, step_seed,
+    train, Policy, PolicyInput, Rollout, Rows, Run, SeedResult, Stage,
 };
 use crate::artifacts::ShapeSet;
 use crate::config::Representation;
@@ -378,6 +379,7 @@ fn train_and_evaluate(
         } else {
             head_dirs.clone()
         },
+        tensorboard: run.config.log.tensorboard,
     };
     let stacked = set.stacked_batch()?;
     let batch_of = |stream: u64, step: u64| -> Result<HostBatch> {
@@ -439,15 +441,29 @@ fn train_and_evaluate(
             ));
         }
     }
-    let rollouts = evaluate(&policy, envs, &starts, run.setup.max_steps)?;
-    for (h, loaded) in chunk.iter().enumerate() {
+    let parts = chunk.iter().map(|loaded| HeadVideos {
+        dir: loaded.head.dir(),
+        per_outcome: loaded.head.run.config.eval.videos,
+        starts: &loaded.starts,
+    });
+    let task = serde_json::to_value(run.config.env.name)?;
+    let mut videos = Videos::new(
+        parts.collect(),
+        task.as_str().unwrap_or("env"),
+        k,
+        run.setup.max_steps,
+        run.config.env.image_size as usize,
+    )?;
+    let rollouts = evaluate_recorded(&policy, envs, &starts, run.setup.max_steps, &mut videos)?;
+    let written = videos.into_written();
+    for ((h, loaded), videos) in chunk.iter().enumerate().zip(written) {
         let own: Vec<Rollout> = (0..groups)
             .flat_map(|g| {
                 let from = (g * width + h) * k;
                 rollouts[from..from + k.min(episodes - g * k)].to_vec()
             })
             .collect();
-        write_evaluation(&loaded.head, &own, learner.steps_done)?;
+        write_evaluation(&loaded.head, &own, learner.steps_done, videos)?;
     }
     Ok(())
 }
@@ -476,7 +492,12 @@ fn member_name(head: &Head) -> String {
     )
 }
 
-fn write_evaluation(head: &Head, rollouts: &[Rollout], step: u64) -> Result<()> {
+fn write_evaluation(
+    head: &Head,
+    rollouts: &[Rollout],
+    step: u64,
+    videos: Vec<String>,
+) -> Result<()> {
     let dir = head.dir();
     let columns = ["episode", "seed", "success", "first_success_step"].map(String::from);
     let mut log = super::csv_log::CsvLog::open(&dir.join("eval.csv"), &columns, None)?;
@@ -489,7 +510,11 @@ fn write_evaluation(head: &Head, rollouts: &[Rollout], step: u64) -> Result<()> 
         seed_index: head.seed_index,
         episodes: rollouts.len(),
         successes: rollouts.iter().filter(|r| r.success).count(),
+        videos,
     };
+    if head.run.config.log.tensorboard {
+        write_evaluation_events(&dir, step, &result)?;
+    }
     eprintln!(
         "evaluate {}: success {}/{}",
         member_name(head),
@@ -497,4 +522,25 @@ fn write_evaluation(head: &Head, rollouts: &[Rollout], step: u64) -> Result<()> 
         result.episodes
     );
     crate::atomic_file::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
+}
+
+/// The evaluation's scalars in the head's event file, in place of any an earlier, interrupted
+/// evaluation wrote.
+fn write_evaluation_events(dir: &Path, step: u64, result: &SeedResult) -> Result<()> {
+    let path = dir.join(crate::tensorboard::FILE_NAME);
+    let old = match path.exists() {
+        true => crate::tensorboard::read_scalars(&path)?,
+        false => Vec::new(),
+    };
+    let kept: Vec<(String, u64, f32)> = (old.into_iter())
+        .filter(|s| !s.tag.starts_with("eval/"))
+        .map(|s| (s.tag, s.step as u64, s.value))
+        .collect();
+    let mut events = crate::tensorboard::EventLog::open(dir, &kept)?;
+    let scalars = [
+        ("eval/success_rate".to_string(), result.rate() as f32),
+        ("eval/successes".to_string(), result.successes as f32),
+        ("eval/episodes".to_string(), result.episodes as f32),
+    ];
+    events.scalars(step, &scalars)
 }

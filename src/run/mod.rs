@@ -27,12 +27,14 @@ mod layout;
 mod policy_data;
 mod probe;
 mod selection;
+mod stage_log;
 mod stages;
 mod summary;
 mod train_loop;
+mod videos;
 
 pub use csv_log::{column_by_step, last_value};
-pub use evaluate::{evaluate, Policy, PolicyInput, Rollout};
+pub use evaluate::{evaluate, evaluate_recorded, Policy, PolicyInput, Recorder, Rollout};
 pub use fits::check_workers_device_frames;
 pub use keys::{
     objective_stream, pretrain_stream, shared_dataset, shared_pretrain_key, step_seed,

@@ -153,6 +153,7 @@ impl Run {
             checkpoint_every: probe.checkpoint_every,
             resume: self.resume,
             head_dirs: Vec::new(),
+            tensorboard: self.config.log.tensorboard,
         };
         super::train_on_rows(&stage, &mut learner, seed, &train_rows, &val_rows)?;
         Ok(())

@@ -103,6 +103,7 @@ impl Run {
                 checkpoint_every: pretrain.checkpoint_every,
                 resume: self.resume,
                 head_dirs: Vec::new(),
+                tensorboard: self.config.log.tensorboard,
             };
             let stream = pretrain_stream(key);
             let train_rng = |step| SplitMix64::new(training_batch_seed(seed, stream, step));

@@ -13,6 +13,9 @@ pub struct SeedResult {
     pub seed_index: usize,
     pub episodes: usize,
     pub successes: usize,
+    /// The rollout videos, relative to the policy's directory (`eval.videos`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub videos: Vec<String>,
 }
 
 impl SeedResult {

@@ -4,7 +4,7 @@
 //! vmapped learner of S heads logs each head's metrics to that head's own directory
 //! (`Stage::head_dirs`).
 
-use super::csv_log::CsvLog;
+use super::stage_log::StageLog;
 use crate::checkpoint;
 use crate::data::HostBatch;
 use crate::runtime::Buffer;
@@ -37,12 +37,8 @@ pub struct Stage {
     /// Where a vmapped learner's heads log their train.csv and val.csv, one directory per head;
     /// empty for a plain learner, which logs to `dir`.
     pub head_dirs: Vec<PathBuf>,
-}
-
-/// One train and one val log per head.
-struct Logs {
-    train: Vec<CsvLog>,
-    val: Vec<CsvLog>,
+    /// Mirror the logs as TensorBoard events (`log.tensorboard`).
+    pub tensorboard: bool,
 }
 
 pub fn done_path(dir: &Path) -> PathBuf {
@@ -146,19 +142,16 @@ pub fn train_fed(
         true => std::slice::from_ref(&stage.dir),
         false => stage.head_dirs.as_slice(),
     };
-    let mut logs = Logs {
-        train: Vec::new(),
-        val: Vec::new(),
-    };
+    let mut logs = Vec::new();
     for dir in log_dirs {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        logs.train.push(CsvLog::open(
-            &dir.join("train.csv"),
+        logs.push(StageLog::open(
+            dir,
             &train_columns,
+            &val_names,
             resume_from,
+            stage.tensorboard,
         )?);
-        logs.val
-            .push(CsvLog::open(&dir.join("val.csv"), &val_names, resume_from)?);
     }
 
     let bar = crate::progress::bar(stage.steps, &stage.label, "steps");
@@ -201,7 +194,7 @@ fn run_steps(
     batches: &Receiver<Result<HostBatch>>,
     val_batch: BatchFn,
     feed: FeedFn,
-    logs: &mut Logs,
+    logs: &mut [StageLog],
     bar: &indicatif::ProgressBar,
 ) -> Result<f32> {
     let client = learner.client().clone();
@@ -224,19 +217,19 @@ fn run_steps(
         // The first step's row records the loss at initialization.
         if step == 1 || step.is_multiple_of(TRAIN_LOG_EVERY) || step == stage.steps {
             let rate = window_steps as f64 / window_start.elapsed().as_secs_f64();
-            for (log, head) in logs.train.iter_mut().zip(&heads) {
+            for (log, head) in logs.iter_mut().zip(&heads) {
                 let mut row: Vec<f64> = head.values.iter().map(|&v| v as f64).collect();
                 row.push(rate);
-                log.row(step, &row)?;
+                log.train(step, &row)?;
             }
             (window_start, window_steps) = (Instant::now(), 0);
             bar.set_message(format!("loss {loss:.4}"));
         }
         if step.is_multiple_of(VAL_EVERY) || step == stage.steps {
             let val = learner.evaluate(&val_batch(step)?.upload(&client)?)?;
-            for (log, head) in logs.val.iter_mut().zip(val.per_head()) {
+            for (log, head) in logs.iter_mut().zip(val.per_head()) {
                 let row: Vec<f64> = head.values.iter().map(|&v| v as f64).collect();
-                log.row(step, &row)?;
+                log.val(step, &row)?;
             }
         }
         bar.inc(1);

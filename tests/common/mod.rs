@@ -139,3 +139,108 @@ pub const SMOKE_SWEEP: [&str; 8] = [
     "--set",
     "finetune.head_width=1",
 ];
+
+/// Runs tests/python/test_run_outputs.py on an output directory: `variable` (IDX_RUN_DIR or
+/// IDX_SWEEP_DIR) names it, and the test that needs it must pass, not be skipped.
+pub fn pytest_outputs(variable: &str, dir: &Path, test: &str) {
+    let output = std::process::Command::new(root().join(".venv/bin/python"))
+        .args([
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "-W",
+            "ignore",
+        ])
+        .arg(format!("tests/python/test_run_outputs.py::{test}"))
+        .env(variable, dir)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success() && text.contains("1 passed"),
+        "{test}:\n{text}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// Every rollout video of a run: it decodes (ffprobe), with the policy's frame size and the
+/// frames its eval.csv row implies (to the first success, or every step), and the outcome in
+/// its name is that row's. Returns how many videos were checked.
+pub fn check_videos(run: &Path, frame_size: u32, max_steps: usize) -> usize {
+    let mut checked = 0;
+    for eval in paths_under(run)
+        .into_iter()
+        .filter(|p| p.ends_with("eval.json"))
+    {
+        let dir = eval.parent().unwrap();
+        let result: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&eval).unwrap()).unwrap();
+        let rows = read_csv_rows(&dir.join("eval.csv"));
+        for video in result["videos"].as_array().into_iter().flatten() {
+            let name = video.as_str().unwrap();
+            let episode: usize = name
+                .split("-episode_")
+                .nth(1)
+                .and_then(|rest| rest.split('-').next())
+                .and_then(|e| e.parse().ok())
+                .unwrap_or_else(|| panic!("{name}: no episode"));
+            let row = &rows[episode];
+            let success = row["success"] == "1";
+            assert_eq!(
+                name.ends_with("-success.mp4"),
+                success,
+                "{name}: the outcome against eval.csv"
+            );
+            assert!(
+                name.contains(&format!("-seed_{}-", row["seed"])),
+                "{name}: seed"
+            );
+            let first: i64 = row["first_success_step"].parse().unwrap();
+            let frames = if success {
+                first as usize + 1
+            } else {
+                max_steps + 1
+            };
+            let probe = succeeded(
+                std::process::Command::new("ffprobe")
+                    .args([
+                        "-v",
+                        "error",
+                        "-count_frames",
+                        "-select_streams",
+                        "v:0",
+                        "-show_entries",
+                        "stream=codec_name,width,height,nb_read_frames",
+                        "-of",
+                        "csv=p=0",
+                    ])
+                    .arg(dir.join(name)),
+            );
+            let even = frame_size + frame_size % 2;
+            assert_eq!(
+                String::from_utf8_lossy(&probe.stdout).trim(),
+                format!("h264,{even},{even},{frames}"),
+                "{name}"
+            );
+            checked += 1;
+        }
+    }
+    checked
+}
+
+/// A CSV file's rows as column → cell maps.
+pub fn read_csv_rows(path: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|line| {
+            (header.iter().zip(line.split(',')))
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}

@@ -1,6 +1,6 @@
 //! Two output trees compared file by file, byte for byte, except for what cannot be the same
-//! between two runs of one config: timing fields, logs and timings measured to choose a head
-//! width. Paths that name the output directory are compared with it replaced.
+//! between two runs of one config: timing fields (TensorBoard events are compared by their
+//! scalars, without wall times), logs and timings measured to choose a head width. Paths that name the output directory are compared with it replaced.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -31,12 +31,24 @@ fn comparable_files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
         let bytes = match name.as_str() {
             "done.json" => without_wall_seconds(&bytes),
             "train.csv" => without_column(&bytes, "steps_per_second"),
+            _ if name.starts_with("events.out.tfevents") => event_scalars(&path),
             _ => bytes,
         };
         let relative = path.strip_prefix(dir).unwrap().to_path_buf();
         files.insert(relative, replaced(&bytes, dir));
     }
     files
+}
+
+/// An event file's scalars without their wall times and the train step rate: as text, one
+/// `tag step value` per line.
+fn event_scalars(path: &Path) -> Vec<u8> {
+    let scalars = idx::tensorboard::read_scalars(path).unwrap();
+    (scalars.iter())
+        .filter(|s| s.tag != "train/steps_per_second")
+        .map(|s| format!("{} {} {:e}\n", s.tag, s.step, s.value))
+        .collect::<String>()
+        .into_bytes()
 }
 
 fn without_wall_seconds(bytes: &[u8]) -> Vec<u8> {

@@ -1,0 +1,178 @@
+//! The evaluation's rollout videos: for each finetuned policy, its first `eval.videos` successful
+//! and first `eval.videos` failed rollouts among those recorded, as H.264 MP4 files in
+//! `<head>/videos/` (src/video.rs), named by task, context, seed, episode and outcome, and listed
+//! in eval.json and summary.json.
+//!
+//! The frames are the policy's own observations. A group of rollouts records at most 2 ×
+//! `eval.videos` of each head's environments, and fewer where their frames would pass
+//! [`FRAME_BUDGET`], so that long, large-framed rollouts (the kitchen's 281 steps at 120 px) stay
+//! within memory.
+
+use super::evaluate::{Recorder, Rollout};
+use anyhow::Result;
+use std::path::PathBuf;
+
+/// The most bytes of frames one group of rollouts keeps.
+pub const FRAME_BUDGET: usize = 256 << 20;
+
+/// One head's part: where its videos go, how many of each outcome it wants, its starts.
+pub struct HeadVideos<'a> {
+    pub dir: PathBuf,
+    pub per_outcome: usize,
+    pub starts: &'a [(u64, Vec<f64>)],
+}
+
+pub struct Videos<'a> {
+    heads: Vec<HeadVideos<'a>>,
+    task: String,
+    /// Environments per head in a group, and the group's rollouts per head that are recorded.
+    envs_per_head: usize,
+    recorded_per_group: usize,
+    frame_size: usize,
+    /// Per head: the names written, successes then failures.
+    written: Vec<[Vec<String>; 2]>,
+}
+
+impl<'a> Videos<'a> {
+    /// Videos for a chunk's heads, rolled out `envs_per_head` at a time for up to `max_steps`
+    /// steps on frames of `frame_size` × `frame_size` pixels. Clears any videos an interrupted
+    /// evaluation left.
+    pub fn new(
+        heads: Vec<HeadVideos<'a>>,
+        task: &str,
+        envs_per_head: usize,
+        max_steps: usize,
+        frame_size: usize,
+    ) -> Result<Videos<'a>> {
+        let most = heads.iter().map(|h| h.per_outcome).max().unwrap_or(0);
+        if most > 0 {
+            crate::video::require_ffmpeg("eval.videos")?;
+        }
+        for head in &heads {
+            let dir = head.dir.join("videos");
+            if dir.exists() {
+                std::fs::remove_dir_all(&dir)?;
+            }
+        }
+        let per_rollout = (max_steps + 1) * frame_size * frame_size * 3;
+        let affordable = FRAME_BUDGET / (per_rollout * heads.len()).max(1);
+        Ok(Videos {
+            written: vec![[Vec::new(), Vec::new()]; heads.len()],
+            heads,
+            task: task.to_string(),
+            envs_per_head,
+            recorded_per_group: (2 * most).min(envs_per_head).min(affordable.max(1)),
+            frame_size,
+        })
+    }
+
+    /// The names each head's videos were written under, relative to its directory.
+    pub fn into_written(self) -> Vec<Vec<String>> {
+        let relative = |name: &String| format!("videos/{name}");
+        (self.written.into_iter())
+            .map(|[ok, failed]| ok.iter().chain(&failed).map(relative).collect())
+            .collect()
+    }
+
+    /// The head, its episode and its place in the group of a start index (see `evaluate`), or
+    /// `None` for a padded start.
+    fn locate(&self, index: usize) -> Option<(usize, usize, usize)> {
+        let k = self.envs_per_head;
+        let group = index / (k * self.heads.len());
+        let within = index % (k * self.heads.len());
+        let (head, place) = (within / k, within % k);
+        let episode = group * k + place;
+        (episode < self.heads[head].starts.len()).then_some((head, episode, place))
+    }
+}
+
+/// A video's name: the task, the context's values, the rollout's seed and episode, the outcome.
+pub fn video_name(task: &str, context: &[f64], seed: u64, episode: usize, success: bool) -> String {
+    let values: Vec<String> = context
+        .iter()
+        .map(|v| {
+            let text = format!("{v:.3}");
+            let text = text.trim_end_matches('0').trim_end_matches('.');
+            if text == "-0" {
+                "0".into()
+            } else {
+                text.to_string()
+            }
+        })
+        .collect();
+    let context = if values.is_empty() {
+        "none".into()
+    } else {
+        values.join("_")
+    };
+    let outcome = if success { "success" } else { "failure" };
+    format!("{task}-context_{context}-seed_{seed}-episode_{episode}-{outcome}.mp4")
+}
+
+impl Recorder for Videos<'_> {
+    fn wants(&self, index: usize) -> bool {
+        let Some((head, _, place)) = self.locate(index) else {
+            return false;
+        };
+        let want = self.heads[head].per_outcome;
+        let [ok, failed] = &self.written[head];
+        place < self.recorded_per_group && (ok.len() < want || failed.len() < want)
+    }
+
+    fn finished(&mut self, index: usize, rollout: &Rollout, frames: Vec<Vec<u8>>) -> Result<()> {
+        let Some((head, episode, _)) = self.locate(index) else {
+            return Ok(());
+        };
+        let part = &self.heads[head];
+        let list = &mut self.written[head][usize::from(!rollout.success)];
+        if list.len() >= part.per_outcome {
+            return Ok(());
+        }
+        let context = &part.starts[episode].1;
+        let name = video_name(&self.task, context, rollout.seed, episode, rollout.success);
+        let path = part.dir.join("videos").join(&name);
+        crate::video::write_mp4(&path, &frames, self.frame_size, self.frame_size)?;
+        list.push(name);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_says_task_context_seed_episode_and_outcome() {
+        let name = video_name("point_mass", &[0.25, -0.0001, 3.0], 17, 4, false);
+        assert_eq!(
+            name,
+            "point_mass-context_0.25_0_3-seed_17-episode_4-failure.mp4"
+        );
+        assert!(video_name("door", &[], 1, 0, true)
+            .ends_with("context_none-seed_1-episode_0-success.mp4"));
+    }
+
+    #[test]
+    fn starts_map_to_heads_and_padding_is_left_out() {
+        let starts: Vec<(u64, Vec<f64>)> = (0..5).map(|s| (s, vec![])).collect();
+        let head = |dir: &str| HeadVideos {
+            dir: dir.into(),
+            per_outcome: 0,
+            starts: &starts,
+        };
+        // Two heads, three environments each: groups of six starts, the second group padded.
+        let videos = Videos {
+            heads: vec![head("a"), head("b")],
+            task: "t".into(),
+            envs_per_head: 3,
+            recorded_per_group: 1,
+            frame_size: 2,
+            written: vec![Default::default(), Default::default()],
+        };
+        assert_eq!(videos.locate(0), Some((0, 0, 0)));
+        assert_eq!(videos.locate(4), Some((1, 1, 1)));
+        assert_eq!(videos.locate(7), Some((0, 4, 1)));
+        assert_eq!(videos.locate(8), None);
+        assert_eq!(videos.locate(10), Some((1, 4, 1)));
+    }
+}
