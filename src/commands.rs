@@ -295,3 +295,41 @@ pub fn import_checkpoint(
     }
     Ok(())
 }
+
+/// `idx video`: episodes of a store as MP4 videos in `out` (the first 3 where `episodes` is
+/// empty), named by the env, context, seed, episode and outcome.
+pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Result<()> {
+    crate::video::require_ffmpeg("idx video")?;
+    let (store, index) = crate::data::Store::open(store_dir)?;
+    let ids: Vec<usize> = match episodes.is_empty() {
+        true => (0..index.episodes.len().min(3)).collect(),
+        false => episodes.to_vec(),
+    };
+    let size = store.info.image_size;
+    for id in ids {
+        let entry = index.episodes.get(id).with_context(|| {
+            format!(
+                "{}: no episode {id} (it holds {})",
+                store_dir.display(),
+                index.episodes.len()
+            )
+        })?;
+        let episode = store.load(entry)?;
+        let frames: Vec<Vec<u8>> = episode
+            .frames
+            .chunks(size * size * 3)
+            .map(<[u8]>::to_vec)
+            .collect();
+        let name = crate::video::video_name(
+            &store.info.env,
+            &entry.context,
+            entry.seed,
+            id,
+            entry.success,
+        );
+        let path = out.join(name);
+        crate::video::write_mp4(&path, &frames, size, size)?;
+        println!("wrote {} ({} frames)", path.display(), frames.len());
+    }
+    Ok(())
+}

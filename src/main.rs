@@ -101,6 +101,16 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Write episodes of a dataset (an idx episode store) as H.264 MP4 videos, named as the
+    /// evaluation's rollout videos are: the first look at generated or imported data.
+    Video {
+        store: PathBuf,
+        /// Episode ids, comma-separated (default: the first 3).
+        #[arg(long, value_delimiter = ',')]
+        episodes: Vec<usize>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a grid of configs (sweeps/*.yaml) as `idx run` processes that share datasets and
     /// encoders; finished runs are skipped on a rerun, failed ones reported at the end.
     Sweep {
@@ -385,6 +395,18 @@ enum Bench {
         #[arg(long, default_value_t = 100)]
         steps: usize,
     },
+    /// A whole `idx run` with rollout videos and TensorBoard events (the defaults) against one
+    /// without (`eval.videos=0`, `log.tensorboard=false`), alternating, in fresh directories.
+    Outputs {
+        #[arg(long, default_value = "configs/smoke.yaml")]
+        config: PathBuf,
+        /// Alternating (with, without) pairs, after one untimed run.
+        #[arg(long, default_value_t = 3)]
+        pairs: usize,
+        /// Where the runs go (replaced each time).
+        #[arg(long, default_value = "target/bench-outputs")]
+        scratch: PathBuf,
+    },
     /// Point-mass physics and rendering: frames/s with the reference's render settings (shadows and
     /// reflections on) against idx's fast defaults, alternating, and expert steps/s without pixels.
     PointMass {
@@ -549,6 +571,11 @@ fn main() -> Result<()> {
             out,
             threads,
         } => idx::commands::generate(&config, &overrides.set, out.as_deref(), threads),
+        Command::Video {
+            store,
+            episodes,
+            out,
+        } => idx::commands::dataset_videos(&store, &episodes, &out),
         Command::Plan {
             path,
             overrides,
@@ -715,6 +742,14 @@ fn main() -> Result<()> {
         Command::Bench {
             bench: Bench::PointMass { pairs, frames },
         } => idx::bench::point_mass(pairs, frames),
+        Command::Bench {
+            bench:
+                Bench::Outputs {
+                    config,
+                    pairs,
+                    scratch,
+                },
+        } => idx::bench::outputs(&config, &artifacts_dir, pairs, &scratch),
     }
 }
 

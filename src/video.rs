@@ -11,6 +11,29 @@ use std::process::{Command, Stdio};
 /// The frame rate of rollout and dataset videos.
 pub const FPS: u32 = 20;
 
+/// A video's name: the task, the context's values, the rollout's seed and episode, the outcome.
+pub fn video_name(task: &str, context: &[f64], seed: u64, episode: usize, success: bool) -> String {
+    let values: Vec<String> = context
+        .iter()
+        .map(|v| {
+            let text = format!("{v:.3}");
+            let text = text.trim_end_matches('0').trim_end_matches('.');
+            if text == "-0" {
+                "0".into()
+            } else {
+                text.to_string()
+            }
+        })
+        .collect();
+    let context = if values.is_empty() {
+        "none".into()
+    } else {
+        values.join("_")
+    };
+    let outcome = if success { "success" } else { "failure" };
+    format!("{task}-context_{context}-seed_{seed}-episode_{episode}-{outcome}.mp4")
+}
+
 /// Whether the `ffmpeg` command can be started.
 pub fn ffmpeg_available() -> bool {
     Command::new("ffmpeg")
@@ -85,4 +108,20 @@ pub fn write_mp4(path: &Path, frames: &[Vec<u8>], width: usize, height: usize) -
         );
     }
     std::fs::rename(&partial, path).with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_says_task_context_seed_episode_and_outcome() {
+        let name = video_name("point_mass", &[0.25, -0.0001, 3.0], 17, 4, false);
+        assert_eq!(
+            name,
+            "point_mass-context_0.25_0_3-seed_17-episode_4-failure.mp4"
+        );
+        assert!(video_name("door", &[], 1, 0, true)
+            .ends_with("context_none-seed_1-episode_0-success.mp4"));
+    }
 }

@@ -9,7 +9,7 @@ use std::process::Stdio;
 use std::time::{Duration, Instant, SystemTime};
 
 mod common;
-use common::{idx, root};
+use common::{browser, idx, paths_under, root};
 
 /// The modification time and bytes of every finished run's summary.
 fn finished(out: &Path) -> BTreeMap<String, (SystemTime, Vec<u8>)> {
@@ -235,6 +235,19 @@ fn smoke_sweep_survives_a_killed_worker_shares_its_stages_and_reports() {
         markdown.contains("| id 60 steps, lr "),
         "the pretraining-loss table: {markdown}"
     );
+
+    // results.csv: pandas reads it, a row per policy, each matching its run's summary.json.
+    common::pytest_outputs(
+        "IDX_SWEEP_DIR",
+        &out,
+        "test_results_csv_matches_every_runs_summary",
+    );
+    // index.html in a real browser: every figure and video loads, and the page shows them.
+    let videos = paths_under(&out.join("runs"))
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "mp4"))
+        .count();
+    browser::check_page(&out, idx::report::FIGURES.len(), videos);
 }
 
 fn dirs(path: &Path) -> Vec<PathBuf> {

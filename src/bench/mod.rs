@@ -17,12 +17,14 @@ use std::time::Instant;
 
 mod eval;
 mod heads;
+mod outputs;
 mod peak;
 mod render;
 mod sampler;
 
 pub use eval::eval;
 pub use heads::{heads, HeadsBench};
+pub use outputs::outputs;
 pub use render::render;
 pub use sampler::{sampler, SamplerBench};
 

@@ -29,7 +29,7 @@ th:first-child,td:first-child{text-align:left}th{background:#f5f6f8}\
 .clip{font-size:11px;color:#555;width:168px;word-break:break-all}\
 .clip video{width:168px;height:168px;image-rendering:pixelated;background:#000;display:block}\
 .success{border-top:4px solid #2e8b57}.failure{border-top:4px solid #c0392b}\
-details{margin:4px 0 10px}summary{cursor:pointer;font-weight:600}";
+details{margin:4px 0 10px}summary{cursor:pointer;font-weight:600}.intro{grid-column:1/-1}";
 
 /// Text for HTML: `&`, `<`, `>` and quotes escaped.
 fn escape(text: &str) -> String {
@@ -131,7 +131,9 @@ fn markdown_html(markdown: &str) -> String {
         } else if line.starts_with("# ") {
             continue;
         } else if !line.is_empty() {
-            let _ = write!(out, "<p>{}</p>", escape(&line.replace('`', "")));
+            // Text before the first figure spans the whole grid.
+            let class = if open_figure { "" } else { " class=\"intro\"" };
+            let _ = write!(out, "<p{class}>{}</p>", escape(&line.replace('`', "")));
         }
     }
     flush(&mut table, &mut out);

@@ -86,29 +86,6 @@ impl<'a> Videos<'a> {
     }
 }
 
-/// A video's name: the task, the context's values, the rollout's seed and episode, the outcome.
-pub fn video_name(task: &str, context: &[f64], seed: u64, episode: usize, success: bool) -> String {
-    let values: Vec<String> = context
-        .iter()
-        .map(|v| {
-            let text = format!("{v:.3}");
-            let text = text.trim_end_matches('0').trim_end_matches('.');
-            if text == "-0" {
-                "0".into()
-            } else {
-                text.to_string()
-            }
-        })
-        .collect();
-    let context = if values.is_empty() {
-        "none".into()
-    } else {
-        values.join("_")
-    };
-    let outcome = if success { "success" } else { "failure" };
-    format!("{task}-context_{context}-seed_{seed}-episode_{episode}-{outcome}.mp4")
-}
-
 impl Recorder for Videos<'_> {
     fn wants(&self, index: usize) -> bool {
         let Some((head, _, place)) = self.locate(index) else {
@@ -129,7 +106,8 @@ impl Recorder for Videos<'_> {
             return Ok(());
         }
         let context = &part.starts[episode].1;
-        let name = video_name(&self.task, context, rollout.seed, episode, rollout.success);
+        let name =
+            crate::video::video_name(&self.task, context, rollout.seed, episode, rollout.success);
         let path = part.dir.join("videos").join(&name);
         crate::video::write_mp4(&path, &frames, self.frame_size, self.frame_size)?;
         list.push(name);
@@ -140,17 +118,6 @@ impl Recorder for Videos<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_name_says_task_context_seed_episode_and_outcome() {
-        let name = video_name("point_mass", &[0.25, -0.0001, 3.0], 17, 4, false);
-        assert_eq!(
-            name,
-            "point_mass-context_0.25_0_3-seed_17-episode_4-failure.mp4"
-        );
-        assert!(video_name("door", &[], 1, 0, true)
-            .ends_with("context_none-seed_1-episode_0-success.mp4"));
-    }
 
     #[test]
     fn starts_map_to_heads_and_padding_is_left_out() {

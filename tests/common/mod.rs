@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+pub mod browser;
 pub mod same_files;
 
 /// The repository root: tests run the binary on the configs checked in there.
