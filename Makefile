@@ -127,12 +127,19 @@ reference-frames: setup $(STAMPS)/oracle
 	  --json $(REFERENCE_FRAMES)/table.json
 
 # The example report of docs/sweep_report/: `sweeps/smoke.yaml` (the sweep test's grid) swept
-# afresh, then `idx report` over it. At its size the numbers say nothing about the methods.
+# afresh, then `idx report` over it. At its size the numbers say nothing about the methods. The
+# page itself links the sweep's runs and videos, so it stays beside them; docs/ gets the figures,
+# tables, results.csv and the page's screenshot in headless Chromium.
 SWEEP_REPORT_RUNS := runs/sweep-report
 sweep-report: setup export build
 	rm -rf $(SWEEP_REPORT_RUNS) docs/sweep_report
 	$(IDX) sweep sweeps/smoke.yaml --out $(SWEEP_REPORT_RUNS) --workers 2
-	$(IDX) report $(SWEEP_REPORT_RUNS) --out docs/sweep_report
+	$(IDX) report $(SWEEP_REPORT_RUNS)
+	mkdir -p docs/sweep_report
+	cp $(SWEEP_REPORT_RUNS)/report/*.png $(SWEEP_REPORT_RUNS)/report/*.svg $(SWEEP_REPORT_RUNS)/report/report.md \
+	  $(SWEEP_REPORT_RUNS)/report/results.csv docs/sweep_report/
+	chromium --headless --no-sandbox --disable-gpu --disable-dev-shm-usage --hide-scrollbars \
+	  --window-size=1366,2400 --screenshot=docs/report_page.png file://$(CURDIR)/$(SWEEP_REPORT_RUNS)/report/index.html
 
 # The CUDA plugin and the CUDA libraries it loads at run time, for `--device cuda` on an NVIDIA GPU.
 setup-cuda: setup

@@ -306,6 +306,7 @@ pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Resul
         false => episodes.to_vec(),
     };
     let size = store.info.image_size;
+    let mut videos = Vec::new();
     for id in ids {
         let entry = index.episodes.get(id).with_context(|| {
             format!(
@@ -327,8 +328,10 @@ pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Resul
             id,
             entry.success,
         );
-        let path = out.join(name);
-        crate::video::write_mp4(&path, &frames, size, size)?;
+        videos.push((out.join(name), frames));
+    }
+    crate::video::write_mp4s(&videos, size, size)?;
+    for (path, frames) in &videos {
         println!("wrote {} ({} frames)", path.display(), frames.len());
     }
     Ok(())

@@ -5,7 +5,7 @@
 
 use anyhow::{bail, ensure, Context, Result};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 /// The frame rate of rollout and dataset videos.
@@ -34,14 +34,17 @@ pub fn video_name(task: &str, context: &[f64], seed: u64, episode: usize, succes
     format!("{task}-context_{context}-seed_{seed}-episode_{episode}-{outcome}.mp4")
 }
 
-/// Whether the `ffmpeg` command can be started.
+/// Whether the `ffmpeg` command can be started; asked once per process.
 pub fn ffmpeg_available() -> bool {
-    Command::new("ffmpeg")
-        .arg("-version")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
+    static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AVAILABLE.get_or_init(|| {
+        Command::new("ffmpeg")
+            .arg("-version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    })
 }
 
 /// An error that says how to get ffmpeg, or how to do without videos.
@@ -54,60 +57,96 @@ pub fn require_ffmpeg(what: &str) -> Result<()> {
     Ok(())
 }
 
-/// Writes `frames` (RGB, `width` × `height`, row 0 at the top) to `path` as an H.264 MP4,
-/// atomically: the file appears whole or not at all. Odd sizes are padded by one pixel, as
-/// yuv420p needs even ones.
-pub fn write_mp4(path: &Path, frames: &[Vec<u8>], width: usize, height: usize) -> Result<()> {
-    ensure!(
-        !frames.is_empty(),
-        "{}: a video of no frames",
-        path.display()
-    );
+/// Writes videos of `width` × `height` RGB frames (row 0 at the top) as H.264 MP4 files, all
+/// through one ffmpeg process (its start costs more than encoding a short, small video): the
+/// frames go in as one stream, and each output trims its own span. Each file appears whole or not
+/// at all. Odd sizes are padded by one pixel, as yuv420p needs even ones.
+pub fn write_mp4s(videos: &[(PathBuf, Vec<Vec<u8>>)], width: usize, height: usize) -> Result<()> {
+    let Some((first, _)) = videos.first() else {
+        return Ok(());
+    };
     let size = width * height * 3;
-    if let Some(bad) = frames.iter().find(|f| f.len() != size) {
-        bail!(
-            "{}: a frame of {} bytes, not {width}x{height}x3",
-            path.display(),
-            bad.len()
+    for (path, frames) in videos {
+        ensure!(
+            !frames.is_empty(),
+            "{}: a video of no frames",
+            path.display()
         );
+        if let Some(bad) = frames.iter().find(|f| f.len() != size) {
+            bail!(
+                "{}: a frame of {} bytes, not {width}x{height}x3",
+                path.display(),
+                bad.len()
+            );
+        }
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
     }
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let partial = |path: &Path| path.with_extension("partial.mp4");
+    let mut graph = format!("[0:v]pad=ceil(iw/2)*2:ceil(ih/2)*2,split={}", videos.len());
+    graph.extend((0..videos.len()).map(|i| format!("[s{i}]")));
+    let mut start = 0;
+    for (i, (_, frames)) in videos.iter().enumerate() {
+        let end = start + frames.len();
+        graph.push_str(&format!(
+            ";[s{i}]trim=start_frame={start}:end_frame={end},setpts=PTS-STARTPTS[v{i}]"
+        ));
+        start = end;
     }
-    let partial = path.with_extension("partial.mp4");
-    let mut child = Command::new("ffmpeg")
+    let mut command = Command::new("ffmpeg");
+    command
         .args(["-v", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"])
         .args(["-s", &format!("{width}x{height}"), "-r", &FPS.to_string()])
-        .args(["-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
-        .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "18"])
-        .args([
-            "-pix_fmt",
-            "yuv420p",
-            "-movflags",
-            "+faststart",
-            "-threads",
-            "1",
-        ])
-        .arg(&partial)
+        .args(["-i", "-", "-filter_complex", &graph]);
+    for (i, (path, _)) in videos.iter().enumerate() {
+        command
+            .args([
+                "-map",
+                &format!("[v{i}]"),
+                "-c:v",
+                "libx264",
+                "-preset",
+                "veryfast",
+            ])
+            .args([
+                "-crf",
+                "18",
+                "-pix_fmt",
+                "yuv420p",
+                "-movflags",
+                "+faststart",
+            ])
+            .args(["-threads", "1"])
+            .arg(partial(path));
+    }
+    let mut child = command
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .with_context(|| format!("{}: starting ffmpeg", path.display()))?;
+        .with_context(|| format!("{}: starting ffmpeg", first.display()))?;
     let mut stdin = child.stdin.take().expect("piped");
-    let written = frames.iter().try_for_each(|f| stdin.write_all(f));
+    let written =
+        (videos.iter().flat_map(|(_, frames)| frames)).try_for_each(|f| stdin.write_all(f));
     drop(stdin);
     let output = child.wait_with_output()?;
     if written.is_err() || !output.status.success() {
-        let _ = std::fs::remove_file(&partial);
+        for (path, _) in videos {
+            let _ = std::fs::remove_file(partial(path));
+        }
         bail!(
             "{}: ffmpeg failed ({}): {}",
-            path.display(),
+            first.display(),
             output.status,
             String::from_utf8_lossy(&output.stderr).trim()
         );
     }
-    std::fs::rename(&partial, path).with_context(|| format!("writing {}", path.display()))
+    for (path, _) in videos {
+        std::fs::rename(partial(path), path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -172,12 +172,7 @@ pub(super) fn against_set(records: &[Record], key: &str) -> Chart {
                     .map(|r| r.success)
                     .collect()
             });
-            Panel {
-                title: base,
-                categories: xs,
-                series,
-                bars,
-            }
+            Panel::bars(base, xs, series, bars)
         })
         .collect();
     Chart {
@@ -256,6 +251,14 @@ pub(super) fn bases(records: &[Record]) -> Vec<String> {
     first_seen(records.iter().map(|r| r.facts.base.clone()))
 }
 
+/// Whether `axis` is a size or a step count: drawn as lines on a log axis.
+fn numeric(axis: Axis) -> bool {
+    matches!(
+        axis,
+        Axis::PretrainSize | Axis::FinetuneSize | Axis::PretrainSteps
+    )
+}
+
 /// A panel per base: the representations' success at each value of `axis`.
 pub(super) fn against(records: &[Record], axis: Axis, title: &str, x_label: &str) -> Chart {
     let panels = bases(records)
@@ -282,11 +285,18 @@ pub(super) fn against(records: &[Record], axis: Axis, title: &str, x_label: &str
                     .map(|r| r.success)
                     .collect()
             });
+            let baselines = (series.iter())
+                .filter(|name| {
+                    let own = rows.iter().filter(|r| &r.representation == *name);
+                    own.clone().count() > 0 && own.clone().all(|r| everywhere(r))
+                })
+                .cloned()
+                .collect();
+            let categories = xs.iter().map(|&x| label(axis, x)).collect();
             Panel {
-                title: base,
-                categories: xs.iter().map(|&x| label(axis, x)).collect(),
-                series,
-                bars,
+                x_values: numeric(axis).then(|| xs.clone()),
+                baselines,
+                ..Panel::bars(base, categories, series, bars)
             }
         })
         .collect();
@@ -321,12 +331,8 @@ pub(super) fn grouped(
                 .collect()
         })
         .collect();
-    Panel {
-        title: title.into(),
-        categories,
-        series: groups.iter().map(|(name, _)| name.clone()).collect(),
-        bars,
-    }
+    let series = groups.iter().map(|(name, _)| name.clone()).collect();
+    Panel::bars(title.into(), categories, series, bars)
 }
 
 pub(super) fn charts(records: &[Record]) -> Vec<Chart> {

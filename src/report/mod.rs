@@ -13,6 +13,7 @@ mod chart;
 mod figures;
 mod load;
 mod page;
+mod paper;
 mod pretraining;
 mod probes;
 mod results;
@@ -83,7 +84,8 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     bars.push(state_probe(&probes));
     bars.push(state_probe_against_steps(&probes));
     let [.., cross_stem, curves_stem] = FIGURES;
-    for (stem, chart) in FIGURES.iter().zip(&bars) {
+    for (stem, chart) in FIGURES.iter().zip(&mut bars) {
+        paper::annotate(chart, stem, &records);
         chart::write(chart, &out.join(stem))?;
         markdown.push_str(&table(chart, stem));
     }

@@ -72,11 +72,12 @@ pub(super) fn state_probe_against_steps(probes: &[ProbeRecord]) -> Chart {
                     .map(|p| p.result.val_loss)
                     .collect()
             });
+            let categories = steps.iter().map(u64::to_string).collect();
+            let state_probe = series.iter().filter(|s| *s == "state").cloned().collect();
             Panel {
-                title: base,
-                categories: steps.iter().map(u64::to_string).collect(),
-                series,
-                bars,
+                x_values: Some(steps.iter().map(|&n| n as f64).collect()),
+                baselines: state_probe,
+                ..Panel::bars(base, categories, series, bars)
             }
         })
         .collect();
@@ -197,10 +198,6 @@ pub(super) fn loss_panel(title: String, losses: &[Losses], scale: f64) -> Panel 
                 .collect()
         })
         .collect();
-    Panel {
-        title,
-        categories,
-        series: vec!["train".into(), "validation".into()],
-        bars,
-    }
+    let series = vec!["train".into(), "validation".into()];
+    Panel::bars(title, categories, series, bars)
 }

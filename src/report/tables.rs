@@ -28,6 +28,22 @@ pub(super) fn heatmap_table(heatmap: &chart::Heatmap, stem: &str) -> String {
     out
 }
 
+/// The paper's values of a series, as table cells, if the panel has any.
+fn paper_row(panel: &Panel, name: &str) -> Option<String> {
+    let value = |category: &String| {
+        (panel.paper.iter())
+            .find(|(s, c, _)| s == name && c == category)
+            .map(|p| p.2)
+    };
+    let values: Vec<Option<f64>> = panel.categories.iter().map(value).collect();
+    values.iter().any(Option::is_some).then(|| {
+        let cells: Vec<String> = (values.iter())
+            .map(|v| v.map_or("–".into(), |v| format!("{v:.3}")))
+            .collect();
+        cells.join(" | ")
+    })
+}
+
 /// Three decimals, or three significant digits for small losses.
 pub(super) fn number(value: f64) -> String {
     match value.abs() {
@@ -56,6 +72,20 @@ pub(super) fn table(chart: &Chart, stem: &str) -> String {
                 })
                 .collect();
             let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+            if let Some(row) = paper_row(panel, name) {
+                let _ = writeln!(out, "| {name} (the paper) | {row} |");
+            }
+            if panel.paper.iter().any(|(s, _, _)| s == name) {
+                let paper: Vec<String> = (panel.categories.iter())
+                    .map(
+                        |c| match panel.paper.iter().find(|(s, pc, _)| s == name && pc == c) {
+                            Some((_, _, v)) => format!("{v:.3}"),
+                            None => "–".into(),
+                        },
+                    )
+                    .collect();
+                let _ = writeln!(out, "| {name} (the paper) | {} |", paper.join(" | "));
+            }
         }
     }
     out

@@ -455,7 +455,7 @@ fn train_and_evaluate(
         run.config.env.image_size as usize,
     )?;
     let rollouts = evaluate_recorded(&policy, envs, &starts, run.setup.max_steps, &mut videos)?;
-    let written = videos.into_written();
+    let written = videos.finish()?;
     for ((h, loaded), videos) in chunk.iter().enumerate().zip(written) {
         let own: Vec<Rollout> = (0..groups)
             .flat_map(|g| {

@@ -6,7 +6,8 @@
 //! The frames are the policy's own observations. A group of rollouts records at most 2 ×
 //! `eval.videos` of each head's environments, and fewer where their frames would pass
 //! [`FRAME_BUDGET`], so that long, large-framed rollouts (the kitchen's 281 steps at 120 px) stay
-//! within memory.
+//! within memory. The videos are encoded together, through one ffmpeg process per chunk of heads
+//! (or per [`FRAME_BUDGET`] of frames).
 
 use super::evaluate::{Recorder, Rollout};
 use anyhow::Result;
@@ -29,8 +30,11 @@ pub struct Videos<'a> {
     envs_per_head: usize,
     recorded_per_group: usize,
     frame_size: usize,
-    /// Per head: the names written, successes then failures.
+    /// Per head: the names taken, successes then failures.
     written: Vec<[Vec<String>; 2]>,
+    /// Videos taken but not yet encoded, and their frames' bytes.
+    pending: Vec<(PathBuf, Vec<Vec<u8>>)>,
+    pending_bytes: usize,
 }
 
 impl<'a> Videos<'a> {
@@ -63,15 +67,28 @@ impl<'a> Videos<'a> {
             envs_per_head,
             recorded_per_group: (2 * most).min(envs_per_head).min(affordable.max(1)),
             frame_size,
+            pending: Vec::new(),
+            pending_bytes: 0,
         })
     }
 
-    /// The names each head's videos were written under, relative to its directory.
-    pub fn into_written(self) -> Vec<Vec<String>> {
+    /// Encodes the videos taken so far, all through one ffmpeg process.
+    fn flush(&mut self) -> Result<()> {
+        let size = self.frame_size;
+        crate::video::write_mp4s(&self.pending, size, size)?;
+        self.pending.clear();
+        self.pending_bytes = 0;
+        Ok(())
+    }
+
+    /// Writes the videos, and returns the names each head's were written under, relative to its
+    /// directory.
+    pub fn finish(mut self) -> Result<Vec<Vec<String>>> {
+        self.flush()?;
         let relative = |name: &String| format!("videos/{name}");
-        (self.written.into_iter())
+        Ok((self.written.into_iter())
             .map(|[ok, failed]| ok.iter().chain(&failed).map(relative).collect())
-            .collect()
+            .collect())
     }
 
     /// The head, its episode and its place in the group of a start index (see `evaluate`), or
@@ -108,9 +125,13 @@ impl Recorder for Videos<'_> {
         let context = &part.starts[episode].1;
         let name =
             crate::video::video_name(&self.task, context, rollout.seed, episode, rollout.success);
-        let path = part.dir.join("videos").join(&name);
-        crate::video::write_mp4(&path, &frames, self.frame_size, self.frame_size)?;
-        list.push(name);
+        list.push(name.clone());
+        self.pending_bytes += frames.iter().map(Vec::len).sum::<usize>();
+        self.pending
+            .push((part.dir.join("videos").join(name), frames));
+        if self.pending_bytes > FRAME_BUDGET {
+            self.flush()?;
+        }
         Ok(())
     }
 }
@@ -135,6 +156,8 @@ mod tests {
             recorded_per_group: 1,
             frame_size: 2,
             written: vec![Default::default(), Default::default()],
+            pending: Vec::new(),
+            pending_bytes: 0,
         };
         assert_eq!(videos.locate(0), Some((0, 0, 0)));
         assert_eq!(videos.locate(4), Some((1, 1, 1)));

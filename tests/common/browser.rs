@@ -25,8 +25,7 @@ fn chromium(args: &[&str]) -> std::process::Output {
 }
 
 /// Checks `<sweep>/report/index.html`: at least `figures` images and exactly `videos` videos,
-/// none broken, and a screenshot with figures in it (kept as `report/screenshot.png`, and copied
-/// to `IDX_REPORT_SCREENSHOT` where that is set).
+/// none broken, and a screenshot with figures in it (kept as `report/screenshot.png`).
 pub fn check_page(sweep: &Path, figures: usize, videos: usize) {
     let harness = sweep.join("check.html");
     std::fs::copy(super::root().join("tests/browser/check.html"), &harness).unwrap();
@@ -99,7 +98,4 @@ pub fn check_page(sweep: &Path, figures: usize, videos: usize) {
         share > 0.01,
         "the screenshot shows no figures ({share:.4} colored)"
     );
-    if let Ok(to) = std::env::var("IDX_REPORT_SCREENSHOT") {
-        std::fs::copy(&shot, &to).unwrap();
-    }
 }
