@@ -1,7 +1,8 @@
 //! The paper's values beside idx's: success rates read off the figures in the reference
-//! repository's notebook (`notebooks/paper figures.ipynb` of davidbrandfonbrener/imitation_pretraining
-//! at 4fe003e). The notebook holds the figures only as images, so the values were measured from
-//! them, to about ±0.005 (`paper_values.csv`, each row naming its cell; docs/report.md says how).
+//! repository's notebook (`notebooks/paper figures.ipynb`; davidbrandfonbrener/imitation_pretraining,
+//! commit 4fe003e). The notebook holds the figures only as images, so the values are measurements
+//! of those images, to about ±0.005 (`paper_values.csv`, each row naming its cell; docs/report.md
+//! says how).
 //! Where a panel's env and a (series, category) have a value, the figure marks it and the table
 //! adds a row.
 

@@ -75,17 +75,6 @@ pub(super) fn table(chart: &Chart, stem: &str) -> String {
             if let Some(row) = paper_row(panel, name) {
                 let _ = writeln!(out, "| {name} (the paper) | {row} |");
             }
-            if panel.paper.iter().any(|(s, _, _)| s == name) {
-                let paper: Vec<String> = (panel.categories.iter())
-                    .map(
-                        |c| match panel.paper.iter().find(|(s, pc, _)| s == name && pc == c) {
-                            Some((_, _, v)) => format!("{v:.3}"),
-                            None => "–".into(),
-                        },
-                    )
-                    .collect();
-                let _ = writeln!(out, "| {name} (the paper) | {} |", paper.join(" | "));
-            }
         }
     }
     out
