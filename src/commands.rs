@@ -322,7 +322,7 @@ pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Resul
             .map(<[u8]>::to_vec)
             .collect();
         let name = crate::video::video_name(
-            &store.info.env,
+            &snake_case(&store.info.env),
             &entry.context,
             entry.seed,
             id,
@@ -335,4 +335,16 @@ pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Resul
         println!("wrote {} ({} frames)", path.display(), frames.len());
     }
     Ok(())
+}
+
+/// A store's env name (`PointMass`) as configs spell it (`point_mass`), as rollout videos are named.
+fn snake_case(name: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in name.chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }

@@ -147,6 +147,30 @@ fn smoke_config_runs_every_stage_and_representation() {
         &out,
         "test_tensorboard_reads_back_every_scalar_of_the_csv_logs",
     );
+    // `idx video`: two stored episodes, each with its every frame, named by its entry.
+    let store = out.join("data/pretrain");
+    let videos = tmp.path().join("videos");
+    succeeded(&mut common::idx(&[
+        "video",
+        store.to_str().unwrap(),
+        "--episodes",
+        "0,3",
+        "--out",
+        videos.to_str().unwrap(),
+    ]));
+    let (_, index) = idx::data::Store::open(&store).unwrap();
+    for id in [0, 3] {
+        let entry = &index.episodes[id];
+        let outcome = if entry.success { "success" } else { "failure" };
+        let name =
+            idx::video::video_name("point_mass", &entry.context, entry.seed, id, entry.success);
+        assert!(
+            name.ends_with(&format!("-episode_{id}-{outcome}.mp4")),
+            "{name}"
+        );
+        let frames = common::video_frames(&videos.join(&name));
+        assert_eq!(frames, (48, 48, entry.length + 1), "{name}");
+    }
 
     // A rerun finds every stage done and changes nothing.
     let before = std::fs::read(out.join("summary.json")).unwrap();

@@ -529,7 +529,14 @@ fn write_evaluation(
 fn write_evaluation_events(dir: &Path, step: u64, result: &SeedResult) -> Result<()> {
     let path = dir.join(crate::tensorboard::FILE_NAME);
     let old = match path.exists() {
-        true => crate::tensorboard::read_scalars(&path)?,
+        true => match crate::tensorboard::read_scalars(&path) {
+            Ok(old) => old,
+            // The CSV logs hold every value; a damaged event file is left as it is.
+            Err(e) => {
+                eprintln!("warning: {e:#}; the evaluation's scalars are not added to it");
+                return Ok(());
+            }
+        },
         false => Vec::new(),
     };
     let kept: Vec<(String, u64, f32)> = (old.into_iter())

@@ -141,8 +141,8 @@ pub const SMOKE_SWEEP: [&str; 8] = [
     "finetune.head_width=1",
 ];
 
-/// Runs tests/python/test_run_outputs.py on an output directory: `variable` (IDX_RUN_DIR or
-/// IDX_SWEEP_DIR) names it, and the test that needs it must pass, not be skipped.
+/// Runs one test of tests/python/outputs_check.py on an output directory, which `variable`
+/// (IDX_RUN_DIR or IDX_SWEEP_DIR) names; it must pass.
 pub fn pytest_outputs(variable: &str, dir: &Path, test: &str) {
     let output = std::process::Command::new(root().join(".venv/bin/python"))
         .args([
@@ -154,7 +154,7 @@ pub fn pytest_outputs(variable: &str, dir: &Path, test: &str) {
             "-W",
             "ignore",
         ])
-        .arg(format!("tests/python/test_run_outputs.py::{test}"))
+        .arg(format!("tests/python/outputs_check.py::{test}"))
         .env(variable, dir)
         .current_dir(root())
         .output()
@@ -205,25 +205,10 @@ pub fn check_videos(run: &Path, frame_size: u32, max_steps: usize) -> usize {
             } else {
                 max_steps + 1
             };
-            let probe = succeeded(
-                std::process::Command::new("ffprobe")
-                    .args([
-                        "-v",
-                        "error",
-                        "-count_frames",
-                        "-select_streams",
-                        "v:0",
-                        "-show_entries",
-                        "stream=codec_name,width,height,nb_read_frames",
-                        "-of",
-                        "csv=p=0",
-                    ])
-                    .arg(dir.join(name)),
-            );
-            let even = frame_size + frame_size % 2;
+            let even = (frame_size + frame_size % 2) as usize;
             assert_eq!(
-                String::from_utf8_lossy(&probe.stdout).trim(),
-                format!("h264,{even},{even},{frames}"),
+                video_frames(&dir.join(name)),
+                (even, even, frames),
                 "{name}"
             );
             checked += 1;
@@ -244,4 +229,23 @@ pub fn read_csv_rows(path: &Path) -> Vec<std::collections::BTreeMap<String, Stri
                 .collect()
         })
         .collect()
+}
+
+/// An H.264 video's (width, height, decoded frames), by ffprobe; fails for any other codec.
+pub fn video_frames(path: &Path) -> (usize, usize, usize) {
+    let probe = succeeded(
+        std::process::Command::new("ffprobe")
+            .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+            .args([
+                "-show_entries",
+                "stream=codec_name,width,height,nb_read_frames",
+            ])
+            .args(["-of", "csv=p=0"])
+            .arg(path),
+    );
+    let text = String::from_utf8_lossy(&probe.stdout);
+    let fields: Vec<&str> = text.trim().split(',').collect();
+    assert_eq!(fields.first(), Some(&"h264"), "{}: {text}", path.display());
+    let number = |i: usize| fields[i].parse::<usize>().unwrap();
+    (number(1), number(2), number(3))
 }

@@ -2,8 +2,9 @@
 through tbparse (every scalar of every train.csv and val.csv, and the evaluation's success rate),
 and a sweep report's results.csv through pandas, row by row against summary.json.
 
-tests/run.rs and tests/sweep.rs make the run and the sweep, then run this file with IDX_RUN_DIR or
-IDX_SWEEP_DIR set; alone, without them, its tests are skipped."""
+tests/run.rs and tests/sweep.rs make the run and the sweep, then run one test of this file each,
+with IDX_RUN_DIR or IDX_SWEEP_DIR naming the directory. Its name keeps `pytest tests/python` from
+collecting it, as it has no outputs to read there."""
 
 import json
 import os
@@ -13,15 +14,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-RUN = os.environ.get("IDX_RUN_DIR")
-SWEEP = os.environ.get("IDX_SWEEP_DIR")
 
-
-@pytest.mark.skipif(RUN is None, reason="needs IDX_RUN_DIR (tests/run.rs sets it)")
 def test_tensorboard_reads_back_every_scalar_of_the_csv_logs():
     from tbparse import SummaryReader
 
-    run = pathlib.Path(RUN)
+    run = pathlib.Path(os.environ["IDX_RUN_DIR"])
     dirs = sorted({p.parent for p in run.rglob("train.csv")})
     assert dirs, "no train.csv under the run"
     checked = 0
@@ -49,9 +46,8 @@ def test_tensorboard_reads_back_every_scalar_of_the_csv_logs():
     assert checked > 100, checked
 
 
-@pytest.mark.skipif(SWEEP is None, reason="needs IDX_SWEEP_DIR (tests/sweep.rs sets it)")
 def test_results_csv_matches_every_runs_summary():
-    sweep = pathlib.Path(SWEEP)
+    sweep = pathlib.Path(os.environ["IDX_SWEEP_DIR"])
     results = pd.read_csv(sweep / "report" / "results.csv")
     for column in ["run", "representation", "seed_index", "successes", "episodes", "success_rate"]:
         assert column in results.columns, column
