@@ -299,12 +299,14 @@ pub fn import_checkpoint(
 /// `idx video`: episodes of a store as MP4 videos in `out` (the first 3 where `episodes` is
 /// empty), named by the env, context, seed, episode and outcome.
 pub fn dataset_videos(store_dir: &Path, episodes: &[usize], out: &Path) -> Result<()> {
-    crate::video::require_ffmpeg("idx video")?;
+    crate::video::require_ffmpeg("idx video", "read the store from Python (docs/datasets.md)")?;
     let (store, index) = crate::data::Store::open(store_dir)?;
-    let ids: Vec<usize> = match episodes.is_empty() {
+    let mut ids: Vec<usize> = match episodes.is_empty() {
         true => (0..index.episodes.len().min(3)).collect(),
         false => episodes.to_vec(),
     };
+    ids.sort_unstable();
+    ids.dedup();
     let size = store.info.image_size;
     let mut videos = Vec::new();
     for id in ids {

@@ -252,7 +252,7 @@ pub struct EvalConfig {
     #[serde(default = "hundred")]
     pub episodes: usize,
     /// Videos of each finetuned policy's first `videos` successful and first `videos` failed
-    /// rollouts, from the frames the policy saw (H.264 MP4 through ffmpeg); 0 for none.
+    /// rollouts, from the camera frames the pixel policies see (H.264 MP4 through ffmpeg); 0 for none.
     #[serde(default = "two_videos")]
     pub videos: usize,
 }

@@ -111,6 +111,11 @@ pub fn now() -> f64 {
 /// whose checksum does not match is an error.
 pub fn read_events(path: &Path) -> Result<Vec<Event>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(parse_records(&bytes, path)?.0)
+}
+
+/// The events of a file's `bytes`, and how many bytes their whole records take.
+fn parse_records(bytes: &[u8], path: &Path) -> Result<(Vec<Event>, usize)> {
     let mut events = Vec::new();
     let mut at = 0usize;
     while bytes.len() - at >= 12 {
@@ -144,7 +149,7 @@ pub fn read_events(path: &Path) -> Result<Vec<Event>> {
         );
         at = end + 4;
     }
-    Ok(events)
+    Ok((events, at))
 }
 
 /// Every scalar of `path`, in file order.
@@ -209,11 +214,19 @@ impl EventLog {
         Self::append_to(&path)
     }
 
-    /// The event file of `dir` as it is, open for appending (a new one if there is none).
-    pub fn reopen(dir: &Path) -> Result<EventLog> {
+    /// The event file of `dir` open for appending: a new one if there is none, and one cut back
+    /// to its last whole record if a kill left a torn one (so that appended records stay
+    /// readable).
+    pub fn append(dir: &Path) -> Result<EventLog> {
         let path = dir.join(FILE_NAME);
-        if !path.exists() {
-            crate::atomic_file::write_atomic(&path, &record(&header(now())))?;
+        match std::fs::read(&path) {
+            Err(_) => crate::atomic_file::write_atomic(&path, &record(&header(now())))?,
+            Ok(bytes) => {
+                let (_, whole) = parse_records(&bytes, &path)?;
+                if whole < bytes.len() {
+                    crate::atomic_file::write_atomic(&path, &bytes[..whole])?;
+                }
+            }
         }
         Self::append_to(&path)
     }

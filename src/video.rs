@@ -47,12 +47,12 @@ pub fn ffmpeg_available() -> bool {
     })
 }
 
-/// An error that says how to get ffmpeg, or how to do without videos.
-pub fn require_ffmpeg(what: &str) -> Result<()> {
+/// An error that says how to get ffmpeg, and `otherwise`: how to do without it.
+pub fn require_ffmpeg(what: &str, otherwise: &str) -> Result<()> {
     ensure!(
         ffmpeg_available(),
         "{what} needs the ffmpeg command, which was not found: install it (Debian: apt-get install \
-         ffmpeg; `make setup` does) or set eval.videos: 0"
+         ffmpeg; `make setup` does; without root, a static ffmpeg build on PATH), or {otherwise}"
     );
     Ok(())
 }

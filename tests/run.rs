@@ -134,9 +134,9 @@ fn smoke_config_runs_every_stage_and_representation() {
     assert!(table.contains("pixels_aug") && table.contains("states"));
     plan_counts_what_the_run_did(&config, &out);
 
-    // What a researcher looks at: rollout videos (2 per outcome, 4 rollouts per policy: at least
-    // 2 per policy), and TensorBoard's reader recovers every logged scalar.
-    let videos = common::check_videos(&out, config.env.image_size, 100);
+    // What a researcher looks at: rollout videos (each policy's first 2 successes and first 2
+    // failures of its 4 rollouts), and TensorBoard's reader recovers every logged scalar.
+    let videos = common::check_videos(&out, config.env.image_size, 100, 2);
     eprintln!("{videos} rollout videos checked");
     assert!(
         videos >= 28,
@@ -159,18 +159,21 @@ fn smoke_config_runs_every_stage_and_representation() {
         videos.to_str().unwrap(),
     ]));
     let (_, index) = idx::data::Store::open(&store).unwrap();
+    let mut expected = Vec::new();
     for id in [0, 3] {
         let entry = &index.episodes[id];
-        let outcome = if entry.success { "success" } else { "failure" };
-        let name =
-            idx::video::video_name("point_mass", &entry.context, entry.seed, id, entry.success);
-        assert!(
-            name.ends_with(&format!("-episode_{id}-{outcome}.mp4")),
-            "{name}"
-        );
+        let (context, seed) = (&entry.context, entry.seed);
+        let name = idx::video::video_name("point_mass", context, seed, id, entry.success);
         let frames = common::video_frames(&videos.join(&name));
         assert_eq!(frames, (48, 48, entry.length + 1), "{name}");
+        expected.push(name);
     }
+    let mut written: Vec<String> = (std::fs::read_dir(&videos).unwrap())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    written.sort();
+    expected.sort();
+    assert_eq!(written, expected);
 
     // A rerun finds every stage done and changes nothing.
     let before = std::fs::read(out.join("summary.json")).unwrap();

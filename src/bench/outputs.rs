@@ -1,7 +1,7 @@
 //! `idx bench outputs`: what rollout videos and TensorBoard events cost a run. The same config
 //! runs whole, as `idx run` child processes into fresh directories, with them (the defaults) and
 //! without (`eval.videos=0`, `log.tensorboard=false`), alternating, after one untimed run that
-//! fills the compile cache and the datasets' cache. The ratio is the median over pairs of
+//! fills the compile cache; each run generates its own datasets, as a fresh `idx run` does. The ratio is the median over pairs of
 //! (with / without) within the pair.
 
 use anyhow::{ensure, Context, Result};
@@ -37,6 +37,7 @@ fn timed_run(config: &Path, out: &Path, artifacts: &Path, extra: &[&str]) -> Res
 }
 
 pub fn outputs(config: &Path, artifacts: &Path, pairs: usize, scratch: &Path) -> Result<()> {
+    ensure!(pairs >= 1, "--pairs must be at least 1");
     let (on, off) = (scratch.join("with"), scratch.join("without"));
     println!(
         "bench outputs: {} whole, with videos and TensorBoard events against without",

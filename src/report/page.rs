@@ -4,7 +4,7 @@
 //! summary and logs, and each finetuned policy's rollout videos inline.
 //!
 //! A sweep of thousands of runs would put tens of thousands of videos on the page: the first
-//! [`OPEN_RUNS`] runs show theirs, the others' are folded away and load only when opened.
+//! [`OPEN_RUNS`] runs show theirs; the others' are folded away and load when played.
 
 use super::*;
 use std::collections::BTreeMap;
@@ -56,7 +56,9 @@ pub(super) fn relative_url(from: &Path, target: &Path) -> String {
     let mut out = String::with_capacity(url.len());
     for c in url.chars() {
         match c {
-            '%' | '#' | '?' | ' ' | '"' | '<' | '>' => out.push_str(&format!("%{:02X}", c as u32)),
+            '%' | '#' | '?' | '&' | ' ' | '"' | '<' | '>' => {
+                out.push_str(&format!("%{:02X}", c as u32))
+            }
             _ => out.push(c),
         }
     }
@@ -117,7 +119,10 @@ fn markdown_html(markdown: &str) -> String {
                 .and_then(|rest| rest.strip_suffix(".png`)"));
             let name = title.split(" (`").next().unwrap_or(title);
             out.push_str("<figure>");
-            let _ = write!(out, "<h2 id=\"{0}\">{0}</h2>", escape(name));
+            let id: String = (name.chars())
+                .map(|c| if c.is_alphanumeric() { c } else { '-' })
+                .collect();
+            let _ = write!(out, "<h2 id=\"{}\">{}</h2>", escape(&id), escape(name));
             if let Some(stem) = stem {
                 let stem = escape(stem);
                 let _ = write!(

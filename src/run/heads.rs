@@ -524,8 +524,8 @@ fn write_evaluation(
     crate::atomic_file::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
 }
 
-/// The evaluation's scalars in the head's event file, in place of any an earlier, interrupted
-/// evaluation wrote.
+/// The evaluation's scalars in the head's event file: appended, so that a TensorBoard following
+/// the file sees them, or in place of those an earlier, interrupted evaluation wrote.
 fn write_evaluation_events(dir: &Path, step: u64, result: &SeedResult) -> Result<()> {
     let path = dir.join(crate::tensorboard::FILE_NAME);
     let old = match path.exists() {
@@ -539,11 +539,16 @@ fn write_evaluation_events(dir: &Path, step: u64, result: &SeedResult) -> Result
         },
         false => Vec::new(),
     };
-    let kept: Vec<(String, u64, f32)> = (old.into_iter())
-        .filter(|s| !s.tag.starts_with("eval/"))
-        .map(|s| (s.tag, s.step as u64, s.value))
-        .collect();
-    let mut events = crate::tensorboard::EventLog::open(dir, &kept)?;
+    let mut events = match old.iter().any(|s| s.tag.starts_with("eval/")) {
+        false => crate::tensorboard::EventLog::append(dir)?,
+        true => {
+            let kept: Vec<(String, u64, f32)> = (old.into_iter())
+                .filter(|s| !s.tag.starts_with("eval/"))
+                .map(|s| (s.tag, s.step as u64, s.value))
+                .collect();
+            crate::tensorboard::EventLog::open(dir, &kept)?
+        }
+    };
     let scalars = [
         ("eval/success_rate".to_string(), result.rate() as f32),
         ("eval/successes".to_string(), result.successes as f32),

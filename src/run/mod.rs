@@ -151,6 +151,22 @@ pub fn run_group(dirs: &[PathBuf], options: &RunOptions) -> Result<()> {
     Ok(())
 }
 
+/// Whether the resolved config at `path` is `resolved` written by an idx whose configs had fewer
+/// keys (such as `eval.videos` or `log`): read with today's defaults, it is the same config. Then
+/// the file is rewritten in today's form.
+fn same_config_written_before(path: &Path, resolved: &str) -> Result<bool> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let same = serde_yaml::from_str::<Config>(&text)
+        .ok()
+        .and_then(|old| serde_yaml::to_string(&old).ok())
+        .is_some_and(|old| old == resolved);
+    if same {
+        crate::atomic_file::write_atomic(path, resolved.as_bytes())?;
+    }
+    Ok(same)
+}
+
 /// A run directory whose resolved config has no `render` section comes from an idx that drew
 /// frames with the fast settings by default; this idx would draw its missing frames (and its
 /// evaluation) the reference's way, so the run is refused rather than mixed.
@@ -205,11 +221,19 @@ impl Run {
         let resolved_path = dir.join("config.yaml");
         refuse_fast_rendered_run(&resolved_path)?;
         ensure!(
-            crate::atomic_file::write_or_compare(&resolved_path, resolved.as_bytes())?,
+            crate::atomic_file::write_or_compare(&resolved_path, resolved.as_bytes())?
+                || same_config_written_before(&resolved_path, &resolved)?,
             "{} holds a run of another config ({}); choose another --out or delete it",
             dir.display(),
             resolved_path.display()
         );
+        if config.finetune.is_some() && config.eval.videos > 0 {
+            // Before hours of pretraining, not after: the run directory keeps this config.
+            crate::video::require_ffmpeg(
+                "eval.videos",
+                "set eval.videos: 0 (with a new --out: a run directory keeps its config)",
+            )?;
+        }
         crate::interrupt::install();
         let setup = crate::envs::setup(&config.env, (&config.render).into())?;
         let threads = options.threads.unwrap_or_else(crate::envs::default_threads);
@@ -264,5 +288,31 @@ impl Run {
             setup,
             _in_use: in_use,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_config_written_before_newer_keys_is_the_same_config() {
+        let config = Config::load(Path::new("configs/smoke.yaml")).unwrap();
+        let resolved = serde_yaml::to_string(&config).unwrap();
+        // The same config as an idx without `eval.videos` and `log` wrote it.
+        let older: String = (resolved.lines())
+            .filter(|l| !l.trim_start().starts_with("videos:"))
+            .take_while(|l| !l.starts_with("log:"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(older, resolved);
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("config.yaml");
+        std::fs::write(&path, &older).unwrap();
+        assert!(same_config_written_before(&path, &resolved).unwrap());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), resolved);
+        // Another config is not.
+        let other = resolved.replace("seed: 0", "seed: 1");
+        assert!(!same_config_written_before(&path, &other).unwrap());
     }
 }

@@ -3,7 +3,8 @@
 //! `<head>/videos/` (src/video.rs), named by task, context, seed, episode and outcome, and listed
 //! in eval.json and summary.json.
 //!
-//! The frames are the policy's own observations. A group of rollouts records at most 2 ×
+//! The frames are the camera frames the pixel policies see (a States policy's rollouts are
+//! shown through the same camera). A group of rollouts records at most 2 ×
 //! `eval.videos` of each head's environments, and fewer where their frames would pass
 //! [`FRAME_BUDGET`], so that long, large-framed rollouts (the kitchen's 281 steps at 120 px) stay
 //! within memory. The videos are encoded together, through one ffmpeg process per chunk of heads
@@ -50,7 +51,7 @@ impl<'a> Videos<'a> {
     ) -> Result<Videos<'a>> {
         let most = heads.iter().map(|h| h.per_outcome).max().unwrap_or(0);
         if most > 0 {
-            crate::video::require_ffmpeg("eval.videos")?;
+            crate::video::require_ffmpeg("eval.videos", "set eval.videos: 0")?;
         }
         for head in &heads {
             let dir = head.dir.join("videos");

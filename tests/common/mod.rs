@@ -169,8 +169,10 @@ pub fn pytest_outputs(variable: &str, dir: &Path, test: &str) {
 
 /// Every rollout video of a run: it decodes (ffprobe), with the policy's frame size and the
 /// frames its eval.csv row implies (to the first success, or every step), and the outcome in
-/// its name is that row's. Returns how many videos were checked.
-pub fn check_videos(run: &Path, frame_size: u32, max_steps: usize) -> usize {
+/// its name is that row's. For a run that records every rollout (`eval.episodes` at most
+/// `eval.num_envs` and 2 × `per_outcome`), each policy has exactly its first `per_outcome`
+/// successes and failures. Returns how many videos were checked.
+pub fn check_videos(run: &Path, frame_size: u32, max_steps: usize, per_outcome: usize) -> usize {
     let mut checked = 0;
     for eval in paths_under(run)
         .into_iter()
@@ -180,6 +182,43 @@ pub fn check_videos(run: &Path, frame_size: u32, max_steps: usize) -> usize {
         let result: serde_json::Value =
             serde_json::from_slice(&std::fs::read(&eval).unwrap()).unwrap();
         let rows = read_csv_rows(&dir.join("eval.csv"));
+        let listed: Vec<&str> = (result["videos"].as_array().into_iter().flatten())
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        for outcome in ["1", "0"] {
+            let of_outcome: Vec<usize> = (0..rows.len())
+                .filter(|&e| rows[e]["success"] == outcome)
+                .collect();
+            let kind = if outcome == "1" { "success" } else { "failure" };
+            let expected: Vec<String> = (of_outcome.iter().take(per_outcome))
+                .map(|e| format!("-episode_{e}-{kind}.mp4"))
+                .collect();
+            let got: Vec<&str> = listed
+                .iter()
+                .copied()
+                .filter(|n| n.ends_with(&format!("-{kind}.mp4")))
+                .collect();
+            assert_eq!(
+                got.len(),
+                expected.len(),
+                "{}: {kind} videos {got:?}",
+                dir.display()
+            );
+            for (name, end) in got.iter().zip(&expected) {
+                assert!(
+                    name.ends_with(end.as_str()),
+                    "{}: {name} is not the first {kind}s",
+                    dir.display()
+                );
+            }
+        }
+        let on_disk = std::fs::read_dir(dir.join("videos")).map_or(0, |d| d.count());
+        assert_eq!(
+            on_disk,
+            listed.len(),
+            "{}: videos/ against eval.json",
+            dir.display()
+        );
         for video in result["videos"].as_array().into_iter().flatten() {
             let name = video.as_str().unwrap();
             let episode: usize = name
