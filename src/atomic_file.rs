@@ -82,6 +82,14 @@ pub fn write_or_compare(path: &Path, bytes: &[u8]) -> Result<bool> {
     }
 }
 
+/// `path` opened for appending, the error naming it.
+pub fn open_append(path: &Path) -> Result<std::fs::File> {
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -214,31 +214,50 @@ impl EventLog {
         Self::append_to(&path)
     }
 
-    /// The event file of `dir` open for appending: a new one if there is none, and one cut back
-    /// to its last whole record if a kill left a torn one (so that appended records stay
-    /// readable).
-    pub fn append(dir: &Path) -> Result<EventLog> {
+    /// The event file of `dir` open for appending, without the scalars whose tags start with
+    /// `prefix` (what an earlier, interrupted writer of them left). A file that holds none is
+    /// appended to as it is, so that a TensorBoard following it sees what comes next; one that
+    /// holds some, or ends in a record a kill left torn, is rewritten without them first. A new
+    /// file where there is none. `None`, with a warning, where the file fails its checksums: it
+    /// holds only copies of the CSV logs, and is left as it is.
+    pub fn replacing(dir: &Path, prefix: &str) -> Result<Option<EventLog>> {
         let path = dir.join(FILE_NAME);
-        match std::fs::read(&path) {
-            Err(_) => crate::atomic_file::write_atomic(&path, &record(&header(now())))?,
-            Ok(bytes) => {
-                let (_, whole) = parse_records(&bytes, &path)?;
-                if whole < bytes.len() {
-                    crate::atomic_file::write_atomic(&path, &bytes[..whole])?;
-                }
+        let Ok(bytes) = std::fs::read(&path) else {
+            crate::atomic_file::write_atomic(&path, &record(&header(now())))?;
+            return Self::append_to(&path).map(Some);
+        };
+        let (events, whole) = match parse_records(&bytes, &path) {
+            Ok(parsed) => parsed,
+            Err(e) => {
+                eprintln!("warning: {e:#}; nothing more is added to it");
+                return Ok(None);
             }
+        };
+        let stale = |v: &Value| v.tag.starts_with(prefix);
+        let holds_stale = events.iter().any(|e| match &e.what {
+            Some(What::Summary(summary)) => summary.value.iter().any(stale),
+            _ => false,
+        });
+        if holds_stale || whole < bytes.len() {
+            let mut kept = Vec::with_capacity(bytes.len());
+            for mut event in events {
+                if let Some(What::Summary(summary)) = &mut event.what {
+                    summary.value.retain(|v| !stale(v));
+                    if summary.value.is_empty() {
+                        continue;
+                    }
+                }
+                kept.extend(record(&event));
+            }
+            crate::atomic_file::write_atomic(&path, &kept)?;
         }
-        Self::append_to(&path)
+        Self::append_to(&path).map(Some)
     }
 
     fn append_to(path: &Path) -> Result<EventLog> {
-        let file = std::fs::OpenOptions::new()
-            .append(true)
-            .open(path)
-            .with_context(|| format!("opening {}", path.display()))?;
         Ok(EventLog {
             path: path.to_path_buf(),
-            file,
+            file: crate::atomic_file::open_append(path)?,
         })
     }
 
@@ -286,6 +305,26 @@ mod tests {
         ];
         drop(EventLog::open(tmp.path(), &kept).unwrap());
         assert_eq!(read_scalars(&path).unwrap(), first[..2]);
+        // An evaluation's scalars are appended as they are, and replace an earlier one's.
+        let eval = [("eval/rate".to_string(), 0.5)];
+        let before = std::fs::read(&path).unwrap();
+        EventLog::replacing(tmp.path(), "eval/")
+            .unwrap()
+            .unwrap()
+            .scalars(2, &eval)
+            .unwrap();
+        assert!(std::fs::read(&path).unwrap().starts_with(&before));
+        EventLog::replacing(tmp.path(), "eval/")
+            .unwrap()
+            .unwrap()
+            .scalars(2, &eval)
+            .unwrap();
+        let tags: Vec<String> = read_scalars(&path)
+            .unwrap()
+            .into_iter()
+            .map(|s| s.tag)
+            .collect();
+        assert_eq!(tags, ["train/loss", "train/lr", "eval/rate"]);
         // A flipped byte is an error that names the file.
         let mut bytes = std::fs::read(&path).unwrap();
         let last = bytes.len() - 6;

@@ -129,24 +129,37 @@ fn font(size: f64, scale: f64) -> (&'static str, f64) {
     ("sans-serif", size * scale)
 }
 
+/// A figure that draws itself on any plotters backend, at a scale of its SVG size.
+pub trait Figure {
+    /// The SVG's size; the PNG is [`PNG_SCALE`] times it.
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>, scale: f64) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
 /// Writes `<stem>.png` (at [`PNG_SCALE`] times the size) and `<stem>.svg`.
-pub fn write(chart: &Chart, stem: &Path) -> Result<()> {
-    let width = 400 * chart.panels.len().max(1) as u32 + LEGEND_WIDTH;
-    let (w, h) = (width.max(560), 360);
+pub fn write(figure: &impl Figure, stem: &Path) -> Result<()> {
+    let (w, h) = figure.size();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    let size = (w * PNG_SCALE, h * PNG_SCALE);
-    draw(
-        BitMapBackend::new(&png, size).into_drawing_area(),
-        chart,
-        PNG_SCALE as f64,
-    )?;
-    draw(
-        SVGBackend::new(&svg, (w, h)).into_drawing_area(),
-        chart,
-        1.0,
-    )?;
-    Ok(())
+    let bitmap = BitMapBackend::new(&png, (w * PNG_SCALE, h * PNG_SCALE));
+    figure.draw(bitmap.into_drawing_area(), PNG_SCALE as f64)?;
+    figure.draw(SVGBackend::new(&svg, (w, h)).into_drawing_area(), 1.0)
+}
+
+impl Figure for Chart {
+    fn size(&self) -> (u32, u32) {
+        let width = 400 * self.panels.len().max(1) as u32 + LEGEND_WIDTH;
+        (width.max(560), 360)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>, scale: f64) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self, scale)
+    }
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, chart: &Chart, scale: f64) -> Result<()>
@@ -388,19 +401,17 @@ pub struct Heatmap {
     pub panels: Vec<Matrix>,
 }
 
-/// Writes `<stem>.png` and `<stem>.svg`.
-pub fn write_heatmap(heatmap: &Heatmap, stem: &Path) -> Result<()> {
-    let (w, h) = ((460 * heatmap.panels.len().max(1)) as u32, 440);
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
-    let png_area = BitMapBackend::new(&png, (w * PNG_SCALE, h * PNG_SCALE)).into_drawing_area();
-    draw_heatmap(png_area, heatmap, PNG_SCALE as f64)?;
-    draw_heatmap(
-        SVGBackend::new(&svg, (w, h)).into_drawing_area(),
-        heatmap,
-        1.0,
-    )?;
-    Ok(())
+impl Figure for Heatmap {
+    fn size(&self) -> (u32, u32) {
+        ((460 * self.panels.len().max(1)) as u32, 440)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>, scale: f64) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw_heatmap(root, self, scale)
+    }
 }
 
 fn draw_heatmap<DB: DrawingBackend>(
@@ -513,19 +524,17 @@ const GREYS: [RGBColor; 4] = [
     RGBColor(200, 200, 200),
 ];
 
-/// Writes `<stem>.png` and `<stem>.svg`.
-pub fn write_lines(lines: &Lines, stem: &Path) -> Result<()> {
-    let (w, h) = (900, 600);
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
-    let png_area = BitMapBackend::new(&png, (w * PNG_SCALE, h * PNG_SCALE)).into_drawing_area();
-    draw_lines(png_area, lines, PNG_SCALE as f64)?;
-    draw_lines(
-        SVGBackend::new(&svg, (w, h)).into_drawing_area(),
-        lines,
-        1.0,
-    )?;
-    Ok(())
+impl Figure for Lines {
+    fn size(&self) -> (u32, u32) {
+        (900, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>, scale: f64) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw_lines(root, self, scale)
+    }
 }
 
 fn draw_lines<DB: DrawingBackend>(

@@ -90,10 +90,10 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         markdown.push_str(&table(chart, stem));
     }
     let heatmap = cross_probe(&probes);
-    chart::write_heatmap(&heatmap, &out.join(cross_stem))?;
+    chart::write(&heatmap, &out.join(cross_stem))?;
     markdown.push_str(&heatmap_table(&heatmap, cross_stem));
     let curves = pretraining::loss_curves(sweep_dir, &runs)?;
-    chart::write_lines(&pretraining::smoothed(&curves), &out.join(curves_stem))?;
+    chart::write(&pretraining::smoothed(&curves), &out.join(curves_stem))?;
     markdown.push_str(&pretraining::table(&curves, curves_stem));
     let mut stems: Vec<String> = FIGURES.iter().map(|s| s.to_string()).collect();
     for key in set_keys(&records) {

@@ -55,10 +55,7 @@ impl CsvLog {
             }
         }
         crate::atomic_file::write_atomic(path, &text.into_inner()?)?;
-        let file = std::fs::OpenOptions::new()
-            .append(true)
-            .open(path)
-            .with_context(|| format!("opening {}", path.display()))?;
+        let file = crate::atomic_file::open_append(path)?;
         Ok(CsvLog {
             path: path.to_path_buf(),
             writer: csv::WriterBuilder::new()

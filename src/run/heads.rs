@@ -525,29 +525,10 @@ fn write_evaluation(
 }
 
 /// The evaluation's scalars in the head's event file: appended, so that a TensorBoard following
-/// the file sees them, or in place of those an earlier, interrupted evaluation wrote.
+/// the file sees them, in place of any an earlier, interrupted evaluation wrote.
 fn write_evaluation_events(dir: &Path, step: u64, result: &SeedResult) -> Result<()> {
-    let path = dir.join(crate::tensorboard::FILE_NAME);
-    let old = match path.exists() {
-        true => match crate::tensorboard::read_scalars(&path) {
-            Ok(old) => old,
-            // The CSV logs hold every value; a damaged event file is left as it is.
-            Err(e) => {
-                eprintln!("warning: {e:#}; the evaluation's scalars are not added to it");
-                return Ok(());
-            }
-        },
-        false => Vec::new(),
-    };
-    let mut events = match old.iter().any(|s| s.tag.starts_with("eval/")) {
-        false => crate::tensorboard::EventLog::append(dir)?,
-        true => {
-            let kept: Vec<(String, u64, f32)> = (old.into_iter())
-                .filter(|s| !s.tag.starts_with("eval/"))
-                .map(|s| (s.tag, s.step as u64, s.value))
-                .collect();
-            crate::tensorboard::EventLog::open(dir, &kept)?
-        }
+    let Some(mut events) = crate::tensorboard::EventLog::replacing(dir, "eval/")? else {
+        return Ok(());
     };
     let scalars = [
         ("eval/success_rate".to_string(), result.rate() as f32),

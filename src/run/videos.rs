@@ -49,10 +49,8 @@ impl<'a> Videos<'a> {
         max_steps: usize,
         frame_size: usize,
     ) -> Result<Videos<'a>> {
+        // Run::open has checked for ffmpeg where a run wants videos.
         let most = heads.iter().map(|h| h.per_outcome).max().unwrap_or(0);
-        if most > 0 {
-            crate::video::require_ffmpeg("eval.videos", "set eval.videos: 0")?;
-        }
         for head in &heads {
             let dir = head.dir.join("videos");
             if dir.exists() {

@@ -49,15 +49,8 @@ pub fn succeeded(command: &mut std::process::Command) -> std::process::Output {
 
 /// (step, value) rows of one column of a CSV log.
 pub fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let at = header.iter().position(|c| *c == name).unwrap();
-    lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            (cells[0].parse().unwrap(), cells[at].parse().unwrap())
-        })
+    (read_csv_rows(path).iter())
+        .map(|row| (row["step"].parse().unwrap(), row[name].parse().unwrap()))
         .collect()
 }
 
