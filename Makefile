@@ -16,7 +16,7 @@ RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml Cargo.lock
 PJRT_HEADER = $(VENV)/lib/python3*/site-packages/xla_plugins/xla_cpu_pjrt/include/pjrt_c_api.h
 JOBS ?= $(shell nproc)
 
-.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build python demo test lint fuzz chaos bench gpu-check gpu-paper-cell demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
+.PHONY: setup setup-cuda oracle-venv reference-venv oracle export build wheel python demo test lint fuzz chaos bench gpu-check gpu-paper-cell demonstrator-table frames reference-frames sweep-report paper-smoke bindings clean
 
 DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
@@ -166,14 +166,25 @@ build: $(IDX)
 $(IDX): $(RUST_SOURCES) $(STAMPS)/mujoco
 	cargo build --release --locked
 
-# The `idx` Python package (python/, pyo3): an abi3 wheel in target/wheels, installed into .venv.
-# It finds libmujoco through the same rpath as the CLI, and the model assets as the CLI does.
+# The `idx` wheel (docs/install.md): maturin builds the Python package (python/, pyo3, abi3), then
+# scripts/wheel adds the CLI, the model assets and their licences, the exported graphs of configs/
+# and sweeps/, the configs and the exporter, and auditwheel makes it a manylinux wheel with
+# libmujoco in idx.libs/ ($ORIGIN-relative RUNPATHs). `make python` installs it into .venv.
 PYTHON_SOURCES := $(shell find python/src python/python -name '*.rs' -o -name '*.py') python/Cargo.toml python/pyproject.toml
-WHEEL := target/wheels/idx-0.1.0-cp311-abi3-linux_x86_64.whl
-python: $(STAMPS)/python
-$(STAMPS)/python: $(PYTHON_SOURCES) $(RUST_SOURCES) python/requirements.txt $(STAMPS)/mujoco
+WHEEL_DIR := target/wheels/dist
+WHEEL = $(wildcard $(WHEEL_DIR)/idx-0.1.0-cp311-abi3-*.whl)
+wheel: $(STAMPS)/wheel
+$(STAMPS)/wheel: $(PYTHON_SOURCES) $(RUST_SOURCES) $(IDX) python/requirements.txt scripts/wheel artifacts/manifest.json \
+  $(CONFIGS) $(SWEEPS) $(EXPORT_SOURCES) $(STAMPS)/mujoco
 	$(PY) -m pip install -q --disable-pip-version-check -r python/requirements.txt
-	cd python && ../$(VENV)/bin/maturin build --release --locked --auditwheel skip -o ../target/wheels
+	rm -rf target/wheels/plain
+	cd python && ../$(VENV)/bin/maturin build --release --locked --auditwheel skip -o ../target/wheels/plain
+	PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(PY) scripts/wheel --python-wheel target/wheels/plain/idx-0.1.0-cp311-abi3-linux_x86_64.whl \
+	  --binary $(IDX) --deps $(DEPS) --artifacts artifacts --commit "$$(git rev-parse HEAD 2>/dev/null)" --out $(WHEEL_DIR)
+	@touch $@
+
+python: $(STAMPS)/python
+$(STAMPS)/python: $(STAMPS)/wheel
 	$(PY) -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL)
 	@touch $@
 

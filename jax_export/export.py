@@ -26,6 +26,10 @@ import jaxlib.mlir.dialects.stablehlo as stablehlo
 from graphs import ShapeSet, export
 from shapes import NOT_GRAPH_SOURCES, key_hash, load_shapes, shape_json, source_hash
 
+# The graphs' MLIR locations keep the ops' names but no Python source paths: a graph is then the
+# same bytes whichever checkout exported it, and the wheel ships no path of the machine that built it.
+jax.config.update("jax_traceback_in_locations_limit", 0)
+
 PLATFORMS = ("cpu", "cuda")
 MANIFEST_FORMAT = 1
 SOURCES = pathlib.Path(__file__).resolve().parent

@@ -5,6 +5,7 @@
 
 use crate::atomic_file::hex;
 use crate::compile_cache::{CompileCache, Origin};
+use crate::project_files::{Found, Part, Source};
 pub use crate::runtime::TensorSpec;
 use crate::runtime::{Client, Executable};
 use anyhow::{bail, Context, Result};
@@ -193,14 +194,36 @@ impl Artifacts {
         Ok(artifacts)
     }
 
-    /// The default artifact directory: `$IDX_ARTIFACTS`, else `./artifacts`, else the source tree's.
+    /// The default artifact directory: `$IDX_ARTIFACTS`, else the installed package's graphs, else
+    /// a checkout's `artifacts/`.
     pub fn default_dir() -> PathBuf {
-        if let Ok(dir) = std::env::var("IDX_ARTIFACTS") {
-            return PathBuf::from(dir);
+        Self::default_found().path
+    }
+
+    /// [`Artifacts::default_dir`], and where it was found.
+    pub fn default_found() -> Found {
+        if let Some(dir) = std::env::var_os("IDX_ARTIFACTS") {
+            return Found {
+                path: PathBuf::from(dir),
+                source: Source::Env("IDX_ARTIFACTS"),
+            };
         }
-        crate::project_files::locate("artifacts/manifest.json")
-            .and_then(|manifest| manifest.parent().map(Path::to_path_buf))
-            .unwrap_or_else(|| PathBuf::from("artifacts"))
+        let part = Part {
+            env: None,
+            package: Some("share/artifacts/manifest.json"),
+            checkout: Some("artifacts/manifest.json"),
+        };
+        let found = part.find().unwrap_or_else(|_| Found {
+            path: PathBuf::from("artifacts/manifest.json"),
+            source: Source::Checkout,
+        });
+        Found {
+            path: found
+                .path
+                .parent()
+                .map_or_else(PathBuf::new, Path::to_path_buf),
+            source: found.source,
+        }
     }
 
     /// Where the `jax_export/` sources are present, their hash must be the one exported.

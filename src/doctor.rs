@@ -45,16 +45,9 @@ pub fn checks(device: Device, artifacts_dir: &Path, runs_dir: &Path) -> Vec<Find
         finding("plugin", plugin(device)),
         finding("mujoco", mujoco()),
         finding("assets", assets()),
-        finding(
-            "egl",
-            crate::envs::egl::display_count().and_then(|(n, renderer)| {
-                Ok(format!(
-                    "{n} display(s), GL renderer {renderer}; EGL devices {}",
-                    crate::envs::egl::describe_devices()?
-                ))
-            }),
-        ),
+        finding("egl", egl()),
         finding("fonts", fonts()),
+        finding("ffmpeg", ffmpeg()),
         finding("artifacts", artifacts(artifacts_dir)),
         finding("cache", cache()),
         finding("disk", disk(runs_dir)),
@@ -79,7 +72,7 @@ fn gpus() -> Result<String> {
 }
 
 fn plugin(device: Device) -> Result<String> {
-    let path = Plugin::find(device)?;
+    let (path, source) = Plugin::find_with_source(device)?;
     let client = Client::open(device)?;
     let (platform, version) = client.platform()?;
     let (major, minor) = client.plugin().version;
@@ -89,7 +82,8 @@ fn plugin(device: Device) -> Result<String> {
         device_text = format!("{device_text}: {}", attributes.join(", "));
     }
     Ok(format!(
-        "{}: {} (PJRT C API {major}.{minor}, platform {platform} {version}, device {device_text})",
+        "{}: {} {source} (PJRT C API {major}.{minor}, platform {platform} {version}, device \
+         {device_text})",
         device.name(),
         path.display()
     ))
@@ -105,9 +99,12 @@ fn mujoco() -> Result<String> {
     anyhow::ensure!(
         version == "3.17.0",
         "MuJoCo {version} is linked, idx needs 3.17.0: run `make setup` (it extracts the library \
-         from the mujoco==3.17.0 wheel into .deps/mujoco/lib)"
+         from the mujoco==3.17.0 wheel into .deps/mujoco/lib), or reinstall the idx wheel"
     );
-    Ok(format!("MuJoCo {version}"))
+    Ok(format!(
+        "MuJoCo {version} ({})",
+        loaded_library("libmujoco")?
+    ))
 }
 
 fn assets() -> Result<String> {
@@ -116,13 +113,29 @@ fn assets() -> Result<String> {
         crate::envs::kitchen::MODEL,
         "metaworld/assets/sawyer_xyz",
     ];
-    let dir = models
+    let found = models
         .iter()
-        .map(|m| crate::envs::asset_dir(m))
+        .map(|m| crate::envs::find_assets(m))
         .collect::<Result<Vec<_>>>()?;
     Ok(format!(
-        "point mass, Meta-World and kitchen models in {}",
-        dir[0].display()
+        "point mass, Meta-World and kitchen models in {} {}",
+        found[0].path.display(),
+        found[0].source
+    ))
+}
+
+/// The system libraries neither the checkout nor the wheel ships, and how to get them.
+const EGL_HINT: &str = "idx renders headless through the system's libEGL.so.1 and a GL driver: \
+    on CPU nodes Mesa (Debian: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri; `make setup` \
+    does), on GPU nodes the NVIDIA driver's EGL library. Without root, ask the cluster's admins, or \
+    point LD_LIBRARY_PATH at a user-space Mesa (e.g. conda-forge's)";
+
+fn egl() -> Result<String> {
+    let (n, renderer) = crate::envs::egl::display_count().context(EGL_HINT)?;
+    Ok(format!(
+        "{n} display(s), GL renderer {renderer}; EGL devices {}; system {}",
+        crate::envs::egl::describe_devices()?,
+        loaded_library("libEGL.so")?
     ))
 }
 
@@ -141,11 +154,40 @@ fn fonts() -> Result<String> {
 
 fn artifacts(dir: &Path) -> Result<String> {
     let artifacts = Artifacts::open(dir)?;
+    let default = Artifacts::default_found();
+    let source = if default.path == dir {
+        default.source.to_string()
+    } else {
+        "from --artifacts".to_string()
+    };
     Ok(format!(
-        "{} shape sets in {}, fresh",
+        "{} shape sets in {} {source}, fresh",
         artifacts.manifest.shape_sets.len(),
         dir.display()
     ))
+}
+
+/// Rollout videos need the ffmpeg command (a system program, not in the wheel).
+fn ffmpeg() -> Result<String> {
+    crate::video::require_ffmpeg(
+        "rollout videos (eval.videos)",
+        "set eval.videos: 0 in the config",
+    )?;
+    Ok("ffmpeg found: rollout videos and `idx video` are available".into())
+}
+
+/// The file a loaded shared library whose name starts with `prefix` was mapped from.
+fn loaded_library(prefix: &str) -> Result<String> {
+    let maps = std::fs::read_to_string("/proc/self/maps").context("reading /proc/self/maps")?;
+    maps.lines()
+        .filter_map(|line| line.split_whitespace().nth(5))
+        .find(|path| {
+            Path::new(path)
+                .file_name()
+                .is_some_and(|name| name.to_string_lossy().starts_with(prefix))
+        })
+        .map(str::to_string)
+        .with_context(|| format!("no {prefix} is loaded"))
 }
 
 fn cache() -> Result<String> {

@@ -10,19 +10,43 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
-/// The venv's Python: `$IDX_PYTHON`, else `.venv/bin/python` here or in the source tree.
+/// The venv's Python: `$IDX_PYTHON`, else the installed package's venv, else a checkout's
+/// `.venv/bin/python`.
 pub fn python() -> Result<PathBuf> {
-    if let Ok(path) = std::env::var("IDX_PYTHON") {
-        return Ok(PathBuf::from(path));
-    }
-    crate::project_files::locate(".venv/bin/python").context(
-        "no .venv/bin/python: run `make setup` to create the exporter's virtual environment",
-    )
+    crate::project_files::python()
+        .map(|found| found.path)
+        .map_err(|looked| {
+            anyhow::anyhow!(
+            "no Python with jax for idx's exporter (looked at {}): run `make setup` in a checkout, \
+             `pip install 'idx[export]'` beside the idx package, or set IDX_PYTHON",
+            looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        )
+        })
+}
+
+/// The exporter's sources: the installed package's copy, else a checkout's `jax_export/`.
+pub fn exporter_dir() -> Result<PathBuf> {
+    let part = crate::project_files::Part {
+        env: None,
+        package: Some("share/jax_export"),
+        checkout: Some("jax_export"),
+    };
+    part.find().map(|found| found.path).map_err(|looked| {
+        anyhow::anyhow!(
+            "idx's exporter (jax_export/) not found: looked at {}",
+            looked
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
 }
 
 fn runner_script() -> PathBuf {
-    crate::project_files::locate("jax_export/run_exported.py")
-        .unwrap_or_else(|| "jax_export/run_exported.py".into())
+    exporter_dir()
+        .map(|dir| dir.join("run_exported.py"))
+        .unwrap_or_else(|_| "jax_export/run_exported.py".into())
 }
 
 /// Writes batches as `<dir>/batch_<k>_<input>.npy`, the layout run_exported.py reads.

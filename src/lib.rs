@@ -17,6 +17,7 @@ pub mod envs;
 pub mod free_space;
 pub mod fuzz;
 pub mod host_memory;
+pub mod installed;
 pub mod interrupt;
 pub mod jax_reference;
 pub mod npy;

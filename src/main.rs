@@ -240,6 +240,32 @@ enum Command {
         #[command(flatten)]
         overrides: Overrides,
     },
+    /// Export the graphs of your own configs and sweeps with the installed exporter (jax_export;
+    /// `pip install 'idx[export]'` brings jax), into --out or $IDX_ARTIFACTS; run with
+    /// `--artifacts DIR` then. In a checkout, `make export` does this for configs/ and sweeps/.
+    Export {
+        /// Config files.
+        #[arg(long, num_args = 0..)]
+        configs: Vec<PathBuf>,
+        /// Sweep files: every run's config.
+        #[arg(long, num_args = 0..)]
+        sweeps: Vec<PathBuf>,
+        /// The artifact directory to write (default $IDX_ARTIFACTS); it then holds exactly these
+        /// configs' shape sets.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Shape sets exported in parallel (default: every core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        #[command(flatten)]
+        overrides: Overrides,
+    },
+    /// The configs and sweeps idx ships: where they are, or copied into --out (as configs/ and
+    /// sweeps/, so that `idx run configs/smoke.yaml` runs there).
+    Configs {
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// One shape set as `idx shapes` writes it (batch, feature width, crop), from the JSON of its
     /// key's fields: for the exporter's tests.
     #[command(hide = true)]
@@ -599,6 +625,19 @@ fn main() -> Result<()> {
             out,
             overrides,
         } => idx::commands::shapes(&configs, &sweeps, &overrides.set, out.as_deref()),
+        Command::Export {
+            configs,
+            sweeps,
+            out,
+            jobs,
+            overrides,
+        } => {
+            let jobs = jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            });
+            idx::installed::export(&configs, &sweeps, &overrides.set, out.as_deref(), jobs)
+        }
+        Command::Configs { out } => idx::installed::configs(out.as_deref()),
         Command::ShapeSet { fields } => {
             println!("{}", idx::commands::shape_set(&fields)?);
             Ok(())

@@ -21,10 +21,26 @@ fn tasks() -> Vec<&'static str> {
     names
 }
 
+/// Tells idx where the installed package is (its `share/` holds the assets, graphs and configs);
+/// the package calls it on import. A directory without the wheel's marker (a checkout's build) is
+/// ignored, so a checkout's files are used there.
+#[pyfunction]
+fn _set_package_dir(dir: std::path::PathBuf) {
+    idx::project_files::set_package_dir(dir);
+}
+
+/// The installed package's directory, where one is in use.
+#[pyfunction]
+fn package_dir() -> Option<std::path::PathBuf> {
+    idx::project_files::package_dir().map(std::path::Path::to_path_buf)
+}
+
 #[pymodule]
 #[pyo3(name = "_native")]
 fn native(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(tasks, module)?)?;
+    module.add_function(wrap_pyfunction!(_set_package_dir, module)?)?;
+    module.add_function(wrap_pyfunction!(package_dir, module)?)?;
     module.add_function(wrap_pyfunction!(vec_env::make_vec, module)?)?;
     module.add_function(wrap_pyfunction!(vec_env::make_vec_from_config, module)?)?;
     module.add_class::<vec_env::VecEnv>()?;

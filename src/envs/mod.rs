@@ -9,7 +9,7 @@ mod point_mass;
 mod registry;
 mod vec_env;
 
-pub use assets::asset_dir;
+pub use assets::{asset_dir, find_assets};
 pub use camera::{thread_renderers, Camera, RenderInputs, RenderSettings, View, Window};
 pub use point_mass::{PointMass, MODEL as POINT_MASS_MODEL};
 pub use registry::{setup, single_task, ContextOf, EnvSetup};

@@ -2,6 +2,7 @@
 
 use super::error::{Result, RuntimeError};
 use super::ffi;
+use crate::project_files::{self, Source};
 use std::ffi::c_char;
 use std::path::{Path, PathBuf};
 
@@ -42,8 +43,14 @@ impl Device {
 
     fn install_hint(self) -> &'static str {
         match self {
-            Device::Cpu => "Run `make setup` to install xla-cpu-pjrt==0.0.1 into .venv.",
-            Device::Cuda => "Run `make setup-cuda` to install jax-cuda12-pjrt==0.8.1 into .venv.",
+            Device::Cpu => {
+                "Run `make setup` to install xla-cpu-pjrt==0.0.1 into .venv, or `pip install \
+                 xla-cpu-pjrt==0.0.1` beside the idx package."
+            }
+            Device::Cuda => {
+                "Run `make setup-cuda` to install jax-cuda12-pjrt==0.8.1 into .venv, or \
+                 `pip install 'idx[cuda]'` beside the idx package."
+            }
         }
     }
 }
@@ -62,15 +69,20 @@ unsafe impl Send for Plugin {}
 unsafe impl Sync for Plugin {}
 
 impl Plugin {
-    /// Finds the device's plugin: `$IDX_PJRT_<DEVICE>_PLUGIN`, else `.venv` in the working
-    /// directory, else `.venv` in the source tree this binary was built from.
+    /// Finds the device's plugin: `$IDX_PJRT_<DEVICE>_PLUGIN`, else the `site-packages` the
+    /// installed idx package sits in, else `.venv` in a checkout.
     pub fn find(device: Device) -> Result<PathBuf> {
+        Ok(Self::find_with_source(device)?.0)
+    }
+
+    /// [`Plugin::find`], and where it was found.
+    pub fn find_with_source(device: Device) -> Result<(PathBuf, Source)> {
         let mut looked = Vec::new();
         if let Ok(path) = std::env::var(device.env_var()) {
             // An explicit choice is never silently replaced by another plugin.
             let path = PathBuf::from(path);
             if path.is_file() {
-                return Ok(path);
+                return Ok((path, Source::Env(device.env_var())));
             }
             return Err(RuntimeError::PluginMissing {
                 device: format!("{} (from ${})", device.name(), device.env_var()),
@@ -78,26 +90,24 @@ impl Plugin {
                 hint: device.install_hint(),
             });
         }
-        let roots = [
-            PathBuf::from("."),
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")),
-        ];
-        for root in roots {
-            let venv = root.join(".venv");
-            let sites = site_packages(&venv);
-            if sites.is_empty() {
-                looked.push(
-                    venv.join("lib/python3.*/site-packages")
-                        .join(device.relative_path()),
-                );
-            }
+        let packaged =
+            project_files::site_packages().map(|site| (vec![site.to_path_buf()], Source::Package));
+        let checkouts = project_files::candidates(".venv")
+            .into_iter()
+            .map(|venv| (site_packages(&venv), Source::Checkout));
+        for (sites, source) in packaged.into_iter().chain(checkouts) {
             for site in sites {
                 let path = site.join(device.relative_path());
                 if path.is_file() {
-                    return Ok(path);
+                    return Ok((path, source));
                 }
                 looked.push(path);
             }
+        }
+        if looked.is_empty() {
+            looked.push(
+                PathBuf::from(".venv/lib/python3.*/site-packages").join(device.relative_path()),
+            );
         }
         Err(RuntimeError::PluginMissing {
             device: device.name().into(),

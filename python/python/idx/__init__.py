@@ -11,6 +11,20 @@ episode's seed. Episodes autoreset as Gymnasium's vector envs do by default (nex
 `idx.gym` wraps them as Gymnasium environments (`pip install gymnasium`).
 """
 
-from ._native import Store, VecEnv, __version__, make_vec, make_vec_from_config, tasks
+import os as _os
 
-__all__ = ["Store", "VecEnv", "make_vec", "make_vec_from_config", "tasks", "__version__"]
+from . import _native
+from ._native import Store, VecEnv, __version__, make_vec, make_vec_from_config, package_dir, tasks
+
+# The wheel ships the model assets, graphs and configs in share/; idx finds them from here.
+_native._set_package_dir(_os.path.dirname(_os.path.abspath(__file__)))
+
+__all__ = [
+    "Store",
+    "VecEnv",
+    "make_vec",
+    "make_vec_from_config",
+    "package_dir",
+    "tasks",
+    "__version__",
+]
