@@ -1,7 +1,8 @@
 //! The wheel `make wheel` builds is a package: installed into a fresh venv by a user without root,
 //! with the checkout hidden, its `idx` command checks the installation, runs the smoke config end to
-//! end from the package's own configs, and its Python package steps an environment. No file of the
-//! wheel names the directory it was built in.
+//! end from the package's own configs, its Python package steps an environment, and with the
+//! `export` extra it exports and compiles a config of the user's own. No file of the wheel names
+//! the directory it was built in.
 
 mod common;
 
@@ -137,5 +138,10 @@ fn the_wheel_installs_without_root_and_runs_with_the_checkout_hidden() {
     }
     assert!(stdout.contains("python: idx 0.1.0 from"), "{stdout}");
     assert!(stdout.contains("stepped (2, 48, 48, 3)"), "{stdout}");
+    // `idx export` with the installed exporter, of a shape the wheel does not ship (40 px).
+    assert!(stdout.contains("export: wrote 5 shape sets"), "{stdout}");
+    assert!(stdout.contains("ok  id-px40-"), "{stdout}");
+    let manifest = scratch.join("work/my-artifacts/manifest.json");
+    assert!(manifest.is_file(), "no {}", manifest.display());
     let _ = Command::new("rm").arg("-rf").arg(&scratch).status();
 }
