@@ -48,11 +48,13 @@ impl Scene {
         }
     }
 
-    /// The scene's env factory, its action width and `envs` episode starts.
+    /// The scene's env factory, its action width and `envs` episode starts. `demonstrator`: the
+    /// kitchen plans its demonstrator's action every step, as runs do (the Python loop does not).
     fn envs(
         self,
         envs: usize,
         settings: RenderSettings,
+        demonstrator: bool,
         rng: &mut SplitMix64,
     ) -> Result<(EnvFactory, usize, Starts)> {
         Ok(match self {
@@ -67,7 +69,11 @@ impl Scene {
             Scene::Kitchen => {
                 let factory: EnvFactory = Arc::new(move || {
                     let pixels = Some((settings, kitchen::IMAGE_SIZE));
-                    Ok(Box::new(Kitchen::new(pixels, KitchenOptions::default())?) as Box<dyn Env>)
+                    let options = KitchenOptions {
+                        without_demonstrator: !demonstrator,
+                        ..KitchenOptions::default()
+                    };
+                    Ok(Box::new(Kitchen::new(pixels, options)?) as Box<dyn Env>)
                 });
                 let context = kitchen::subtasks::eval_contexts().remove(0);
                 let starts = (0..envs as u64).map(|i| (i, context.clone())).collect();
@@ -137,9 +143,15 @@ struct Lockstep {
 }
 
 impl Lockstep {
-    fn new(scene: Scene, envs: usize, threads: usize, settings: RenderSettings) -> Result<Self> {
+    fn new(
+        scene: Scene,
+        envs: usize,
+        threads: usize,
+        settings: RenderSettings,
+        demonstrator: bool,
+    ) -> Result<Self> {
         let mut rng = SplitMix64::new(0);
-        let (factory, action_dim, starts) = scene.envs(envs, settings, &mut rng)?;
+        let (factory, action_dim, starts) = scene.envs(envs, settings, demonstrator, &mut rng)?;
         let pool = VecEnv::new(factory, envs, threads)?;
         pool.reset(&starts)?;
         pool.observe()?;
@@ -299,7 +311,8 @@ struct Side {
 impl Side {
     fn new(scene: Scene, settings: RenderSettings, mujoco_defaults: bool) -> Result<Self> {
         Ok(Side {
-            idx: Lockstep::new(scene, 1, 1, settings)?,
+            // The same work as the Python loop: no demonstrator.
+            idx: Lockstep::new(scene, 1, 1, settings, false)?,
             python: PythonRenderer::start(scene, mujoco_defaults)?,
             idx_fps: Vec::new(),
             python_fps: Vec::new(),
@@ -363,11 +376,15 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     let cropping = matches!(scene, Scene::MetaWorld(_));
     let mut fast_side = Side::new(scene, fast, false)?;
     let mut reference_side = Side::new(scene, reference, true)?;
-    let mut all_threads = Lockstep::new(scene, 2 * threads, threads, fast)?;
+    let mut all_threads = Lockstep::new(scene, 2 * threads, threads, fast, true)?;
     let mut crop_side = cropping
-        .then(|| Lockstep::new(scene, 1, 1, cropped))
+        .then(|| Lockstep::new(scene, 1, 1, cropped, true))
         .transpose()?;
-    let (mut all, mut crop) = (Vec::new(), Vec::new());
+    let kitchen = matches!(scene, Scene::Kitchen);
+    let mut planned_side = kitchen
+        .then(|| Lockstep::new(scene, 1, 1, fast, true))
+        .transpose()?;
+    let (mut all, mut crop, mut planned) = (Vec::new(), Vec::new(), Vec::new());
     // Interleave every measurement so that machine noise hits each.
     for repeat in 0..repeats {
         fast_side.measure(steps, repeat % 2 == 0)?;
@@ -375,6 +392,9 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
         all.push(all_threads.fps(steps)?.0);
         if let Some(side) = &mut crop_side {
             crop.push(side.fps(steps)?.0);
+        }
+        if let Some(side) = &mut planned_side {
+            planned.push(side.fps(steps)?);
         }
     }
     println!(
@@ -417,6 +437,18 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
             "idx, 1 thread, render.fast with render.crop_viewport: {crop:.1} env-steps/s ({:.2}x \
              render.fast alone; not pixel-identical)",
             crop / one
+        );
+    }
+    if kitchen {
+        let fps: Vec<f64> = planned.iter().map(|p| p.0).collect();
+        let cpu: Vec<f64> = planned.iter().map(|p| p.1).collect();
+        let (cpu, alone) = (median(&cpu), median(&fast_side.idx_cpu));
+        println!(
+            "idx, 1 thread, render.fast, planning the demonstrator every step as runs do: {:.1} \
+             env-steps/s, {:.1} CPU ms per env-step (the demonstrator {:.1} ms of it)",
+            median(&fps),
+            1e3 * cpu,
+            1e3 * (cpu - alone)
         );
     }
     println!("ratio {:.2}", reference_side.ratio());

@@ -279,6 +279,7 @@ fn env_setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
                 ordered_success: env.ordered_success,
                 noise_free_success: env.noise_free_success,
                 action_noise: env.action_noise,
+                without_demonstrator: false,
             };
             let pretraining = kitchen_pretrain_contexts(env.in_distribution);
             let finetuning = kitchen::subtasks::eval_contexts().remove(env.finetune_task as usize);

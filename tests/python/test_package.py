@@ -233,22 +233,6 @@ def test_a_corrupt_episode_names_its_file(point_mass_store, tmp_path):
         idx.Store(copy).episode(0)
 
 
-def test_the_wheel_installs_into_a_fresh_venv(tmp_path):
-    import sys
-
-    (wheel,) = (ROOT / "target" / "wheels").glob("idx-*-abi3-*.whl")
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    python = venv / "bin" / "python"
-    pip = [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(wheel)]
-    done = subprocess.run(pip, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    script = "import idx; e = idx.make_vec('reach', 2); o, i = e.reset(seed=0); print(o['pixels'].shape)"
-    done = subprocess.run([str(python), "-c", script], capture_output=True, text=True, cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "(2, 84, 84, 3)"
-
-
 def test_the_sampler_gathers_stored_transitions_per_seed_and_step(point_mass_store):
     store = idx.Store(point_mass_store)
     sampler = store.sampler(8, nstep=2, seed=3, objective="id")

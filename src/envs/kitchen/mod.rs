@@ -103,6 +103,10 @@ pub struct KitchenOptions {
     pub noise_free_success: bool,
     /// Standard deviation of Gaussian noise the demonstrator adds to its actions.
     pub action_noise: f64,
+    /// Steps, observes and renders without planning the demonstrator's action (the expert action
+    /// is then zeros), and poses only what the camera needs: `idx bench render`, whose Python loop
+    /// plans nothing, compares the same work this way.
+    pub without_demonstrator: bool,
 }
 
 pub struct Kitchen {
@@ -231,6 +235,12 @@ impl Kitchen {
         };
         self.progress.update(&scored);
         let observed = self.observed;
+        if self.options.without_demonstrator {
+            self.data.qpos_mut()[..STATE_DIM].copy_from_slice(&observed);
+            camera_kinematics(&mut self.data);
+            self.data.qpos_mut()[..STATE_DIM].copy_from_slice(&true_state);
+            return;
+        }
         self.show(&observed);
         self.expert = self.demonstrator.action(
             &mut self.data,
@@ -251,6 +261,17 @@ fn forward_kinematics(data: &mut MjData<Box<MjModel>>) {
         let d = data.ffi_mut();
         mj_kinematics(m, d);
         mj_comPos(m, d);
+        mj_camlight(m, d);
+    }
+}
+
+/// The kinematics and the camera at the data's qpos: what a render needs, no Jacobians' frames.
+fn camera_kinematics(data: &mut MjData<Box<MjModel>>) {
+    let m = data.model().ffi() as *const _;
+    // SAFETY: model and data belong together.
+    unsafe {
+        let d = data.ffi_mut();
+        mj_kinematics(m, d);
         mj_camlight(m, d);
     }
 }
