@@ -82,11 +82,7 @@ fn shipped(name: &str) -> Result<(PathBuf, Source)> {
     let found = part.find().map_err(|looked| {
         anyhow::anyhow!(
             "no shipped {name}/ (looked at {})",
-            looked
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            crate::project_files::list_paths(&looked)
         )
     })?;
     Ok((found.path, found.source))

@@ -19,7 +19,7 @@ pub fn python() -> Result<PathBuf> {
             anyhow::anyhow!(
             "no Python with jax for idx's exporter (looked at {}): run `make setup` in a checkout, \
              `pip install 'idx[export]'` beside the idx package, or set IDX_PYTHON",
-            looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+            crate::project_files::list_paths(&looked)
         )
         })
 }
@@ -34,11 +34,7 @@ pub fn exporter_dir() -> Result<PathBuf> {
     part.find().map(|found| found.path).map_err(|looked| {
         anyhow::anyhow!(
             "idx's exporter (jax_export/) not found: looked at {}",
-            looked
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            crate::project_files::list_paths(&looked)
         )
     })
 }

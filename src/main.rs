@@ -13,7 +13,8 @@ use std::path::PathBuf;
     about = "Inverse dynamics pretraining for multitask imitation"
 )]
 struct Cli {
-    /// Directory of exported graphs (default: $IDX_ARTIFACTS, else ./artifacts).
+    /// Directory of exported graphs (default: $IDX_ARTIFACTS, else the installed package's, else
+    /// ./artifacts or the checkout's).
     #[arg(long, global = true)]
     artifacts: Option<PathBuf>,
     /// Where graphs execute.
@@ -227,29 +228,18 @@ enum Command {
     /// The shape sets that configs and sweeps need, as the JSON `jax_export/export.py --shapes`
     /// exports: the one derivation of shape keys.
     Shapes {
-        /// Config files (configs/*.yaml).
-        #[arg(long, num_args = 0..)]
-        configs: Vec<PathBuf>,
-        /// Sweep files (sweeps/*.yaml): every run's config.
-        #[arg(long, num_args = 0..)]
-        sweeps: Vec<PathBuf>,
+        #[command(flatten)]
+        sources: ShapeSources,
         /// Write the JSON here (atomically) instead of to stdout.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Applied to every config, e.g. to export the shapes of a variant.
-        #[command(flatten)]
-        overrides: Overrides,
     },
     /// Export the graphs of your own configs and sweeps with the installed exporter (jax_export;
     /// `pip install 'idx[export]'` brings jax), into --out or $IDX_ARTIFACTS; run with
     /// `--artifacts DIR` then. In a checkout, `make export` does this for configs/ and sweeps/.
     Export {
-        /// Config files.
-        #[arg(long, num_args = 0..)]
-        configs: Vec<PathBuf>,
-        /// Sweep files: every run's config.
-        #[arg(long, num_args = 0..)]
-        sweeps: Vec<PathBuf>,
+        #[command(flatten)]
+        sources: ShapeSources,
         /// The artifact directory to write (default $IDX_ARTIFACTS); it then holds exactly these
         /// configs' shape sets.
         #[arg(long)]
@@ -257,8 +247,6 @@ enum Command {
         /// Shape sets exported in parallel (default: every core).
         #[arg(long)]
         jobs: Option<usize>,
-        #[command(flatten)]
-        overrides: Overrides,
     },
     /// The configs and sweeps idx ships: where they are, or copied into --out (as configs/ and
     /// sweeps/, so that `idx run configs/smoke.yaml` runs there).
@@ -302,6 +290,20 @@ struct Overrides {
     /// a sweep, every base config's).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<idx::config::Override>,
+}
+
+/// The configs and sweeps whose shape sets `idx shapes` lists and `idx export` exports.
+#[derive(clap::Args)]
+struct ShapeSources {
+    /// Config files (configs/*.yaml).
+    #[arg(long, num_args = 0..)]
+    configs: Vec<PathBuf>,
+    /// Sweep files (sweeps/*.yaml): every run's config.
+    #[arg(long, num_args = 0..)]
+    sweeps: Vec<PathBuf>,
+    /// Applied to every config, e.g. to export the shapes of a variant.
+    #[command(flatten)]
+    overrides: Overrides,
 }
 
 #[derive(Subcommand)]
@@ -619,23 +621,23 @@ fn main() -> Result<()> {
                 workers,
             },
         ),
-        Command::Shapes {
-            configs,
-            sweeps,
-            out,
-            overrides,
-        } => idx::commands::shapes(&configs, &sweeps, &overrides.set, out.as_deref()),
-        Command::Export {
-            configs,
-            sweeps,
-            out,
-            jobs,
-            overrides,
-        } => {
+        Command::Shapes { sources, out } => idx::commands::shapes(
+            &sources.configs,
+            &sources.sweeps,
+            &sources.overrides.set,
+            out.as_deref(),
+        ),
+        Command::Export { sources, out, jobs } => {
             let jobs = jobs.unwrap_or_else(|| {
                 std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
             });
-            idx::installed::export(&configs, &sweeps, &overrides.set, out.as_deref(), jobs)
+            idx::installed::export(
+                &sources.configs,
+                &sources.sweeps,
+                &sources.overrides.set,
+                out.as_deref(),
+                jobs,
+            )
         }
         Command::Configs { out } => idx::installed::configs(out.as_deref()),
         Command::ShapeSet { fields } => {

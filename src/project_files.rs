@@ -139,21 +139,18 @@ pub fn locate(relative: &str) -> Option<PathBuf> {
     candidates(relative).into_iter().find(|p| p.exists())
 }
 
+/// Paths tried, for an error message: `a, b, c`.
+pub fn list_paths(paths: &[PathBuf]) -> String {
+    let shown: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    shown.join(", ")
+}
+
 /// The Python that runs idx's exporter and JAX checks: `$IDX_PYTHON` (the `idx` command sets it to
 /// the interpreter it was started from), else the installed package's venv, else the checkout's
 /// `.venv`.
 pub fn python() -> Result<Found, Vec<PathBuf>> {
-    let packaged = site_packages().and_then(|site| {
-        // <venv>/lib/python3.X/site-packages
-        let venv = site.parent()?.parent()?.parent()?;
-        let python = venv.join("bin/python");
-        python.exists().then_some(Found {
-            path: python,
-            source: Source::Package,
-        })
-    });
     if std::env::var_os("IDX_PYTHON").is_none() {
-        if let Some(found) = packaged {
+        if let Some(found) = package_venv_python() {
             return Ok(found);
         }
     }
@@ -163,6 +160,16 @@ pub fn python() -> Result<Found, Vec<PathBuf>> {
         checkout: Some(".venv/bin/python"),
     }
     .find()
+}
+
+/// The Python of the venv the installed package sits in (`<venv>/lib/python3.X/site-packages`).
+fn package_venv_python() -> Option<Found> {
+    let venv = site_packages()?.parent()?.parent()?.parent()?;
+    let python = venv.join("bin/python");
+    python.exists().then_some(Found {
+        path: python,
+        source: Source::Package,
+    })
 }
 
 #[cfg(test)]

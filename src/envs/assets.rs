@@ -23,13 +23,10 @@ pub fn find_assets(relative: &str) -> Result<Found> {
     if let Some(found) = candidates.iter().find(|c| c.path.join(relative).exists()) {
         return Ok(found.clone());
     }
-    let looked: Vec<String> = candidates
-        .iter()
-        .map(|c| c.path.join(relative).display().to_string())
-        .collect();
+    let looked: Vec<PathBuf> = candidates.iter().map(|c| c.path.join(relative)).collect();
     bail!(
         "model asset {relative} not found (looked at {}); run `make setup` in a checkout, \
          reinstall the idx wheel, or set IDX_ASSETS",
-        looked.join(", ")
+        crate::project_files::list_paths(&looked)
     )
 }

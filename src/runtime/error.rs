@@ -6,7 +6,7 @@ use std::path::PathBuf;
 pub enum RuntimeError {
     #[error(
         "PJRT plugin not found for device {device}: looked at {}. {hint}",
-        looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        crate::project_files::list_paths(looked)
     )]
     PluginMissing {
         device: String,
