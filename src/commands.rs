@@ -113,6 +113,13 @@ pub fn generate(
             config.path.display()
         )
     })?;
+    anyhow::ensure!(
+        config.env.name.has_simulator(),
+        "{}: env {:?} has no simulator to generate demonstrations with; `idx run` draws its \
+         datasets from data.import",
+        config.path.display(),
+        config.env.name
+    );
     let setup = crate::envs::setup(&config.env, (&config.render).into())?;
     let threads = threads.unwrap_or_else(crate::envs::default_threads);
     for plan in crate::data::plans(
@@ -349,4 +356,53 @@ fn snake_case(name: &str) -> String {
         out.push(c.to_ascii_lowercase());
     }
     out
+}
+
+/// `idx import lerobot`, with a summary of what was imported.
+pub fn import_lerobot(
+    from: &Path,
+    out: &Path,
+    options: &crate::lerobot::ImportOptions,
+) -> Result<()> {
+    let start = std::time::Instant::now();
+    let index = crate::lerobot::import_lerobot(from, out, options)?;
+    let mut tasks = std::collections::BTreeMap::<i64, usize>::new();
+    for entry in &index.episodes {
+        *tasks.entry(entry.context[0] as i64).or_default() += 1;
+    }
+    println!(
+        "imported {} episodes ({} transitions, {} tasks) of {} into {} in {:.1} s",
+        index.episodes.len(),
+        index.episodes.iter().map(|e| e.length).sum::<usize>(),
+        tasks.len(),
+        from.display(),
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    for (task, count) in tasks {
+        println!("  task {task:>4}: {count:>6} episodes");
+    }
+    Ok(())
+}
+
+/// `idx export lerobot`, with a summary of what was written.
+pub fn export_lerobot(
+    store: &Path,
+    out: &Path,
+    codec: crate::lerobot::VideoCodec,
+    fps: u32,
+) -> Result<()> {
+    let start = std::time::Instant::now();
+    let options = crate::lerobot::ExportOptions { codec, fps };
+    let done = crate::lerobot::export_lerobot(store, out, &options)?;
+    println!(
+        "wrote {} episodes ({} frames, {} tasks, {:.2} MB of video) to {} in {:.1} s",
+        done.episodes,
+        done.frames,
+        done.tasks,
+        done.video_bytes as f64 / 1e6,
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
 }

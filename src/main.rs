@@ -237,7 +237,11 @@ enum Command {
     /// Export the graphs of your own configs and sweeps with the installed exporter (jax_export;
     /// `pip install 'idx[export]'` brings jax), into --out or $IDX_ARTIFACTS; run with
     /// `--artifacts DIR` then. In a checkout, `make export` does this for configs/ and sweeps/.
+    #[command(args_conflicts_with_subcommands = true)]
     Export {
+        /// `idx export lerobot STORE --out DIR`: a dataset, not graphs.
+        #[command(subcommand)]
+        dataset: Option<ExportDataset>,
         #[command(flatten)]
         sources: ShapeSources,
         /// The artifact directory to write (default $IDX_ARTIFACTS); it then holds exactly these
@@ -325,7 +329,50 @@ enum StoreAction {
 }
 
 #[derive(Subcommand)]
+enum ExportDataset {
+    /// An idx episode store (generated or imported) as a LeRobotDataset v3.0: parquet frames,
+    /// one video per file of episodes, and the metadata LeRobot's loader reads.
+    Lerobot {
+        /// The episode store (a dataset directory with index.json).
+        store: PathBuf,
+        /// The LeRobotDataset directory to create (it must not exist yet).
+        #[arg(long)]
+        out: PathBuf,
+        /// How the frames are encoded.
+        #[arg(long, value_enum, default_value = "h264")]
+        codec: idx::lerobot::VideoCodec,
+        /// The frame rate the dataset declares.
+        #[arg(long, default_value_t = idx::video::FPS)]
+        fps: u32,
+    },
+}
+
+#[derive(Subcommand)]
 enum Import {
+    /// A LeRobotDataset (v3.0, or v2.1): one camera's video frames, the actions, the state and
+    /// the task index as each episode's context; for configs with `env.name: imported`.
+    Lerobot {
+        /// The dataset's directory (holding meta/info.json).
+        #[arg(long)]
+        from: PathBuf,
+        /// The video feature to import, e.g. observation.images.top.
+        #[arg(long)]
+        camera: String,
+        /// The episode store to create (it must not exist yet).
+        #[arg(long)]
+        out: PathBuf,
+        /// Frames are center-cropped to a square and scaled to this size.
+        #[arg(long, default_value_t = 84)]
+        image_size: usize,
+        #[arg(long, default_value = "action")]
+        action: String,
+        /// The States baseline's input.
+        #[arg(long, default_value = "observation.state")]
+        state: String,
+        /// The probes' target (default: observation.environment_state if present, else --state).
+        #[arg(long)]
+        target: Option<String>,
+    },
     /// The relay-policy-learning kitchen data as play-to-policy preprocessed it
     /// (observations_seq.npy, actions_seq.npy, existence_mask.npy, optionally
     /// completed_task_ids.npy), with images re-rendered from the stored states.
@@ -627,7 +674,19 @@ fn main() -> Result<()> {
             &sources.overrides.set,
             out.as_deref(),
         ),
-        Command::Export { sources, out, jobs } => {
+        Command::Export {
+            dataset:
+                Some(ExportDataset::Lerobot {
+                    store,
+                    out,
+                    codec,
+                    fps,
+                }),
+            ..
+        } => idx::commands::export_lerobot(&store, &out, codec, fps),
+        Command::Export {
+            sources, out, jobs, ..
+        } => {
             let jobs = jobs.unwrap_or_else(|| {
                 std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
             });
@@ -722,6 +781,27 @@ fn main() -> Result<()> {
                     fast,
                 },
         } => idx::commands::import_kitchen(&from, &out, image_size, fast),
+        Command::Import {
+            import:
+                Import::Lerobot {
+                    from,
+                    camera,
+                    out,
+                    image_size,
+                    action,
+                    state,
+                    target,
+                },
+        } => {
+            let options = idx::lerobot::ImportOptions {
+                camera,
+                image_size,
+                action,
+                state,
+                target,
+            };
+            idx::commands::import_lerobot(&from, &out, &options)
+        }
         Command::Bench {
             bench:
                 Bench::TrainStep {

@@ -149,6 +149,74 @@ pub fn write_mp4s(videos: &[(PathBuf, Vec<Vec<u8>>)], width: usize, height: usiz
     Ok(())
 }
 
+/// Encodes `frames` (each `width` × `height` RGB, row 0 at the top) into one MP4 at `path` with
+/// ffmpeg's `codec` arguments (`-c:v ...`), at `fps`; the file appears whole or not at all.
+pub fn encode_mp4<'a>(
+    path: &Path,
+    frames: impl Iterator<Item = Result<Vec<u8>>> + 'a,
+    (width, height): (usize, usize),
+    fps: u32,
+    codec: &[&str],
+) -> Result<usize> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let partial = path.with_extension("partial.mp4");
+    let mut child = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"])
+        .args(["-s", &format!("{width}x{height}"), "-r", &fps.to_string()])
+        .args(["-i", "-"])
+        .args(codec)
+        .args(["-movflags", "+faststart"])
+        .arg(&partial)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("{}: starting ffmpeg", path.display()))?;
+    let mut stdin = child.stdin.take().expect("piped");
+    let mut count = 0;
+    let mut fed = Ok(());
+    for frame in frames {
+        let frame = match frame {
+            Ok(frame) if frame.len() == width * height * 3 => frame,
+            Ok(frame) => {
+                fed = Err(anyhow::anyhow!(
+                    "{}: a frame of {} bytes, not {width}x{height}x3",
+                    path.display(),
+                    frame.len()
+                ));
+                break;
+            }
+            Err(e) => {
+                fed = Err(e);
+                break;
+            }
+        };
+        if stdin.write_all(&frame).is_err() {
+            break;
+        }
+        count += 1;
+    }
+    drop(stdin);
+    let output = child.wait_with_output()?;
+    if fed.is_err() || !output.status.success() {
+        let _ = std::fs::remove_file(&partial);
+        fed?;
+        // SVT-AV1 logs its settings on stderr; only the rest explains a failure.
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let errors: Vec<&str> = stderr.lines().filter(|l| !l.contains("[info]")).collect();
+        bail!(
+            "{}: ffmpeg failed ({}): {}",
+            path.display(),
+            output.status,
+            errors.join("\n").trim()
+        );
+    }
+    std::fs::rename(&partial, path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(count)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -191,9 +191,17 @@ pub enum EnvName {
     MetaworldMl45,
     MetaworldR3m,
     Kitchen,
+    /// Demonstrations imported from another format (`idx import lerobot`, `idx import robomimic`),
+    /// named by `data.import`: no simulator, so finetuned policies are evaluated offline.
+    Imported,
 }
 
 impl EnvName {
+    /// Whether idx can simulate the env (an imported dataset has no simulator).
+    pub fn has_simulator(self) -> bool {
+        !matches!(self, EnvName::Imported | EnvName::Synthetic)
+    }
+
     /// Whether the first frame reveals the context (the paper's "inferrable": door and the
     /// Meta-World splits show which task it is); in the others it is latent.
     pub fn context_is_inferrable(self) -> bool {

@@ -52,6 +52,8 @@ impl Config {
         let tasks = match env.name {
             _ if splits.contains(&env.name) => 5,
             EnvName::Kitchen => 3,
+            // An imported dataset's task count is known once the store is opened (`idx run`).
+            EnvName::Imported => u32::MAX,
             _ => 1,
         };
         if env.finetune_task >= tasks {
@@ -91,23 +93,34 @@ impl Config {
                 ),
             )?;
         }
-        if self.data.as_ref().is_some_and(|d| d.import.is_some()) && env.name != EnvName::Kitchen {
+        let imports = [EnvName::Kitchen, EnvName::Imported];
+        let import = self.data.as_ref().and_then(|d| d.import.as_ref());
+        if import.is_some() && !imports.contains(&env.name) {
             fail(
                 "data.import",
                 format!(
-                    "is set, but only kitchen data is imported (env is {:?})",
+                    "is set, but only the kitchen and `imported` envs read imported data (env is \
+                     {:?})",
                     env.name
                 ),
             )?;
         }
-        let held_out = [EnvName::Door, EnvName::Kitchen];
+        if env.name == EnvName::Imported && self.data.is_some() && import.is_none() {
+            fail(
+                "env.name",
+                "is `imported`, which needs `data.import`: the store `idx import lerobot` or \
+                 `idx import robomimic` wrote"
+                    .into(),
+            )?;
+        }
+        let held_out = [EnvName::Door, EnvName::Kitchen, EnvName::Imported];
         if env.in_distribution && !splits.contains(&env.name) && !held_out.contains(&env.name) {
             fail(
                 "env.in_distribution",
                 format!(
                     "is set, but {:?} holds no tasks out of pretraining (its finetuning contexts \
                      are fresh draws from the pretraining distribution already); it applies to \
-                     door, kitchen, metaworld_ml45 and metaworld_r3m",
+                     door, kitchen, imported, metaworld_ml45 and metaworld_r3m",
                     env.name
                 ),
             )?;

@@ -11,7 +11,7 @@ use crate::envs::kitchen::{subtasks, Kitchen, KitchenOptions, Progress, STATE_DI
 use crate::envs::RenderSettings;
 use crate::npy::{self, Array};
 use anyhow::{bail, ensure, Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const OBSERVATIONS: &str = "observations_seq.npy";
 const ACTIONS: &str = "actions_seq.npy";
@@ -296,38 +296,11 @@ pub fn import_kitchen(
         rendered: Some(render.label().into()),
         ..empty_info()
     };
-    let tmp = temporary_sibling(out)?;
-    let written = write_store(&tmp, info, &episodes, image_size, settings).and_then(|index| {
-        std::fs::rename(&tmp, out)
-            .with_context(|| format!("moving {} to {}", tmp.display(), out.display()))?;
-        Ok(index)
-    });
-    match written {
-        Ok(index) => {
-            summary.index = index;
-            Ok(summary)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            Err(e)
-        }
-    }
-}
-
-fn temporary_sibling(out: &Path) -> Result<PathBuf> {
-    let name = out
-        .file_name()
-        .with_context(|| format!("{}: not a directory name", out.display()))?;
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    let tmp = parent.join(format!(".{}.importing", name.to_string_lossy()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp)?;
-    }
-    Ok(tmp)
+    let index = super::build_in_place(out, |tmp| {
+        write_store(tmp, info, &episodes, image_size, settings)
+    })?;
+    summary.index = index;
+    Ok(summary)
 }
 
 fn write_store(

@@ -25,4 +25,4 @@ pub use plan::{finetune_seed, plans, split, DatasetPlan, PlannedEpisode};
 pub use sampler::TransitionSampler;
 pub use select::{materialize, relay_selections, Selection};
 pub use source::{EpisodeSource, StreamedStore, STREAM_CACHE_BYTES};
-pub use store::{DatasetInfo, EpisodeEntry, Index, Store, FORMAT};
+pub use store::{build_in_place, DatasetInfo, EpisodeEntry, Index, Store, FORMAT};

@@ -74,6 +74,39 @@ pub struct Store {
     pub compress: bool,
 }
 
+/// Builds a new dataset directory at `out` (which must not exist) in a hidden sibling directory,
+/// renamed into place once `build` has finished it, so that an import or export that fails or is
+/// interrupted leaves no dataset behind.
+pub fn build_in_place<T>(out: &Path, build: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+    ensure!(
+        !out.exists(),
+        "{} already exists; choose another output directory or delete it",
+        out.display()
+    );
+    let name = out
+        .file_name()
+        .with_context(|| format!("{}: not a directory name", out.display()))?;
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    let tmp = parent.join(format!(".{}.importing", name.to_string_lossy()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let built = build(&tmp).and_then(|done| {
+        std::fs::rename(&tmp, out)
+            .with_context(|| format!("moving {} to {}", tmp.display(), out.display()))?;
+        Ok(done)
+    });
+    if built.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    built
+}
+
 /// Episode `id`'s directory, relative to the store (the index's `dir`).
 fn episode_dir_name(id: usize) -> String {
     format!("{EPISODES}/{id:06}")

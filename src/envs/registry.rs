@@ -272,6 +272,24 @@ fn env_setup(env: &EnvConfig, settings: RenderSettings) -> Result<EnvSetup> {
         EnvName::Synthetic => {
             bail!("the synthetic env has no simulator; it only feeds `idx train-synthetic`")
         }
+        EnvName::Imported => {
+            // Contexts are the dataset's task indices; the shapes are checked against the store
+            // when a run opens it. Nothing is generated or rolled out.
+            let finetuning = vec![env.finetune_task as f64];
+            Ok(EnvSetup {
+                factory: Arc::new(|| {
+                    bail!(
+                        "an imported dataset has no simulator: its policies are evaluated offline"
+                    )
+                }),
+                target_key: "state",
+                max_steps: 0,
+                stop_on_success: false,
+                context_of: Arc::new(|task| vec![task as f64]),
+                finetune_context_of: Arc::new(move |_| finetuning.clone()),
+                eval_draws_layouts: false,
+            })
+        }
         EnvName::Kitchen => {
             check(9, 30, 30)?;
             let size = env.image_size as usize;

@@ -449,6 +449,7 @@ mod tests {
                 episodes: 2,
                 successes: 1,
                 videos: Vec::new(),
+                offline: None,
             },
             train_loss: None,
             val_loss: None,

@@ -159,13 +159,16 @@ pub(super) fn finetune_heads(runs: &[Run]) -> Result<()> {
             }
             rest = &rest[w..];
             let k = run.config.eval.num_envs as usize;
-            let envs = match pools.entry((rollout_env(&run.config.env)?, w)) {
-                Entry::Occupied(pool) => pool.into_mut(),
-                Entry::Vacant(slot) => {
-                    slot.insert(VecEnv::new(run.setup.factory.clone(), w * k, run.threads)?)
-                }
+            let envs = match run.config.env.name.has_simulator() {
+                false => None,
+                true => Some(match pools.entry((rollout_env(&run.config.env)?, w)) {
+                    Entry::Occupied(pool) => pool.into_mut(),
+                    Entry::Vacant(slot) => {
+                        slot.insert(VecEnv::new(run.setup.factory.clone(), w * k, run.threads)?)
+                    }
+                }),
             };
-            train_and_evaluate(&chunk, single, encoder.as_ref(), envs)?;
+            train_and_evaluate(&chunk, single, encoder.as_ref(), envs.as_deref())?;
         }
     }
     Ok(())
@@ -342,12 +345,13 @@ fn time_step(run: &Run, set: &ShapeSet, sample: &Loaded, width: usize) -> Result
     Ok(times[times.len() / 2])
 }
 
-/// One chunk of heads: one learner, one rollout loop over `envs` (width × K environments).
+/// One chunk of heads: one learner, one rollout loop over `envs` (width × K environments), or,
+/// without a simulator, the offline evaluation.
 fn train_and_evaluate(
     chunk: &[Loaded],
     single: &ShapeSet,
     encoder: Option<&Encoder>,
-    envs: &VecEnv,
+    envs: Option<&VecEnv>,
 ) -> Result<()> {
     let first = &chunk[0].head;
     let run = first.run;
@@ -414,8 +418,15 @@ fn train_and_evaluate(
         }
     }
 
-    // Evaluation: head h drives environments h·K..(h+1)·K of each group (see `evaluate`).
     let act = Inference::new(&run.artifacts, &run.client, set, "act")?;
+    let Some(envs) = envs else {
+        let errors = offline_errors(&act, learner.params(), chunk)?;
+        for (loaded, error) in chunk.iter().zip(errors) {
+            write_offline_evaluation(&loaded.head, &loaded.val_rows, error, learner.steps_done)?;
+        }
+        return Ok(());
+    };
+    // Evaluation: head h drives environments h·K..(h+1)·K of each group (see `evaluate`).
     let input = match (encoder, first.representation) {
         (Some(e), _) => PolicyInput::Encoded(&e.encode, &e.params),
         (None, Representation::PixelsAug) => PolicyInput::Pixels,
@@ -468,6 +479,68 @@ fn train_and_evaluate(
     Ok(())
 }
 
+/// Each head's action MSE over every transition of its validation split (`finetune-<i>-eval`),
+/// from its `act` outputs, which training's loss compares with the demonstrated actions too. Head
+/// h of a vmapped chunk reads rows h·K..(h+1)·K of each call; short splits repeat their last row,
+/// whose outputs are dropped.
+fn offline_errors(act: &Inference, params: &[Buffer], chunk: &[Loaded]) -> Result<Vec<f64>> {
+    let k = act.batch() / chunk.len();
+    let width = act.output_width();
+    let longest = chunk.iter().map(|l| l.val_rows.len()).max().unwrap_or(0);
+    let mut sums = vec![0.0f64; chunk.len()];
+    for start in (0..longest).step_by(k) {
+        let mut obs = Vec::new();
+        for loaded in chunk {
+            let rows = &loaded.val_rows;
+            ensure!(!rows.is_empty(), "no validation transitions to evaluate on");
+            for i in start..start + k {
+                let r = i.min(rows.len() - 1);
+                obs.extend_from_slice(&rows.obs[r * rows.row_bytes..(r + 1) * rows.row_bytes]);
+            }
+        }
+        let predicted = act.run(params, &obs)?;
+        for (h, loaded) in chunk.iter().enumerate() {
+            let rows = &loaded.val_rows;
+            for i in start..(start + k).min(rows.len()) {
+                let p = &predicted[(h * k + i - start) * width..][..width];
+                let a = &rows.actions[i * rows.action_dim..][..rows.action_dim];
+                sums[h] += (p.iter().zip(a))
+                    .map(|(p, a)| f64::from(p - a).powi(2))
+                    .sum::<f64>();
+            }
+        }
+    }
+    Ok((chunk.iter().zip(sums))
+        .map(|(l, sum)| sum / l.val_rows.actions.len() as f64)
+        .collect())
+}
+
+/// A head's offline evaluation (`eval.json`): no rollouts, the validation split's action MSE.
+fn write_offline_evaluation(head: &Head, val_rows: &Rows, error: f64, step: u64) -> Result<()> {
+    let dir = head.dir();
+    let result = SeedResult {
+        seed_index: head.seed_index,
+        episodes: 0,
+        successes: 0,
+        videos: Vec::new(),
+        offline: Some(super::OfflineResult {
+            transitions: val_rows.len(),
+            action_mse: error,
+        }),
+    };
+    if head.run.config.log.tensorboard {
+        if let Some(mut events) = crate::tensorboard::EventLog::replacing(&dir, "eval/")? {
+            events.scalars(step, &[("eval/action_mse".to_string(), error as f32)])?;
+        }
+    }
+    eprintln!(
+        "evaluate {} offline: action MSE {error:.5} over {} validation transitions",
+        member_name(head),
+        val_rows.len()
+    );
+    crate::atomic_file::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&result)?)
+}
+
 /// A head of a chunk: the chunk's checkpoint holds its weights at `index` of the head axis.
 #[derive(Serialize, Deserialize)]
 struct HeadPointer {
@@ -511,6 +584,7 @@ fn write_evaluation(
         episodes: rollouts.len(),
         successes: rollouts.iter().filter(|r| r.success).count(),
         videos,
+        offline: None,
     };
     if head.run.config.log.tensorboard {
         write_evaluation_events(&dir, step, &result)?;

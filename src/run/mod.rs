@@ -43,11 +43,11 @@ pub use keys::{
 pub use layout::{finetune_dir, pretrain_dir, PRETRAIN_STAGES};
 pub use policy_data::{encode_frames, feature_rows, pixel_rows, state_rows, Rows};
 pub use probe::{read_probes, ProbeResult};
-pub use summary::{mean_and_stderr, summarize, RepresentationSummary, SeedResult};
+pub use summary::{mean_and_stderr, summarize, OfflineResult, RepresentationSummary, SeedResult};
 pub use train_loop::{train, train_fed, Done, Stage};
 
 use crate::artifacts::{Artifacts, ShapeKey, ShapeSet};
-use crate::config::{Config, Objective, Representation};
+use crate::config::{Config, EnvName, Objective, Representation};
 use crate::data::{
     DatasetPlan, DeviceDataset, Episode, EpisodeEntry, EpisodeSource, Gather, Store, StreamedStore,
     TransitionSampler,

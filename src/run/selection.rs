@@ -14,9 +14,12 @@ pub(super) fn select_imported(
     setup: &EnvSetup,
 ) -> Result<Vec<String>> {
     let (source, index) = Store::open(import).with_context(|| {
+        let command = match config.env.name {
+            EnvName::Imported => "lerobot --from <dataset dir> --camera <key>",
+            _ => "kitchen --from <relay dir>",
+        };
         format!(
-            "{}: data.import names no imported dataset; run `idx import kitchen --from <relay \
-             dir> --out {}` first",
+            "{}: data.import names no imported dataset; run `idx import {command} --out {}` first",
             config.path.display(),
             import.display()
         )
@@ -29,21 +32,26 @@ pub(super) fn select_imported(
         config.env.image_size,
         config.env.image_size
     );
-    // Imports from before the rendering was recorded were drawn with the fast settings.
-    let rendered = source.info.rendered.as_deref().unwrap_or("fast");
-    ensure!(
-        rendered == config.render.label(),
-        "{}: its frames were drawn with {rendered} rendering, the config draws (and evaluates) \
-         with {}; import again with the config's rendering (`idx import kitchen --fast` draws the \
-         fast way), or set render.fast to match",
-        import.display(),
-        config.render.label()
-    );
-    let held_out = match config.env.in_distribution {
-        true => Vec::new(),
-        false => crate::envs::kitchen::subtasks::eval_contexts(),
-    };
     let finetune = (setup.finetune_context_of)(0);
+    let held_out = match (config.env.in_distribution, config.env.name) {
+        (true, _) => Vec::new(),
+        (false, EnvName::Imported) => vec![finetune.clone()],
+        (false, _) => crate::envs::kitchen::subtasks::eval_contexts(),
+    };
+    if config.env.name == EnvName::Imported {
+        check_imported_store(import, config, &index, &finetune)?;
+    } else {
+        // Imports from before the rendering was recorded were drawn with the fast settings.
+        let rendered = source.info.rendered.as_deref().unwrap_or("fast");
+        ensure!(
+            rendered == config.render.label(),
+            "{}: its frames were drawn with {rendered} rendering, the config draws (and evaluates) \
+             with {}; import again with the config's rendering (`idx import kitchen --fast` draws \
+             the fast way), or set render.fast to match",
+            import.display(),
+            config.render.label()
+        );
+    }
     let mut names = Vec::new();
     for selection in crate::data::relay_selections(&index, data, config.seed, &finetune, &held_out)?
     {
@@ -53,6 +61,54 @@ pub(super) fn select_imported(
         names.push(selection.name);
     }
     Ok(names)
+}
+
+/// An imported dataset's shapes against the config's, and its tasks against `env.finetune_task`
+/// (and, unless in distribution, whether any other task is left to pretrain on).
+fn check_imported_store(
+    import: &Path,
+    config: &Config,
+    index: &crate::data::Index,
+    finetune: &[f64],
+) -> Result<()> {
+    let (info, env) = (&index.info, &config.env);
+    let declared = (
+        env.action_dim as usize,
+        env.state_dim as usize,
+        env.target_dim as usize,
+    );
+    ensure!(
+        declared == (info.action_dim, info.state_dim, info.target_dim),
+        "{}: the dataset has action_dim {}, state_dim {}, target_dim {}, but {} declares {}, {}, {}",
+        import.display(),
+        info.action_dim,
+        info.state_dim,
+        info.target_dim,
+        config.path.display(),
+        declared.0,
+        declared.1,
+        declared.2
+    );
+    // An imported episode's context is its task index (its context id, its episode index).
+    let mut tasks: Vec<u64> = (index.episodes.iter())
+        .filter_map(|e| e.context.first().map(|&t| t as u64))
+        .collect();
+    tasks.sort_unstable();
+    tasks.dedup();
+    ensure!(
+        index.episodes.iter().any(|e| e.context == finetune),
+        "{}: env.finetune_task is {}, but the dataset's tasks are {tasks:?}",
+        config.path.display(),
+        env.finetune_task
+    );
+    ensure!(
+        env.in_distribution || tasks.len() > 1,
+        "{}: the dataset holds one task ({}), so nothing is left to pretrain on once it is held \
+         out for finetuning; set env.in_distribution: true to pretrain on it too",
+        config.path.display(),
+        tasks.first().copied().unwrap_or_default()
+    );
+    Ok(())
 }
 
 /// The first `cap` episodes of a permutation drawn from `seed`, in store order: caps nest, the

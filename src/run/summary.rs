@@ -16,6 +16,18 @@ pub struct SeedResult {
     /// The rollout videos, relative to the policy's directory (`eval.videos`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub videos: Vec<String>,
+    /// Where there is no simulator (an imported dataset): the offline evaluation, and no rollouts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offline: Option<OfflineResult>,
+}
+
+/// A policy evaluated without a simulator: its action error on the held-out validation split.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct OfflineResult {
+    /// Transitions of the finetuning dataset's validation split (`finetune-<i>-eval`).
+    pub transitions: usize,
+    /// Mean squared error of the policy's actions against the demonstrated ones, per dimension.
+    pub action_mse: f64,
 }
 
 impl SeedResult {
@@ -32,6 +44,12 @@ pub struct RepresentationSummary {
     /// Standard error of that mean over seeds (0 with one seed).
     pub success_stderr: f64,
     pub episodes: usize,
+    /// Offline evaluations (no simulator): the mean over seeds of each policy's validation
+    /// action MSE, and its standard error; success is then not measured (0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_mse_mean: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_mse_stderr: Option<f64>,
     pub seeds: Vec<SeedResult>,
 }
 
@@ -49,11 +67,19 @@ pub fn summarize(run_dir: &Path, config: &Config) -> Result<Vec<RepresentationSu
         }
         let rates: Vec<f64> = seeds.iter().map(SeedResult::rate).collect();
         let (mean, stderr) = mean_and_stderr(&rates);
+        let errors: Option<Vec<f64>> = (seeds.iter())
+            .map(|s| s.offline.as_ref().map(|o| o.action_mse))
+            .collect();
+        let offline = errors
+            .filter(|e| !e.is_empty())
+            .map(|e| mean_and_stderr(&e));
         out.push(RepresentationSummary {
             representation: representation.name().into(),
             success_mean: mean,
             success_stderr: stderr,
             episodes: seeds.iter().map(|s| s.episodes).sum(),
+            action_mse_mean: offline.map(|o| o.0),
+            action_mse_stderr: offline.map(|o| o.1),
             seeds,
         });
     }
@@ -77,6 +103,9 @@ pub fn mean_and_stderr(values: &[f64]) -> (f64, f64) {
 }
 
 pub fn print_table(summary: &[RepresentationSummary]) {
+    if summary.iter().any(|row| row.action_mse_mean.is_some()) {
+        return print_offline_table(summary);
+    }
     println!(
         "{:<12} {:>8} {:>8} {:>6} {:>9}",
         "repr", "success", "stderr", "seeds", "episodes"
@@ -89,6 +118,23 @@ pub fn print_table(summary: &[RepresentationSummary]) {
             row.success_stderr,
             row.seeds.len(),
             row.episodes
+        );
+    }
+}
+
+/// The table of offline evaluations: validation action MSE, not success.
+fn print_offline_table(summary: &[RepresentationSummary]) {
+    println!(
+        "{:<12} {:>10} {:>10} {:>6}   (offline: validation action MSE; no simulator)",
+        "repr", "mse", "stderr", "seeds"
+    );
+    for row in summary {
+        println!(
+            "{:<12} {:>10.5} {:>10.5} {:>6}",
+            row.representation,
+            row.action_mse_mean.unwrap_or(f64::NAN),
+            row.action_mse_stderr.unwrap_or(f64::NAN),
+            row.seeds.len()
         );
     }
 }

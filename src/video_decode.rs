@@ -1,0 +1,142 @@
+//! Reading the field's dataset videos through Debian's `ffprobe` and `ffmpeg` commands: a file's
+//! stream (codec, size, frame rate) and its frames, center-cropped to a square and scaled to the
+//! store's image size, streamed so that a file of many episodes never sits in memory whole.
+
+use anyhow::{bail, ensure, Context, Result};
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+/// The codecs idx decodes: those LeRobot and robomimic datasets are written in.
+pub const CODECS: [&str; 4] = ["h264", "av1", "hevc", "vp9"];
+
+/// A video file's first video stream.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stream {
+    pub codec: String,
+    pub width: usize,
+    pub height: usize,
+    /// Frames per second (the stream's average rate).
+    pub fps: f64,
+}
+
+/// The first video stream of `path`; an error names the file for a corrupt or truncated one, one
+/// without video, and a codec outside [`CODECS`].
+pub fn probe(path: &Path) -> Result<Stream> {
+    crate::video::require_ffmpeg(
+        &format!("reading {}", path.display()),
+        "import a dataset whose frames are stored otherwise",
+    )?;
+    ensure!(path.is_file(), "{}: video file not found", path.display());
+    let output = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0"])
+        .args([
+            "-show_entries",
+            "stream=codec_name,width,height,avg_frame_rate",
+        ])
+        .args(["-of", "default=noprint_wrappers=1"])
+        .arg(path)
+        .output()
+        .with_context(|| format!("{}: starting ffprobe", path.display()))?;
+    let text = String::from_utf8_lossy(&output.stdout);
+    let field = |key: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
+            .map(str::trim)
+    };
+    let (Some(codec), true) = (field("codec_name"), output.status.success()) else {
+        bail!(
+            "{}: not a readable video (corrupt or truncated?): {}",
+            path.display(),
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    };
+    ensure!(
+        CODECS.contains(&codec),
+        "{}: unsupported video codec {codec}; idx decodes {}",
+        path.display(),
+        CODECS.join(", ")
+    );
+    let number = |key: &str| -> Result<usize> {
+        field(key)
+            .and_then(|v| v.parse().ok())
+            .with_context(|| format!("{}: no {key} in its video stream", path.display()))
+    };
+    let fps = field("avg_frame_rate")
+        .and_then(|rate| {
+            let (n, d) = rate.split_once('/').unwrap_or((rate, "1"));
+            Some(n.parse::<f64>().ok()? / d.parse::<f64>().ok()?)
+        })
+        .filter(|fps| fps.is_finite() && *fps > 0.0)
+        .with_context(|| format!("{}: no frame rate in its video stream", path.display()))?;
+    Ok(Stream {
+        codec: codec.to_string(),
+        width: number("width")?,
+        height: number("height")?,
+        fps,
+    })
+}
+
+/// Decodes every frame of `path` in order, center-cropped to a square and scaled to `size` × `size`
+/// RGB (area averaging, the usual downscale), and hands each to `frame` with its number. Returns
+/// the number of frames. `frame` returning false stops decoding early.
+pub fn decode(
+    path: &Path,
+    size: usize,
+    mut frame: impl FnMut(usize, &[u8]) -> Result<bool>,
+) -> Result<usize> {
+    let filter =
+        format!("crop='min(iw,ih)':'min(iw,ih)',scale={size}:{size}:flags=area,format=rgb24");
+    let mut child = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(path)
+        .args(["-map", "0:v:0", "-vf", &filter, "-vsync", "passthrough"])
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("{}: starting ffmpeg", path.display()))?;
+    let mut stdout = child.stdout.take().expect("piped");
+    let mut buffer = vec![0u8; size * size * 3];
+    let mut count = 0;
+    let mut stopped = false;
+    loop {
+        match read_whole(&mut stdout, &mut buffer) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => return Err(e).with_context(|| format!("{}: reading frames", path.display())),
+        }
+        let more = frame(count, &buffer)?;
+        count += 1;
+        if !more {
+            stopped = true;
+            break;
+        }
+    }
+    drop(stdout);
+    let output = child.wait_with_output()?;
+    ensure!(
+        stopped || output.status.success(),
+        "{}: ffmpeg could not decode it ({}): {}",
+        path.display(),
+        output.status,
+        String::from_utf8_lossy(&output.stderr).trim()
+    );
+    Ok(count)
+}
+
+/// Fills `buffer` from `reader`: true when whole, false at a clean end before its first byte.
+fn read_whole(reader: &mut impl Read, buffer: &mut [u8]) -> Result<bool> {
+    let mut filled = 0;
+    while filled < buffer.len() {
+        match reader.read(&mut buffer[filled..])? {
+            0 if filled == 0 => return Ok(false),
+            0 => bail!(
+                "a partial frame at the end ({filled} of {} bytes)",
+                buffer.len()
+            ),
+            n => filled += n,
+        }
+    }
+    Ok(true)
+}
