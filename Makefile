@@ -22,14 +22,15 @@ DEPS := .deps
 MUJOCO_LIB := $(DEPS)/mujoco/lib
 ASSETS := $(DEPS)/assets
 APT_PACKAGES := python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1-mesa-dri libglvnd0 libgl1 \
-  pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core ffmpeg chromium binutils
+  pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core ffmpeg chromium binutils libhdf5-dev
 
 setup: $(STAMPS)/apt $(STAMPS)/venv $(STAMPS)/mujoco
 
 # Debian packages: Python's venv for the exporter, EGL with Mesa's llvmpipe for headless MuJoCo
 # rendering, fontconfig, FreeType and a font for `idx report`'s figures (plotters), ffmpeg for
-# rollout videos, Chromium for the report page's browser test, and binutils (strip, readelf) for
-# the wheel; the Rust toolchain comes with the machine.
+# rollout videos and LeRobot datasets, Chromium for the report page's browser test, binutils (strip,
+# readelf) for the wheel, and libhdf5 for robomimic datasets; the Rust toolchain comes with the
+# machine.
 $(STAMPS)/apt: Makefile
 	@mkdir -p $(STAMPS)
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

@@ -366,6 +366,25 @@ pub fn import_lerobot(
 ) -> Result<()> {
     let start = std::time::Instant::now();
     let index = crate::lerobot::import_lerobot(from, out, options)?;
+    print_import(&index, &from.display().to_string(), out, start);
+    Ok(())
+}
+
+/// `idx import robomimic`, with a summary of what was imported.
+pub fn import_robomimic(
+    from: &[std::path::PathBuf],
+    out: &Path,
+    options: &crate::robomimic::ImportOptions,
+) -> Result<()> {
+    let start = std::time::Instant::now();
+    let index = crate::robomimic::import_robomimic(from, out, options)?;
+    let names: Vec<String> = from.iter().map(|p| p.display().to_string()).collect();
+    print_import(&index, &names.join(", "), out, start);
+    Ok(())
+}
+
+/// What an import of a dataset in another format wrote: episodes, transitions and tasks.
+fn print_import(index: &crate::data::Index, from: &str, out: &Path, start: std::time::Instant) {
     let mut tasks = std::collections::BTreeMap::<i64, usize>::new();
     for entry in &index.episodes {
         *tasks.entry(entry.context[0] as i64).or_default() += 1;
@@ -375,14 +394,13 @@ pub fn import_lerobot(
         index.episodes.len(),
         index.episodes.iter().map(|e| e.length).sum::<usize>(),
         tasks.len(),
-        from.display(),
+        from,
         out.display(),
         start.elapsed().as_secs_f64()
     );
     for (task, count) in tasks {
         println!("  task {task:>4}: {count:>6} episodes");
     }
-    Ok(())
 }
 
 /// `idx export lerobot`, with a summary of what was written.

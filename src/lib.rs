@@ -27,6 +27,7 @@ pub mod progress;
 pub mod project_files;
 pub mod reference;
 pub mod report;
+pub mod robomimic;
 pub mod run;
 pub mod runtime;
 pub mod safetensors;

@@ -349,6 +349,28 @@ enum ExportDataset {
 
 #[derive(Subcommand)]
 enum Import {
+    /// robomimic HDF5 files (data/demo_<i>/obs/<camera>_image, actions, states, mask/): file k's
+    /// demos are task k; for configs with `env.name: imported`.
+    Robomimic {
+        /// The HDF5 file (repeat for several tasks, one file each).
+        #[arg(long, required = true)]
+        from: Vec<PathBuf>,
+        /// The camera, e.g. agentview (reads obs/agentview_image).
+        #[arg(long)]
+        camera: String,
+        /// The episode store to create (it must not exist yet).
+        #[arg(long)]
+        out: PathBuf,
+        /// Frames are center-cropped to a square and scaled to this size.
+        #[arg(long, default_value_t = 84)]
+        image_size: usize,
+        /// The States baseline's input: a dataset of each demo, such as obs/robot0_eef_pos.
+        #[arg(long, default_value = "states")]
+        state: String,
+        /// The probes' target (default: --state).
+        #[arg(long)]
+        target: Option<String>,
+    },
     /// A LeRobotDataset (v3.0, or v2.1): one camera's video frames, the actions, the state and
     /// the task index as each episode's context; for configs with `env.name: imported`.
     Lerobot {
@@ -801,6 +823,25 @@ fn main() -> Result<()> {
                 target,
             };
             idx::commands::import_lerobot(&from, &out, &options)
+        }
+        Command::Import {
+            import:
+                Import::Robomimic {
+                    from,
+                    camera,
+                    out,
+                    image_size,
+                    state,
+                    target,
+                },
+        } => {
+            let options = idx::robomimic::ImportOptions {
+                camera,
+                image_size,
+                state,
+                target,
+            };
+            idx::commands::import_robomimic(&from, &out, &options)
         }
         Command::Bench {
             bench:

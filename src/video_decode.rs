@@ -1,6 +1,7 @@
 //! Reading the field's dataset videos through Debian's `ffprobe` and `ffmpeg` commands: a file's
 //! stream (codec, size, frame rate) and its frames, center-cropped to a square and scaled to the
-//! store's image size, streamed so that a file of many episodes never sits in memory whole.
+//! store's image size, streamed so that a file of many episodes never sits in memory whole. Raw
+//! frames (an HDF5 file's) go through the same crop and scale.
 
 use anyhow::{bail, ensure, Context, Result};
 use std::io::Read;
@@ -85,12 +86,17 @@ pub fn decode(
     size: usize,
     mut frame: impl FnMut(usize, &[u8]) -> Result<bool>,
 ) -> Result<usize> {
-    let filter =
-        format!("crop='min(iw,ih)':'min(iw,ih)',scale={size}:{size}:flags=area,format=rgb24");
     let mut child = Command::new("ffmpeg")
         .args(["-v", "error", "-nostdin", "-i"])
         .arg(path)
-        .args(["-map", "0:v:0", "-vf", &filter, "-vsync", "passthrough"])
+        .args([
+            "-map",
+            "0:v:0",
+            "-vf",
+            &square_filter(size),
+            "-vsync",
+            "passthrough",
+        ])
         .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -123,6 +129,63 @@ pub fn decode(
         String::from_utf8_lossy(&output.stderr).trim()
     );
     Ok(count)
+}
+
+/// The center crop to a square, then the scale to `size` × `size` (area averaging, the usual
+/// downscale), as RGB.
+fn square_filter(size: usize) -> String {
+    format!("crop='min(iw,ih)':'min(iw,ih)',scale={size}:{size}:flags=area,format=rgb24")
+}
+
+/// `frames` (stacked `width` × `height` RGB images) center-cropped and scaled as [`decode`] does;
+/// frames already `size` × `size` are returned as they are.
+pub fn square_frames(
+    frames: Vec<u8>,
+    (width, height): (usize, usize),
+    size: usize,
+    what: &str,
+) -> Result<Vec<u8>> {
+    if (width, height) == (size, size) {
+        return Ok(frames);
+    }
+    crate::video::require_ffmpeg(
+        &format!("resizing {what}"),
+        &format!("import at --image-size {width} (square frames only)"),
+    )?;
+    let mut child = Command::new("ffmpeg")
+        .args(["-v", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"])
+        .args(["-s", &format!("{width}x{height}"), "-i", "-"])
+        .args([
+            "-vf",
+            &square_filter(size),
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-",
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("{what}: starting ffmpeg"))?;
+    let mut stdin = child.stdin.take().expect("piped");
+    // Fed from a thread: ffmpeg's output fills its pipe while the input is still coming.
+    let feeder = std::thread::spawn(move || {
+        use std::io::Write;
+        stdin.write_all(&frames)
+    });
+    let output = child.wait_with_output()?;
+    let fed = feeder
+        .join()
+        .map_err(|_| anyhow::anyhow!("{what}: the frame writer panicked"))?;
+    ensure!(
+        output.status.success() && fed.is_ok(),
+        "{what}: ffmpeg could not resize the frames ({}): {}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr).trim()
+    );
+    Ok(output.stdout)
 }
 
 /// Fills `buffer` from `reader`: true when whole, false at a clean end before its first byte.

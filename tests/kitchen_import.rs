@@ -287,7 +287,7 @@ fn runs_select_datasets_from_an_import_by_the_reference_protocol() {
         serde_yaml::from_str("pretrain_episodes: 10\nfinetune_episodes: 5\nfinetune_seeds: 2")
             .unwrap();
     let evals = eval_contexts();
-    let selections = relay_selections(&index, &data, 0, &evals[0], &evals).unwrap();
+    let selections = relay_selections(&index, &data, 0, &evals[0], &evals, &[]).unwrap();
     let names: Vec<&str> = selections.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(
         names,
@@ -352,6 +352,7 @@ fn runs_select_datasets_from_an_import_by_the_reference_protocol() {
         0,
         &evals[0],
         &evals,
+        &[],
     );
     assert!(err
         .err()

@@ -54,17 +54,20 @@ fn draw(name: &str, pool: &[usize], count: usize, seed: u64) -> Result<[Selectio
     ])
 }
 
-/// Every dataset a run needs, from `index`'s episodes.
+/// Every dataset a run needs, from `index`'s episodes. `validation` lists positions the dataset
+/// itself sets aside for validation (a robomimic file's `mask/valid`): they are then each
+/// finetuning set's validation split, and neither pretrained nor finetuned on.
 pub fn relay_selections(
     index: &Index,
     data: &DataConfig,
     seed: u64,
     finetune_context: &[f64],
     held_out: &[Vec<f64>],
+    validation: &[usize],
 ) -> Result<Vec<Selection>> {
     let positions = |keep: &dyn Fn(&[f64]) -> bool| -> Vec<usize> {
         (0..index.episodes.len())
-            .filter(|&p| keep(&index.episodes[p].context))
+            .filter(|&p| keep(&index.episodes[p].context) && !validation.contains(&p))
             .collect()
     };
     let pretrain = positions(&|c| !held_out.iter().any(|h| h.as_slice() == c));
@@ -73,12 +76,11 @@ pub fn relay_selections(
     out.extend(draw("pretrain", &pretrain, data.pretrain_episodes, seed)?);
     for i in 0..data.finetune_seeds {
         let name = format!("finetune-{i}");
-        out.extend(draw(
-            &name,
-            &finetune,
-            data.finetune_episodes,
-            finetune_seed(i),
-        )?);
+        let [train, mut rest] = draw(&name, &finetune, data.finetune_episodes, finetune_seed(i))?;
+        if !validation.is_empty() {
+            rest.positions = validation.iter().copied().take(EVAL_EPISODES).collect();
+        }
+        out.extend([train, rest]);
     }
     Ok(out)
 }

@@ -53,14 +53,57 @@ pub(super) fn select_imported(
         );
     }
     let mut names = Vec::new();
-    for selection in crate::data::relay_selections(&index, data, config.seed, &finetune, &held_out)?
-    {
+    let validation = match config.env.name {
+        EnvName::Imported => dataset_validation(import, &index, &finetune)?,
+        _ => Vec::new(),
+    };
+    let selections = crate::data::relay_selections(
+        &index,
+        data,
+        config.seed,
+        &finetune,
+        &held_out,
+        &validation,
+    )?;
+    for selection in selections {
         let path = dir.join("data").join(&selection.name);
         let _lock = StageLock::acquire(&path)?;
         crate::data::materialize(&source, &index, &selection, &path)?;
         names.push(selection.name);
     }
     Ok(names)
+}
+
+/// The positions of the finetuning task's episodes that the dataset itself sets aside for
+/// validation: a robomimic file's `mask/valid` (its demo numbers are the episodes' seeds, as
+/// import.json records them); none for other imports.
+fn dataset_validation(
+    import: &Path,
+    index: &crate::data::Index,
+    finetune: &[f64],
+) -> Result<Vec<usize>> {
+    let path = import.join("import.json");
+    let Ok(bytes) = std::fs::read(&path) else {
+        return Ok(Vec::new());
+    };
+    let provenance: serde_json::Value = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not JSON", path.display()))?;
+    let task = finetune.first().copied().unwrap_or_default() as u64;
+    let valid: Vec<u64> = (provenance["files"].as_array().into_iter().flatten())
+        .filter(|file| file["task"].as_u64() == Some(task))
+        .flat_map(|file| {
+            file["splits"]["valid"]
+                .as_array()
+                .cloned()
+                .unwrap_or_default()
+        })
+        .filter_map(|name| name.as_str()?.strip_prefix("demo_")?.parse().ok())
+        .collect();
+    Ok((0..index.episodes.len())
+        .filter(|&p| {
+            index.episodes[p].context == finetune && valid.contains(&index.episodes[p].seed)
+        })
+        .collect())
 }
 
 /// An imported dataset's shapes against the config's, and its tasks against `env.finetune_task`

@@ -7,7 +7,7 @@ The demonstrations are a square that moves across a 64x48 frame: the action is i
 inverse-dynamics encoder can learn the action from two frames, and a policy the action from one.
 
     python write_datasets.py lerobot OUT [--version v3.0|v2.1] [--codec h264|av1|mjpeg]
-    python write_datasets.py robomimic OUT.hdf5
+    python write_datasets.py robomimic OUT.hdf5 [--task K]
 """
 
 import argparse
@@ -164,10 +164,11 @@ def write_lerobot(out, version, codec):
     (out / "meta/info.json").write_text(json.dumps(info, indent=4))
 
 
-def write_robomimic(out):
+def write_robomimic(out, task_only):
+    """One robomimic file of one task's demos, as robomimic's tools write them."""
     import h5py
 
-    data = episodes()
+    data = [d for d in episodes() if d[0] == task_only]
     with h5py.File(out, "w") as f:
         group = f.create_group("data")
         names = []
@@ -175,7 +176,6 @@ def write_robomimic(out):
         for e, (task, positions, actions) in enumerate(data):
             demo = group.create_group(f"demo_{e}")
             demo.attrs["num_samples"] = LENGTH
-            demo.attrs["task_index"] = task
             demo.create_dataset("actions", data=actions.astype(np.float64))
             demo.create_dataset("states", data=positions.astype(np.float64))
             demo.create_dataset("rewards", data=np.zeros(LENGTH))
@@ -186,10 +186,10 @@ def write_robomimic(out):
             names.append(f"demo_{e}")
             total += LENGTH
         group.attrs["total"] = total
-        env_args = {"env_name": "Square", "type": 1, "env_kwargs": {"camera_names": ["agentview"]}}
+        env_args = {"env_name": TASKS[task_only], "type": 1, "env_kwargs": {"camera_names": ["agentview"]}}
         group.attrs["env_args"] = json.dumps(env_args)
         mask = f.create_group("mask")
-        valid = [n for i, n in enumerate(names) if i % EPISODES_PER_TASK == 0]
+        valid = names[-2:]
         mask.create_dataset("train", data=np.array([n for n in names if n not in valid], dtype="S"))
         mask.create_dataset("valid", data=np.array(valid, dtype="S"))
 
@@ -200,8 +200,9 @@ if __name__ == "__main__":
     parser.add_argument("out")
     parser.add_argument("--version", default="v3.0", choices=["v3.0", "v2.1"])
     parser.add_argument("--codec", default="h264", choices=["h264", "av1", "mjpeg"])
+    parser.add_argument("--task", type=int, default=0, help="robomimic: the task whose demos to write")
     args = parser.parse_args()
     if args.format == "lerobot":
         write_lerobot(args.out, args.version, args.codec)
     else:
-        write_robomimic(args.out)
+        write_robomimic(args.out, args.task)

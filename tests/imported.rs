@@ -1,7 +1,8 @@
-//! LeRobotDatasets in and out: datasets written the way LeRobot writes them (pyarrow tables,
-//! ffmpeg video; tests/python/write_datasets.py) import, pretrain, finetune and evaluate offline
-//! end to end; an idx store exported and imported again comes back exactly (frames within the
-//! codec's loss); bad datasets are refused with errors that name the file and the key.
+//! The field's datasets in and out. LeRobotDatasets and robomimic files written the way their own
+//! tools write them (pyarrow tables and ffmpeg video, h5py; tests/python/write_datasets.py) import,
+//! pretrain, finetune and evaluate offline end to end; an idx store exported as a LeRobotDataset and
+//! imported again comes back exactly (frames within the codec's loss); bad datasets are refused
+//! with errors that name the file and the key.
 
 mod common;
 
@@ -39,6 +40,33 @@ fn import(from: &Path, out: &Path, more: &[&str]) -> std::process::Output {
 fn episodes(dir: &Path) -> Vec<Episode> {
     let (store, index) = Store::open(dir).unwrap();
     store.load_all(&index.episodes).unwrap()
+}
+
+/// `idx run configs/smoke_imported.yaml` on `store`, ID alone, finetuning ID and States.
+fn run_imported(store: &Path, run: &Path) {
+    let store_arg = format!("data.import={}", store.display());
+    succeeded(&mut idx(&[
+        "run",
+        "configs/smoke_imported.yaml",
+        "--out",
+        run.to_str().unwrap(),
+        "--set",
+        &store_arg,
+        "--set",
+        "pretrain.objectives=[id]",
+        "--set",
+        "finetune.representations=[id, states]",
+    ]));
+}
+
+/// ID's policy beats predicting the finetuning set's mean action on the validation split.
+fn assert_id_learns(run: &Path) {
+    let (id, baseline) = (summary_mse(run, "id"), mean_predictor_mse(run));
+    eprintln!("validation action MSE: ID {id:.4}, the mean action {baseline:.4}");
+    assert!(
+        id < 0.6 * baseline,
+        "ID's policy (MSE {id}) should beat predicting the mean action ({baseline})"
+    );
 }
 
 fn summary_mse(run: &Path, representation: &str) -> f64 {
@@ -117,19 +145,7 @@ fn a_lerobot_dataset_imports_pretrains_finetunes_and_evaluates_offline() {
     assert!(provenance.contains("\"reach left\""), "{provenance}");
 
     let run = tmp.path().join("run");
-    let store_arg = format!("data.import={}", store.display());
-    succeeded(&mut idx(&[
-        "run",
-        "configs/smoke_imported.yaml",
-        "--out",
-        run.to_str().unwrap(),
-        "--set",
-        &store_arg,
-        "--set",
-        "pretrain.objectives=[id]",
-        "--set",
-        "finetune.representations=[id, states]",
-    ]));
+    run_imported(&store, &run);
     // Task 0 finetunes (2 of its 5 episodes per seed; the other 3 validate); tasks 1 and 2 pretrain.
     let val = episodes(&run.join("data/finetune-0-eval"));
     assert_eq!(val.len(), 3);
@@ -143,12 +159,7 @@ fn a_lerobot_dataset_imports_pretrains_finetunes_and_evaluates_offline() {
     };
     assert!(context("finetune-0").iter().all(|&t| t == 0));
     assert!(context("pretrain").iter().all(|&t| t != 0));
-    let (id, baseline) = (summary_mse(&run, "id"), mean_predictor_mse(&run));
-    eprintln!("validation action MSE: ID {id:.4}, the mean action {baseline:.4}");
-    assert!(
-        id < 0.6 * baseline,
-        "ID's policy (MSE {id}) should beat predicting the mean action ({baseline})"
-    );
+    assert_id_learns(&run);
     let eval = std::fs::read_to_string(run.join("finetune/id/seed-0/eval.json")).unwrap();
     assert!(eval.contains("\"transitions\": 69"), "{eval}");
 }
@@ -396,4 +407,174 @@ fn bad_lerobot_datasets_are_refused_with_the_file_and_key() {
         &[],
         &["codebase_version v1.6", "v3.0 and v2.1"],
     );
+}
+
+/// tests/python/write_datasets.py robomimic: one file per task, `tasks` of them, in `dir`.
+fn write_robomimic(dir: &Path, tasks: usize) -> Vec<PathBuf> {
+    (0..tasks)
+        .map(|task| {
+            let path = dir.join(format!("task{task}.hdf5"));
+            succeeded(
+                std::process::Command::new(python())
+                    .arg(root().join("tests/python/write_datasets.py"))
+                    .args([
+                        "robomimic",
+                        path.to_str().unwrap(),
+                        "--task",
+                        &task.to_string(),
+                    ]),
+            );
+            path
+        })
+        .collect()
+}
+
+fn import_robomimic(files: &[PathBuf], out: &Path, more: &[&str]) -> std::process::Output {
+    let mut args = vec!["import", "robomimic"];
+    for file in files {
+        args.extend(["--from", file.to_str().unwrap()]);
+    }
+    args.extend(["--out", out.to_str().unwrap(), "--image-size", "48"]);
+    if !more.contains(&"--camera") {
+        args.extend(["--camera", "agentview"]);
+    }
+    args.extend(["--state", "obs/robot0_eef_pos"]);
+    args.extend(more);
+    idx(&args).output().unwrap()
+}
+
+#[test]
+fn robomimic_files_import_pretrain_finetune_and_evaluate_on_their_validation_mask() {
+    let tmp = tempfile::tempdir().unwrap();
+    let files = write_robomimic(tmp.path(), 3);
+    let store = tmp.path().join("store");
+    let output = import_robomimic(&files, &store, &[]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        text.contains("imported 15 episodes (345 transitions, 3 tasks)"),
+        "{text}"
+    );
+    let provenance = std::fs::read_to_string(store.join("import.json")).unwrap();
+    assert!(provenance.contains("\"reach right\""), "{provenance}");
+
+    // The same demonstrations as the LeRobot writer's (frames apart: raw here, video there).
+    let lerobot = tmp.path().join("lerobot");
+    write_lerobot(&lerobot, &[]);
+    let from_lerobot = tmp.path().join("from-lerobot");
+    assert!(import(&lerobot, &from_lerobot, &[]).status.success());
+    let twins = episodes(&from_lerobot);
+    for episode in &episodes(&store) {
+        let twin = twins
+            .iter()
+            .find(|e| e.states == episode.states)
+            .expect("the same demo");
+        assert_eq!(twin.actions, episode.actions);
+    }
+
+    let run = tmp.path().join("run");
+    run_imported(&store, &run);
+    // Task 0's file sets demo_3 and demo_4 aside (mask/valid): they validate every finetuning
+    // set, which draws from its other three.
+    for seed in 0..2 {
+        let (_, index) = Store::open(&run.join(format!("data/finetune-{seed}-eval"))).unwrap();
+        let demos: Vec<u64> = index.episodes.iter().map(|e| e.seed).collect();
+        assert_eq!(demos, [3, 4]);
+        let (_, index) = Store::open(&run.join(format!("data/finetune-{seed}"))).unwrap();
+        assert!(index
+            .episodes
+            .iter()
+            .all(|e| e.seed < 3 && e.context == [0.0]));
+    }
+    assert_id_learns(&run);
+}
+
+/// A Python statement run with h5py on `path` (bound to `f`, opened for appending).
+fn edit_hdf5(path: &Path, code: &str) {
+    let script = format!(
+        "import h5py, numpy as np, sys\nwith h5py.File(sys.argv[1], 'a') as f:\n    {code}\n"
+    );
+    succeeded(
+        std::process::Command::new(python())
+            .args(["-c", &script])
+            .arg(path),
+    );
+}
+
+/// A broken input: its name, how a good file is broken, the import's extra arguments, and what
+/// the error must say.
+type Case<'a> = (&'a str, &'a dyn Fn(&Path), &'a [&'a str], &'a [&'a str]);
+
+#[test]
+fn bad_robomimic_files_are_refused_with_the_file_and_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = write_robomimic(tmp.path(), 1).remove(0);
+    let image = "data/demo_0/obs/agentview_image";
+    let retype =
+        format!("i = f['{image}'][:]; del f['{image}']; f['{image}'] = i.astype(np.float32)");
+    let lengthen = "a = f['data/demo_0/actions'][:]; del f['data/demo_0/actions']; \
+                    f['data/demo_0/actions'] = np.concatenate([a, a[:1]])";
+    let cases: [Case; 6] = [
+        (
+            "no-data",
+            &|p| edit_hdf5(p, "f.move('data', 'demos')"),
+            &[],
+            &["no data/ group"],
+        ),
+        (
+            "not-hdf5",
+            &|p| std::fs::write(p, "not hdf5").unwrap(),
+            &[],
+            &["not a readable HDF5 file"],
+        ),
+        (
+            "camera",
+            &|_| {},
+            &["--camera", "wrist"],
+            &["demo_0/obs has no camera `wrist`", "agentview_image"],
+        ),
+        (
+            "lengths",
+            &|p| edit_hdf5(p, lengthen),
+            &[],
+            &["demo_0", "actions has 25", "mismatched episode lengths"],
+        ),
+        (
+            "dtype",
+            &|p| edit_hdf5(p, &retype),
+            &[],
+            &["demo_0/obs/agentview_image holds", "expected uint8 images"],
+        ),
+        (
+            "empty",
+            &|p| edit_hdf5(p, "[f['data'].pop(k) for k in list(f['data'])]"),
+            &[],
+            &["an empty dataset"],
+        ),
+    ];
+    for (name, mutate, more, needles) in cases {
+        let broken = tmp.path().join(format!("{name}.hdf5"));
+        std::fs::copy(&good, &broken).unwrap();
+        mutate(&broken);
+        let out = tmp.path().join(format!("{name}-store"));
+        let output = import_robomimic(std::slice::from_ref(&broken), &out, more);
+        let text = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{name}: imported");
+        assert!(
+            text.contains(broken.to_str().unwrap()),
+            "{name}: no file name in\n{text}"
+        );
+        for needle in needles {
+            assert!(text.contains(needle), "{name}: {needle:?} not in\n{text}");
+        }
+        assert!(
+            !out.exists(),
+            "{name}: a failed import left {}",
+            out.display()
+        );
+    }
 }
