@@ -36,6 +36,7 @@ pub mod stage_lock;
 pub mod sweep;
 pub mod tensorboard;
 pub mod train;
+pub mod trained;
 pub mod video;
 pub mod video_decode;
 pub mod weights;

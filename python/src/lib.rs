@@ -1,6 +1,7 @@
-//! `idx._native`: idx's environments and episode stores for Python (the `idx` package re-exports
-//! them). Arrays cross as numpy arrays; the GIL is released while Rust steps and renders.
+//! `idx._native`: idx's environments, episode stores and trained models for Python (the `idx`
+//! package re-exports them). Arrays cross as numpy arrays; the GIL is released while Rust steps and renders.
 
+mod models;
 mod sampler;
 mod store;
 mod vec_env;
@@ -46,6 +47,8 @@ fn native(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<vec_env::VecEnv>()?;
     module.add_class::<store::Store>()?;
     module.add_class::<sampler::Sampler>()?;
+    module.add_class::<models::Encoder>()?;
+    module.add_class::<models::Policy>()?;
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -249,6 +249,10 @@ fn finetune_parts(
             },
             shared_as: None,
         });
+        if !config.env.name.has_simulator() {
+            // Evaluated offline: one pass over the validation split, no rollouts.
+            continue;
+        }
         let episodes = heads * config.eval.episodes as u64;
         let mut policy: Vec<(ShapeKey, &'static str)> = encoder
             .map(|e| {
