@@ -30,7 +30,7 @@ pub struct ImportOptions {
 }
 
 /// One file's record in `import.json`.
-#[derive(Serialize)]
+#[derive(Clone, Serialize)]
 struct FileRecord {
     path: String,
     task: usize,
@@ -49,13 +49,6 @@ struct Provenance<'a> {
     files: Vec<FileRecord>,
     /// Task names by task index (the files' env names), as `idx export lerobot` reads them.
     tasks: BTreeMap<usize, String>,
-}
-
-/// A demo read and checked.
-struct Demo {
-    task: usize,
-    number: u64,
-    episode: Episode,
 }
 
 fn open(path: &Path) -> Result<hdf5::File> {
@@ -93,7 +86,8 @@ fn rows(
             demo.name()
         )
     })?;
-    let class = dataset.dtype()?.to_descriptor()?;
+    let class = (dataset.dtype().and_then(|t| t.to_descriptor()))
+        .with_context(|| format!("{}: {}/{key}: its type", path.display(), demo.name()))?;
     ensure!(
         matches!(
             class,
@@ -143,17 +137,20 @@ fn read_demo(
                 .unwrap_or_default();
             let images: Vec<&String> = obs.iter().filter(|k| k.ends_with("_image")).collect();
             format!(
-                "{}: {name}/obs has no camera `{}` (no obs/{0}_image); its images are: {images:?}",
+                "{}: {name}/obs has no camera `{camera}` (no obs/{camera}_image); its images are: \
+                 {images:?}",
                 path.display(),
-                options.camera
+                camera = options.camera
             )
         })?;
-    let dataset = demo.dataset(&image_key)?;
+    let at = || format!("{}: {name}/{image_key}", path.display());
+    let dataset = demo.dataset(&image_key).with_context(at)?;
+    let dtype = dataset.dtype().with_context(at)?;
     ensure!(
-        dataset.dtype()?.is::<u8>(),
+        dtype.is::<u8>(),
         "{}: {name}/{image_key} holds {}, expected uint8 images",
         path.display(),
-        dataset.dtype()?.to_descriptor()?
+        dtype.to_descriptor().with_context(at)?
     );
     let shape = dataset.shape();
     let [n, height, width, 3] = shape[..] else {
@@ -162,7 +159,7 @@ fn read_demo(
             path.display()
         );
     };
-    let frames = dataset.read_raw::<u8>()?;
+    let frames = dataset.read_raw::<u8>().with_context(at)?;
     let (actions_n, action_dim, actions) = rows(demo, "actions", "the actions", path)?;
     let (states_n, state_dim, states) = rows(
         demo,
@@ -235,7 +232,57 @@ fn splits(file: &hdf5::File) -> Result<BTreeMap<String, Vec<String>>> {
     Ok(out)
 }
 
-/// Imports the robomimic files `from` (file k is task k) into a new store at `out`.
+/// A file's demos and what import.json records of it, read before any frame is.
+struct Source {
+    path: PathBuf,
+    file: hdf5::File,
+    demos: Vec<(u64, String)>,
+    record: FileRecord,
+}
+
+/// The sha256 of a file, read in pieces (robomimic files of images run to gigabytes).
+fn file_sha256(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut hasher = sha2::Sha256::new();
+    std::io::copy(&mut file, &mut hasher).with_context(|| format!("reading {}", path.display()))?;
+    Ok(crate::atomic_file::hex(&hasher.finalize()))
+}
+
+/// File `path` (task `task`) opened and listed.
+fn source(task: usize, path: &Path) -> Result<Source> {
+    let file = open(path)?;
+    let data = file.group("data").with_context(|| {
+        format!(
+            "{}: no data/ group; not a robomimic dataset",
+            path.display()
+        )
+    })?;
+    let env_name = data
+        .attr("env_args")
+        .ok()
+        .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>().ok())
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(s.as_str()).ok())
+        .and_then(|v| v["env_name"].as_str().map(str::to_string));
+    let demos = demo_names(&data, path)?;
+    let splits = splits(&file).with_context(|| format!("{}: mask/", path.display()))?;
+    Ok(Source {
+        record: FileRecord {
+            path: path.display().to_string(),
+            task,
+            env_name,
+            demos: demos.len(),
+            splits,
+        },
+        path: path.to_path_buf(),
+        file,
+        demos,
+    })
+}
+
+/// Imports the robomimic files `from` (file k is task k) into a new store at `out`, one demo in
+/// memory at a time.
 pub fn import_robomimic(from: &[PathBuf], out: &Path, options: &ImportOptions) -> Result<Index> {
     ensure!(!from.is_empty(), "no --from file given");
     ensure!(
@@ -247,88 +294,39 @@ pub fn import_robomimic(from: &[PathBuf], out: &Path, options: &ImportOptions) -
         .target
         .clone()
         .unwrap_or_else(|| options.state.clone());
-    let mut demos = Vec::new();
-    let mut records = Vec::new();
     let mut hashed = format!(
         "{} {} {} {target}\n",
         options.camera, options.image_size, options.state
     );
+    let mut sources = Vec::new();
     for (task, path) in from.iter().enumerate() {
-        let file = open(path)?;
-        let data = file.group("data").with_context(|| {
-            format!(
-                "{}: no data/ group; not a robomimic dataset",
-                path.display()
-            )
-        })?;
-        let env_name = data
-            .attr("env_args")
-            .ok()
-            .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>().ok())
-            .and_then(|s| serde_json::from_str::<serde_json::Value>(s.as_str()).ok())
-            .and_then(|v| v["env_name"].as_str().map(str::to_string));
-        let names = demo_names(&data, path)?;
-        let bar = crate::progress::bar(names.len() as u64, "import robomimic", "demos");
-        for (number, name) in &names {
-            let demo = data.group(name)?;
-            let episode = read_demo(&demo, options, &target, path)?;
-            demos.push(Demo {
-                task,
-                number: *number,
-                episode,
-            });
-            bar.inc(1);
-        }
-        bar.finish_and_clear();
-        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        hashed.push_str(&format!("{}:{}\n", path.display(), sha256_hex(&bytes)));
-        records.push(FileRecord {
-            path: path.display().to_string(),
-            task,
-            env_name,
-            demos: names.len(),
-            splits: splits(&file)?,
-        });
+        sources.push(source(task, path)?);
+        hashed.push_str(&format!("{}:{}\n", path.display(), file_sha256(path)?));
     }
-    let first = &demos[0].episode;
-    if let Some(other) = demos.iter().find(|d| {
-        (
-            d.episode.action_dim,
-            d.episode.state_dim,
-            d.episode.target_dim,
-        ) != (first.action_dim, first.state_dim, first.target_dim)
-    }) {
-        bail!(
-            "{}: demo_{} has action, state and target widths {:?}, the first demo {:?}; every \
-             file must have the same",
-            from[other.task].display(),
-            other.number,
-            (
-                other.episode.action_dim,
-                other.episode.state_dim,
-                other.episode.target_dim
-            ),
-            (first.action_dim, first.state_dim, first.target_dim)
-        );
-    }
+    // The widths come from the first demo; every other one must match them.
+    let first_source = &sources[0];
+    let first_name = format!("data/{}", first_source.demos[0].1);
+    let first_demo = (first_source.file.group(&first_name))
+        .with_context(|| format!("{}: {first_name}", first_source.path.display()))?;
+    let first = read_demo(&first_demo, options, &target, &first_source.path)?;
+    let widths = (first.action_dim, first.state_dim, first.target_dim);
     let info = DatasetInfo {
         format: FORMAT,
         env: "imported".into(),
         image_size: options.image_size,
-        action_dim: first.action_dim,
-        state_dim: first.state_dim,
-        target_dim: first.target_dim,
-        episodes: demos.len(),
+        action_dim: widths.0,
+        state_dim: widths.1,
+        target_dim: widths.2,
+        episodes: sources.iter().map(|s| s.demos.len()).sum(),
         plan_hash: sha256_hex(hashed.as_bytes()),
         rendered: None,
     };
-    let tasks = (records.iter())
-        .map(|r| {
+    let tasks = (sources.iter())
+        .map(|s| {
+            let name = s.record.env_name.clone();
             (
-                r.task,
-                r.env_name
-                    .clone()
-                    .unwrap_or_else(|| format!("task {}", r.task)),
+                s.record.task,
+                name.unwrap_or_else(|| format!("task {}", s.record.task)),
             )
         })
         .collect();
@@ -337,7 +335,7 @@ pub fn import_robomimic(from: &[PathBuf], out: &Path, options: &ImportOptions) -
         camera: &options.camera,
         state: &options.state,
         target: &target,
-        files: records,
+        files: sources.iter().map(|s| s.record.clone()).collect(),
         tasks,
     };
     crate::data::build_in_place(out, |tmp| {
@@ -345,16 +343,31 @@ pub fn import_robomimic(from: &[PathBuf], out: &Path, options: &ImportOptions) -
             &tmp.join("import.json"),
             &serde_json::to_vec_pretty(&provenance)?,
         )?;
-        let store = Store::create(tmp, info)?;
-        for (id, demo) in demos.iter().enumerate() {
-            store.write(
-                id,
-                id as u64,
-                &[demo.task as f64],
-                demo.number,
-                &demo.episode,
-            )?;
+        let store = Store::create(tmp, info.clone())?;
+        let bar = crate::progress::bar(info.episodes as u64, "import robomimic", "demos");
+        let mut id = 0;
+        for source in &sources {
+            for (number, name) in &source.demos {
+                let at = || format!("{}: data/{name}", source.path.display());
+                let demo = source
+                    .file
+                    .group(&format!("data/{name}"))
+                    .with_context(at)?;
+                let episode = read_demo(&demo, options, &target, &source.path)?;
+                let got = (episode.action_dim, episode.state_dim, episode.target_dim);
+                ensure!(
+                    got == widths,
+                    "{}: action, state and target widths {got:?}, the first demo's {widths:?}; \
+                     every demo of every file must have the same",
+                    at()
+                );
+                let context = [source.record.task as f64];
+                store.write(id, id as u64, &context, *number, &episode)?;
+                id += 1;
+                bar.inc(1);
+            }
         }
+        bar.finish_and_clear();
         store.finish()
     })
 }

@@ -202,19 +202,38 @@ fn head_params<'a>(runtime: &'a Runtime, dir: &Path) -> Result<(&'a ShapeSet, Ve
     let text = std::fs::read(&pointer).with_context(|| format!("reading {}", pointer.display()))?;
     let head: HeadPointer = serde_json::from_slice(&text)
         .with_context(|| format!("{}: not a head pointer", pointer.display()))?;
-    let chunk_set = runtime.set_of(&head.chunk)?;
+    let chunk = chunk_dir(dir, &head.chunk)?;
+    let chunk_set = runtime.set_of(&chunk)?;
     let width = chunk_set.shape.heads as usize;
+    ensure!(
+        head.index < width,
+        "{}: head {} of a chunk of {width}",
+        pointer.display(),
+        head.index
+    );
     let single = crate::artifacts::ShapeKey {
         heads: 1,
         ..chunk_set.shape.clone()
     };
     let set = runtime.artifacts.shape_set(&single)?;
-    let saved = checkpoint::load(&head.chunk, &chunk_set.shape.key())?;
+    let saved = checkpoint::load(&chunk, &chunk_set.shape.key())?;
     let specs = &set.state_specs()?[..set.num_params];
     let params = specs
         .iter()
+        .zip(&saved.specs)
         .zip(&saved.arrays)
-        .map(|(spec, bytes)| {
+        .map(|((spec, stacked), bytes)| {
+            // Every parameter of a vmapped head carries the head axis first.
+            ensure!(
+                stacked.name == spec.name
+                    && stacked.shape.first() == Some(&(width as i64))
+                    && stacked.shape[1..] == spec.shape[..],
+                "{}: array {} is {:?}, not {width} heads of {:?}",
+                chunk.display(),
+                stacked.name,
+                stacked.shape,
+                spec.shape
+            );
             let part = bytes.len() / width;
             let row = &bytes[head.index * part..(head.index + 1) * part];
             Ok(runtime
@@ -223,6 +242,34 @@ fn head_params<'a>(runtime: &'a Runtime, dir: &Path) -> Result<(&'a ShapeSet, Ve
         })
         .collect::<Result<Vec<_>>>()?;
     Ok((set, params))
+}
+
+/// A chunk's directory as its heads' pointers name it, which is relative to wherever the run was
+/// started: as written, else under the head's run (or its sweep's shared stages) by its last two
+/// components (`finetune/<representation>-heads-<key>`).
+fn chunk_dir(head_dir: &Path, written: &Path) -> Result<PathBuf> {
+    if checkpoint::exists(written) {
+        return Ok(written.to_path_buf());
+    }
+    let parts: Vec<_> = written.components().collect();
+    let tail: PathBuf = parts[parts.len().saturating_sub(2)..].iter().collect();
+    let run = head_dir.ancestors().nth(3);
+    let candidates = [
+        run.map(|r| r.join(&tail)),
+        run.and_then(|r| r.ancestors().nth(2))
+            .map(|sweep| sweep.join("shared").join(&tail)),
+    ];
+    candidates
+        .into_iter()
+        .flatten()
+        .find(|dir| checkpoint::exists(dir))
+        .with_context(|| {
+            format!(
+                "{}: the chunk holding this head's weights ({}) has no checkpoint",
+                head_dir.join("head.json").display(),
+                written.display()
+            )
+        })
 }
 
 /// The stage directory of the run's `objective` encoder, from `<run>/pretrain_stages.json`: in the

@@ -103,30 +103,42 @@ pub fn decode(
         .spawn()
         .with_context(|| format!("{}: starting ffmpeg", path.display()))?;
     let mut stdout = child.stdout.take().expect("piped");
+    // ffmpeg's log is drained as it comes: a long damaged file logs more than a pipe holds.
+    let mut stderr = child.stderr.take().expect("piped");
+    let log = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = stderr.read_to_string(&mut text);
+        text
+    });
     let mut buffer = vec![0u8; size * size * 3];
     let mut count = 0;
-    let mut stopped = false;
-    loop {
-        match read_whole(&mut stdout, &mut buffer) {
-            Ok(true) => {}
-            Ok(false) => break,
-            Err(e) => return Err(e).with_context(|| format!("{}: reading frames", path.display())),
+    let read = (|| -> Result<bool> {
+        loop {
+            if !read_whole(&mut stdout, &mut buffer)
+                .with_context(|| format!("{}: reading frames", path.display()))?
+            {
+                return Ok(false);
+            }
+            let more = frame(count, &buffer)?;
+            count += 1;
+            if !more {
+                return Ok(true);
+            }
         }
-        let more = frame(count, &buffer)?;
-        count += 1;
-        if !more {
-            stopped = true;
-            break;
-        }
-    }
+    })();
     drop(stdout);
-    let output = child.wait_with_output()?;
+    if !matches!(read, Ok(false)) {
+        // Stopped early, by choice or by an error: ffmpeg has nothing left to do.
+        let _ = child.kill();
+    }
+    let status = child.wait()?;
+    let log = log.join().unwrap_or_default();
+    let stopped = read?;
     ensure!(
-        stopped || output.status.success(),
-        "{}: ffmpeg could not decode it ({}): {}",
+        stopped || status.success(),
+        "{}: ffmpeg could not decode it ({status}): {}",
         path.display(),
-        output.status,
-        String::from_utf8_lossy(&output.stderr).trim()
+        log.trim()
     );
     Ok(count)
 }

@@ -407,6 +407,17 @@ fn bad_lerobot_datasets_are_refused_with_the_file_and_key() {
         &[],
         &["codebase_version v1.6", "v3.0 and v2.1"],
     );
+    refused(
+        &good,
+        "fps",
+        &|d| {
+            let path = d.join("meta/info.json");
+            let text = std::fs::read_to_string(&path).unwrap();
+            std::fs::write(path, text.replace("\"fps\": 10,", "\"fps\": 30,")).unwrap();
+        },
+        &[],
+        &[&video, "10 frames per second, but meta/info.json says 30"],
+    );
 }
 
 /// tests/python/write_datasets.py robomimic: one file per task, `tasks` of them, in `dir`.

@@ -57,20 +57,29 @@ fn observations(
         )));
     }
     let n = if single { 1 } else { shape[0] };
+    // In logical (C) order whatever the array's memory order or strides.
     let bytes = match dtype {
         "uint8" => array
             .cast::<numpy::PyArrayDyn<u8>>()
             .map_err(|_| {
                 PyTypeError::new_err(format!("{what} must be uint8 {expected}, got {got}"))
             })?
-            .to_vec()?,
+            .readonly()
+            .as_array()
+            .iter()
+            .copied()
+            .collect(),
         _ => {
-            let values = array
+            let values: Vec<f32> = array
                 .cast::<numpy::PyArrayDyn<f32>>()
                 .map_err(|_| {
                     PyTypeError::new_err(format!("{what} must be float32 {expected}, got {got}"))
                 })?
-                .to_vec()?;
+                .readonly()
+                .as_array()
+                .iter()
+                .copied()
+                .collect();
             idx::runtime::bytes_of(&values).to_vec()
         }
     };
@@ -83,6 +92,10 @@ pub struct Encoder {
     /// Behind a lock: device buffers may move between threads but not be shared by them, and
     /// calls release the GIL.
     inner: Mutex<idx::trained::Encoder>,
+    /// What never changes, read without the lock (which a running call holds).
+    image_size: usize,
+    features: usize,
+    dir: PathBuf,
 }
 
 #[pymethods]
@@ -93,6 +106,9 @@ impl Encoder {
         let runtime = runtime(device, artifacts)?;
         let inner = idx::trained::Encoder::open(&runtime, &stage_dir).map_err(value_error)?;
         Ok(Encoder {
+            image_size: inner.image_size,
+            features: inner.features,
+            dir: inner.dir.clone(),
             inner: Mutex::new(inner),
         })
     }
@@ -100,13 +116,13 @@ impl Encoder {
     /// The square frames' size the encoder takes.
     #[getter]
     fn image_size(&self) -> usize {
-        locked(&self.inner).image_size
+        self.image_size
     }
 
     /// Features per frame.
     #[getter]
     fn features(&self) -> usize {
-        locked(&self.inner).features
+        self.features
     }
 
     /// Features (N, features) float32 of pixels (N, H, W, 3) uint8, or (features,) of one frame.
@@ -124,12 +140,11 @@ impl Encoder {
     }
 
     fn __repr__(&self) -> String {
-        let inner = locked(&self.inner);
         format!(
             "idx.Encoder({}: {}px -> {} features)",
-            inner.dir.display(),
-            inner.image_size,
-            inner.features
+            self.dir.display(),
+            self.image_size,
+            self.features
         )
     }
 }
@@ -154,6 +169,11 @@ fn shaped<'py>(
 #[pyclass(module = "idx")]
 pub struct Policy {
     inner: Mutex<idx::trained::Policy>,
+    representation: &'static str,
+    action_dim: usize,
+    /// The observations' dtype and per-observation shape.
+    dtype: &'static str,
+    item: Vec<usize>,
 }
 
 #[pymethods]
@@ -169,7 +189,16 @@ impl Policy {
         let runtime = runtime(device, artifacts)?;
         let inner = idx::trained::Policy::open(&runtime, &finetune_dir, encoder.as_deref())
             .map_err(value_error)?;
+        let (dtype, item) = match &inner.input {
+            Input::Encoded(encoder) => ("uint8", vec![encoder.image_size, encoder.image_size, 3]),
+            Input::Pixels { image_size } => ("uint8", vec![*image_size, *image_size, 3]),
+            Input::States { state_dim } => ("float32", vec![*state_dim]),
+        };
         Ok(Policy {
+            representation: inner.representation.name(),
+            action_dim: inner.action_dim,
+            dtype,
+            item,
             inner: Mutex::new(inner),
         })
     }
@@ -177,27 +206,18 @@ impl Policy {
     /// The representation the policy reads (`id`, `pixels_aug`, `states`, ...).
     #[getter]
     fn representation(&self) -> &'static str {
-        locked(&self.inner).representation.name()
+        self.representation
     }
 
     #[getter]
     fn action_dim(&self) -> usize {
-        locked(&self.inner).action_dim
+        self.action_dim
     }
 
     /// Actions (N, action_dim) float32 in [-1, 1] for observations: pixels (N, H, W, 3) uint8, or
     /// states (N, state_dim) float32 for a States policy; a single observation gives (action_dim,).
     fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-        let (bytes, n, single) = match &locked(&self.inner).input {
-            Input::Encoded(encoder) => {
-                let size = encoder.image_size;
-                observations(obs, "obs", "uint8", &[size, size, 3])?
-            }
-            Input::Pixels { image_size } => {
-                observations(obs, "obs", "uint8", &[*image_size, *image_size, 3])?
-            }
-            Input::States { state_dim } => observations(obs, "obs", "float32", &[*state_dim])?,
-        };
+        let (bytes, n, single) = observations(obs, "obs", self.dtype, &self.item)?;
         let actions = py
             .detach(|| locked(&self.inner).act(&bytes, n))
             .map_err(value_error)?;

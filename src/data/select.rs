@@ -21,10 +21,17 @@ pub struct Selection {
     pub positions: Vec<usize>,
 }
 
-/// `count` positions of `pool` drawn without replacement, then the rest in order, capped.
-fn draw(name: &str, pool: &[usize], count: usize, seed: u64) -> Result<[Selection; 2]> {
+/// `count` positions of `pool` drawn without replacement, then the rest in order, capped; the rest
+/// must not be empty unless the validation split comes from elsewhere (`rest_needed` false).
+fn draw(
+    name: &str,
+    pool: &[usize],
+    count: usize,
+    seed: u64,
+    rest_needed: bool,
+) -> Result<[Selection; 2]> {
     ensure!(
-        pool.len() > count,
+        pool.len() >= count && (pool.len() > count || !rest_needed),
         "{name}: the imported data has {} episodes of these contexts, but {count} are asked for \
          and the validation split needs at least one more",
         pool.len()
@@ -73,11 +80,24 @@ pub fn relay_selections(
     let pretrain = positions(&|c| !held_out.iter().any(|h| h.as_slice() == c));
     let finetune = positions(&|c| c == finetune_context);
     let mut out = Vec::new();
-    out.extend(draw("pretrain", &pretrain, data.pretrain_episodes, seed)?);
+    out.extend(draw(
+        "pretrain",
+        &pretrain,
+        data.pretrain_episodes,
+        seed,
+        true,
+    )?);
     for i in 0..data.finetune_seeds {
         let name = format!("finetune-{i}");
-        let [train, mut rest] = draw(&name, &finetune, data.finetune_episodes, finetune_seed(i))?;
-        if !validation.is_empty() {
+        let own_validation = validation.is_empty();
+        let [train, mut rest] = draw(
+            &name,
+            &finetune,
+            data.finetune_episodes,
+            finetune_seed(i),
+            own_validation,
+        )?;
+        if !own_validation {
             rest.positions = validation.iter().copied().take(EVAL_EPISODES).collect();
         }
         out.extend([train, rest]);

@@ -267,19 +267,23 @@ fn task_names(store_dir: &Path, env: &str, contexts: &[Vec<f64>]) -> Vec<String>
         .and_then(|bytes| serde_json::from_slice::<Value>(&bytes).ok())
         .and_then(|v| serde_json::from_value(v["tasks"].clone()).ok())
         .unwrap_or_default();
-    contexts
-        .iter()
-        .map(|context| {
-            let name = match context.as_slice() {
-                [task] => imported.get(&(*task as i64).to_string()).cloned(),
-                _ => None,
-            };
-            name.unwrap_or_else(|| {
-                let values: Vec<String> = context.iter().map(|v| format!("{v:.4}")).collect();
-                format!("{env} context [{}]", values.join(", "))
-            })
-        })
-        .collect()
+    let mut names: Vec<String> = Vec::new();
+    for (i, context) in contexts.iter().enumerate() {
+        let name = match context.as_slice() {
+            [task] => imported.get(&(*task as i64).to_string()).cloned(),
+            _ => None,
+        };
+        let name = name.unwrap_or_else(|| {
+            let values: Vec<String> = context.iter().map(|v| format!("{v:.4}")).collect();
+            format!("{env} context [{}]", values.join(", "))
+        });
+        // LeRobot looks tasks up by their string: two tasks never share one.
+        names.push(match names.contains(&name) {
+            true => format!("{name} (task {i})"),
+            false => name,
+        });
+    }
+    names
 }
 
 /// Writes the store at `store_dir` as a new LeRobotDataset v3.0 at `out` (which must not exist).
@@ -309,6 +313,14 @@ pub fn export_lerobot(
         }
     }
     let tasks = task_names(store_dir, &info.env, &contexts);
+    if let Some(empty) = index.episodes.iter().find(|e| e.length == 0) {
+        anyhow::bail!(
+            "{}: episode {} has no transitions (it starts solved); a LeRobotDataset frame needs \
+             an action",
+            store_dir.display(),
+            empty.id
+        );
+    }
     crate::data::build_in_place(out, |tmp| {
         let mut rows = Vec::new();
         let mut stats: BTreeMap<&str, Stats> = BTreeMap::new();

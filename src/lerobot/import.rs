@@ -154,16 +154,29 @@ pub fn import_lerobot(from: &Path, out: &Path, options: &ImportOptions) -> Resul
         fps: info.fps,
         tasks: read_tasks(from, version)?,
     };
+    // What the store's frames and rows come from: the options, every table and metadata file's
+    // bytes, and each video's name and size (their bytes are most of a dataset).
     let mut hashed = format!(
-        "{} {} {}\n",
-        options.camera, options.image_size, provenance.target
+        "{} {} {} {} {}\n",
+        options.camera, options.image_size, options.action, options.state, provenance.target
     );
-    for file in [info_path.clone()]
-        .into_iter()
-        .chain(parquet_files(&from.join("data"))?)
-    {
+    let mut files = vec![info_path.clone()];
+    files.extend(parquet_files(&from.join("data"))?);
+    match version {
+        Version::V3 => files.extend(parquet_files(&from.join("meta/episodes"))?),
+        Version::V2 => files.push(from.join("meta/episodes.jsonl")),
+    }
+    for file in files {
         let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
-        hashed.push_str(&format!("{}:{}\n", file.display(), sha256_hex(&bytes)));
+        let name = file.strip_prefix(from).unwrap_or(&file);
+        hashed.push_str(&format!("{}:{}\n", name.display(), sha256_hex(&bytes)));
+    }
+    let mut videos: Vec<&Path> = spans.iter().map(|s| s.video.as_path()).collect();
+    videos.dedup();
+    for video in videos {
+        let size = std::fs::metadata(video).map_or(0, |m| m.len());
+        let name = video.strip_prefix(from).unwrap_or(video);
+        hashed.push_str(&format!("{}:{size} bytes\n", name.display()));
     }
     let store_info = DatasetInfo {
         format: FORMAT,
@@ -181,7 +194,7 @@ pub fn import_lerobot(from: &Path, out: &Path, options: &ImportOptions) -> Resul
             &tmp.join("import.json"),
             &serde_json::to_vec_pretty(&provenance)?,
         )?;
-        write_store(tmp, store_info, &spans, &rows, options.image_size)
+        write_store(tmp, store_info, &spans, &rows, info.fps)
     })
 }
 
@@ -219,7 +232,8 @@ fn episode_spans(from: &Path, info: &Info, version: Version, camera: &str) -> Re
                             episode: episodes[i],
                             length: usize::try_from(lengths[i]).unwrap_or(0),
                             video: from.join(video),
-                            // Frame numbers at the dataset's rate; checked against the file's.
+                            // Frame numbers at the dataset's rate, which `write_store` checks
+                            // is the file's.
                             first_frame: (starts[i] * info.fps).round().max(0.0) as usize,
                         });
                     }
@@ -249,7 +263,7 @@ fn episode_spans(from: &Path, info: &Info, version: Version, camera: &str) -> Re
                         ("video_key", camera.to_string()),
                         (
                             "episode_chunk",
-                            (episode / info.chunks_size as i64).to_string(),
+                            (episode / info.chunks_size.max(1) as i64).to_string(),
                         ),
                         ("episode_index", episode.to_string()),
                     ],
@@ -467,8 +481,9 @@ fn write_store(
     info: DatasetInfo,
     spans: &[Span],
     rows: &BTreeMap<i64, Rows>,
-    image_size: usize,
+    fps: f64,
 ) -> Result<Index> {
+    let image_size = info.image_size;
     let store = Store::create(dir, info)?;
     let mut by_video: BTreeMap<&Path, Vec<usize>> = BTreeMap::new();
     for (id, span) in spans.iter().enumerate() {
@@ -477,8 +492,29 @@ fn write_store(
     let frame_bytes = image_size * image_size * 3;
     let bar = crate::progress::bar(spans.len() as u64, "import lerobot", "episodes");
     for (video, mut ids) in by_video {
-        crate::video_decode::probe(video)?;
+        let stream = crate::video_decode::probe(video)?;
+        // Episodes are placed by frame numbers at the dataset's rate, which must be the file's.
+        ensure!(
+            (stream.fps - fps).abs() <= 1e-3 * fps,
+            "{}: {} frames per second, but meta/info.json says {fps}; its episodes' timestamps \
+             would not match its frames",
+            video.display(),
+            stream.fps
+        );
         ids.sort_by_key(|&id| spans[id].first_frame);
+        if let Some(pair) = ids.windows(2).find(|w| {
+            let (a, b) = (&spans[w[0]], &spans[w[1]]);
+            a.first_frame + a.length > b.first_frame
+        }) {
+            bail!(
+                "{}: episodes {} and {} overlap in it (frames from {} and {})",
+                video.display(),
+                spans[pair[0]].episode,
+                spans[pair[1]].episode,
+                spans[pair[0]].first_frame,
+                spans[pair[1]].first_frame
+            );
+        }
         let mut frames: Vec<Vec<u8>> = vec![Vec::new(); ids.len()];
         let mut done = 0;
         let mut first_pending = 0;

@@ -81,6 +81,7 @@ def check(root):
     # The tasks: the task string is the pandas index, row i holds task_index i.
     tasks = pd.read_parquet(root / "meta/tasks.parquet")
     assert tasks.index.name == "task" and list(tasks["task_index"]) == list(range(len(tasks)))
+    assert tasks.index.is_unique, "LeRobot looks tasks up by their string"
     assert len(tasks) == info["total_tasks"]
     for i, names in enumerate(episodes["tasks"]):
         assert tasks.iloc[int(data["task_index"].to_numpy()[episodes["dataset_from_index"][i]])].name == names[0]

@@ -19,18 +19,21 @@ IDX = ROOT / "target" / "release" / "idx"
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """A short smoke run: ID pretrained, its policy and the States baseline finetuned."""
-    out = tmp_path_factory.mktemp("models") / "run"
+    """A short smoke run: ID pretrained, its policy and the States baseline finetuned on 4 seeds,
+    each representation's 4 heads trained as one vmapped chunk (their weights live in the chunk's
+    checkpoint, which each head's head.json names relative to where the run started)."""
+    tmp = tmp_path_factory.mktemp("models")
     sets = [
-        "pretrain.objectives=[id]", "finetune.representations=[id, states]",
-        "data.finetune_seeds=1", "pretrain.steps=60", "finetune.steps=60", "eval.videos=0",
+        "pretrain.objectives=[id]", "finetune.representations=[id, states]", "data.finetune_seeds=4",
+        "pretrain.steps=60", "finetune.steps=60", "eval.videos=0", "finetune.head_width=4",
     ]
-    args = [str(IDX), "run", str(ROOT / "configs/smoke.yaml"), "--out", str(out), "--threads", "2"]
+    args = [str(IDX), "run", str(ROOT / "configs/smoke.yaml"), "--out", "run", "--threads", "2"]
     for s in sets:
         args += ["--set", s]
-    done = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
+    done = subprocess.run(args, capture_output=True, text=True, cwd=tmp)
     assert done.returncode == 0, done.stderr
-    return out
+    assert (tmp / "run/finetune/id/seed-2/head.json").exists()
+    return tmp / "run"
 
 
 def test_the_encoder_equals_idx_own_encoding(run):
@@ -47,12 +50,13 @@ def test_the_encoder_equals_idx_own_encoding(run):
     np.testing.assert_allclose(encoder.encode(pixels[1]), expected[1], atol=1e-6)
 
 
-def test_the_policy_loop_equals_idx_evaluation_episode_for_episode(run):
+@pytest.mark.parametrize("seed_index", [0, 2])
+def test_the_policy_loop_equals_idx_evaluation_episode_for_episode(run, seed_index):
     sys.path.insert(0, str(ROOT / "examples"))
     import policy_loop
 
-    ours = policy_loop.main([str(run), "--representation", "id", "--fast"])
-    with open(run / "finetune/id/seed-0/eval.csv") as f:
+    ours = policy_loop.main([str(run), "--representation", "id", "--seed-index", str(seed_index), "--fast"])
+    with open(run / f"finetune/id/seed-{seed_index}/eval.csv") as f:
         theirs = [
             {"seed": int(r["seed"]), "success": r["success"] == "1", "first_success_step": int(r["first_success_step"])}
             for r in csv.DictReader(f)
@@ -68,6 +72,10 @@ def test_a_states_policy_reads_states(run):
     assert actions.shape == (5, 2) and np.all(np.abs(actions) <= 1)
     with pytest.raises(TypeError, match="float32"):
         policy.act(np.zeros((5, 2), np.float64))
+    # Any memory order reads in logical order: a transposed (Fortran-ordered) batch too.
+    states = np.arange(10, dtype=np.float32).reshape(5, 2) / 10
+    np.testing.assert_array_equal(policy.act(np.asfortranarray(states)), policy.act(states))
+    np.testing.assert_array_equal(policy.act(states.T.copy().T), policy.act(states))
 
 
 def test_bad_inputs_raise_clear_errors(run):
