@@ -253,16 +253,10 @@ fn chunk_dir(head_dir: &Path, written: &Path) -> Result<PathBuf> {
     }
     let parts: Vec<_> = written.components().collect();
     let tail: PathBuf = parts[parts.len().saturating_sub(2)..].iter().collect();
-    let run = head_dir.ancestors().nth(3);
-    let candidates = [
-        run.map(|r| r.join(&tail)),
-        run.and_then(|r| r.ancestors().nth(2))
-            .map(|sweep| sweep.join("shared").join(&tail)),
-    ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|dir| checkpoint::exists(dir))
+    head_dir
+        .ancestors()
+        .nth(3)
+        .and_then(|run| stage_under(run, &tail))
         .with_context(|| {
             format!(
                 "{}: the chunk holding this head's weights ({}) has no checkpoint",
@@ -270,6 +264,19 @@ fn chunk_dir(head_dir: &Path, written: &Path) -> Result<PathBuf> {
                 written.display()
             )
         })
+}
+
+/// The stage `relative` to a run's stage root that holds a checkpoint: the run's own directory, or
+/// its sweep's shared one (a sweep's runs live in <sweep>/runs/<id>, its stages in <sweep>/shared).
+fn stage_under(run: &Path, relative: &Path) -> Option<PathBuf> {
+    let sweep = run.ancestors().nth(2);
+    [
+        Some(run.join(relative)),
+        sweep.map(|s| s.join("shared").join(relative)),
+    ]
+    .into_iter()
+    .flatten()
+    .find(|dir| checkpoint::exists(dir))
 }
 
 /// The stage directory of the run's `objective` encoder, from `<run>/pretrain_stages.json`: in the
@@ -292,22 +299,11 @@ fn encoder_stage(policy_dir: &Path, objective: &str) -> Result<PathBuf> {
         .find(|(name, _)| name.starts_with(&format!("{objective}-n")))
         .map(|(_, relative)| relative)
         .with_context(|| format!("{}: no {objective} encoder", path.display()))?;
-    // A sweep's runs live in <sweep>/runs/<id>, its shared stages in <sweep>/shared.
-    let candidates = [
-        Some(run.join(relative)),
-        run.ancestors()
-            .nth(2)
-            .map(|sweep| sweep.join("shared").join(relative)),
-    ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|dir| checkpoint::exists(dir))
-        .with_context(|| {
-            format!(
-                "{}: the {objective} encoder's stage ({relative}) has no checkpoint; pass its \
-                 stage directory",
-                path.display()
-            )
-        })
+    stage_under(run, Path::new(relative)).with_context(|| {
+        format!(
+            "{}: the {objective} encoder's stage ({relative}) has no checkpoint; pass its \
+             stage directory",
+            path.display()
+        )
+    })
 }

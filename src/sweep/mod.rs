@@ -114,7 +114,12 @@ pub fn sweep(path: &Path, options: &SweepOptions) -> Result<Vec<(String, RunStat
     let statuses: Vec<Mutex<Option<RunStatus>>> = selected
         .iter()
         .map(|run| {
-            let done = run_dir(&out, &run.facts.id).join("summary.json").exists();
+            let dir = run_dir(&out, &run.facts.id);
+            let done = dir.join("summary.json").exists();
+            if done {
+                // A finished run's worker is done: a pid file a killed sweep left is stale.
+                let _ = std::fs::remove_file(dir.join("worker.pid"));
+            }
             Mutex::new(done.then_some(RunStatus::Skipped))
         })
         .collect();
