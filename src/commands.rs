@@ -358,6 +358,15 @@ fn snake_case(name: &str) -> String {
     out
 }
 
+/// Where an import writes without `--out`: `data/<the dataset's name>` (a file's without its
+/// extension).
+pub fn default_import_dir(from: &Path) -> std::path::PathBuf {
+    let name = from
+        .file_stem()
+        .map_or_else(|| "imported".into(), |n| n.to_string_lossy().into_owned());
+    Path::new("data").join(name)
+}
+
 /// `idx import lerobot`, with a summary of what was imported.
 pub fn import_lerobot(
     from: &Path,

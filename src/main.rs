@@ -358,9 +358,9 @@ enum Import {
         /// The camera, e.g. agentview (reads obs/agentview_image).
         #[arg(long)]
         camera: String,
-        /// The episode store to create (it must not exist yet).
+        /// The episode store to create (it must not exist yet; default data/<first file's name>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Frames are center-cropped to a square and scaled to this size.
         #[arg(long, default_value_t = 84)]
         image_size: usize,
@@ -380,9 +380,9 @@ enum Import {
         /// The video feature to import, e.g. observation.images.top.
         #[arg(long)]
         camera: String,
-        /// The episode store to create (it must not exist yet).
+        /// The episode store to create (it must not exist yet; default data/<dataset name>).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Frames are center-cropped to a square and scaled to this size.
         #[arg(long, default_value_t = 84)]
         image_size: usize,
@@ -822,6 +822,7 @@ fn main() -> Result<()> {
                 state,
                 target,
             };
+            let out = out.unwrap_or_else(|| idx::commands::default_import_dir(&from));
             idx::commands::import_lerobot(&from, &out, &options)
         }
         Command::Import {
@@ -841,6 +842,7 @@ fn main() -> Result<()> {
                 state,
                 target,
             };
+            let out = out.unwrap_or_else(|| idx::commands::default_import_dir(&from[0]));
             idx::commands::import_robomimic(&from, &out, &options)
         }
         Command::Bench {
