@@ -457,6 +457,35 @@ mod tests {
     }
 
     #[test]
+    fn offline_evaluations_are_tabled_per_representation_and_base() {
+        assert_eq!(
+            offline_table(&[id_run(1000, 8)]),
+            "",
+            "no offline runs, no table"
+        );
+        let offline = |representation: &str, mse: f64| {
+            let mut record = id_run(1000, 8);
+            record.representation = representation.into();
+            record.seed.offline = Some(crate::run::OfflineResult {
+                transitions: 69,
+                action_mse: mse,
+            });
+            record
+        };
+        let records = [
+            offline("id", 0.02),
+            offline("id", 0.04),
+            offline("states", 0.5),
+        ];
+        let table = offline_table(&records);
+        assert!(table.contains("| id | 0.030 ± 0.010 (2) |"), "{table}");
+        assert!(table.contains("| states | 0.500 ± 0.000 (1) |"), "{table}");
+        let csv = String::from_utf8(super::super::results::results_csv(&records).unwrap()).unwrap();
+        assert!(csv.lines().next().unwrap().ends_with(",offline_action_mse"));
+        assert!(csv.lines().nth(1).unwrap().ends_with(",0.02"), "{csv}");
+    }
+
+    #[test]
     fn runs_that_differ_in_a_set_axis_are_drawn_apart() {
         let with_lr = |lr: &str, success: f64| {
             let mut record = id_run(16000, 8);

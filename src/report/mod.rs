@@ -78,6 +78,7 @@ pub fn report(sweep_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             unfinished.join(", ")
         );
     }
+    markdown.push_str(&offline_table(&records));
     let mut written = Vec::new();
     let probes = load_probes(sweep_dir, &runs);
     let mut bars = charts(&records);

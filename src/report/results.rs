@@ -20,13 +20,14 @@ const AXES: [&str; 14] = [
     "crop_shared",
     "representation",
 ];
-const RESULTS: [&str; 6] = [
+const RESULTS: [&str; 7] = [
     "seed_index",
     "successes",
     "episodes",
     "success_rate",
     "train_actor_loss",
     "val_actor_loss",
+    "offline_action_mse",
 ];
 
 /// The CSV text of `records`.
@@ -70,6 +71,7 @@ pub(super) fn results_csv(records: &[Record]) -> Result<Vec<u8>> {
             r.seed.rate().to_string(),
             optional(r.train_loss),
             optional(r.val_loss),
+            optional(r.seed.offline.as_ref().map(|o| o.action_mse)),
         ];
         writer.write_record(axes.into_iter().chain(set).chain(results))?;
     }

@@ -79,3 +79,48 @@ pub(super) fn table(chart: &Chart, stem: &str) -> String {
     }
     out
 }
+
+/// Runs on imported data (no simulator) are evaluated offline: each representation's validation
+/// action MSE per base config, mean ± standard error (policies). Empty without such runs.
+pub(super) fn offline_table(records: &[Record]) -> String {
+    let offline: Vec<(&Record, f64)> = (records.iter())
+        .filter_map(|r| Some((r, r.seed.offline.as_ref()?.action_mse)))
+        .collect();
+    if offline.is_empty() {
+        return String::new();
+    }
+    let mut bases: Vec<&str> = offline.iter().map(|(r, _)| r.facts.base.as_str()).collect();
+    bases.dedup();
+    let mut representations: Vec<&str> = Vec::new();
+    for (r, _) in &offline {
+        if !representations.contains(&r.representation.as_str()) {
+            representations.push(&r.representation);
+        }
+    }
+    let mut out = String::from(
+        "\n## Offline evaluation: validation action MSE\n\nRuns on imported data have no \
+         simulator: each policy's action MSE over its finetuning set's validation split, mean ± \
+         standard error (policies); lower is better.\n\n",
+    );
+    let _ = writeln!(out, "| | {} |", bases.join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(bases.len()));
+    for representation in representations {
+        let cells: Vec<String> = (bases.iter())
+            .map(|base| {
+                let values: Vec<f64> = (offline.iter())
+                    .filter(|(r, _)| r.representation == representation && r.facts.base == *base)
+                    .map(|(_, v)| *v)
+                    .collect();
+                match values.is_empty() {
+                    true => "–".into(),
+                    false => {
+                        let (mean, stderr) = crate::run::mean_and_stderr(&values);
+                        format!("{} ± {} ({})", number(mean), number(stderr), values.len())
+                    }
+                }
+            })
+            .collect();
+        let _ = writeln!(out, "| {representation} | {} |", cells.join(" | "));
+    }
+    out
+}
