@@ -172,8 +172,9 @@ fn the_rules_catch_what_they_name() {
         std::hint::black_box(vec![1u8; 200 << 20]);
         Ok(())
     });
+    // The count is of the whole process: the test harness's threads may free a few bytes meanwhile.
     assert!(
-        matches!(allocated, fuzz::Outcome::OverAllocated(n) if n >= 200 << 20),
+        matches!(allocated, fuzz::Outcome::OverAllocated(n) if n >= (200 << 20) - (1 << 20)),
         "{allocated:?}"
     );
     let unnamed = outcome(|_| anyhow::bail!("corrupt"));
