@@ -37,6 +37,14 @@ fn import(from: &Path, out: &Path, more: &[&str]) -> std::process::Output {
     idx(&args).output().unwrap()
 }
 
+/// An import that succeeded and printed `summary`.
+fn assert_imported(output: &std::process::Output, summary: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains(summary), "{text}");
+}
+
 fn episodes(dir: &Path) -> Vec<Episode> {
     let (store, index) = Store::open(dir).unwrap();
     store.load_all(&index.episodes).unwrap()
@@ -106,16 +114,7 @@ fn a_lerobot_dataset_imports_pretrains_finetunes_and_evaluates_offline() {
     write_lerobot(&v2, &["--version", "v2.1"]);
     let store = tmp.path().join("store");
     let output = import(&v3, &store, &[]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let text = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        text.contains("imported 15 episodes (345 transitions, 3 tasks)"),
-        "{text}"
-    );
+    assert_imported(&output, "imported 15 episodes (345 transitions, 3 tasks)");
 
     // v2.1 (one file per episode, JSON-lines metadata) reads to the same rows.
     let store_v2 = tmp.path().join("store-v2");
@@ -460,16 +459,7 @@ fn robomimic_files_import_pretrain_finetune_and_evaluate_on_their_validation_mas
     let files = write_robomimic(tmp.path(), 3);
     let store = tmp.path().join("store");
     let output = import_robomimic(&files, &store, &[]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let text = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        text.contains("imported 15 episodes (345 transitions, 3 tasks)"),
-        "{text}"
-    );
+    assert_imported(&output, "imported 15 episodes (345 transitions, 3 tasks)");
     let provenance = std::fs::read_to_string(store.join("import.json")).unwrap();
     assert!(provenance.contains("\"reach right\""), "{provenance}");
 

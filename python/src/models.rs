@@ -57,33 +57,19 @@ fn observations(
         )));
     }
     let n = if single { 1 } else { shape[0] };
-    // In logical (C) order whatever the array's memory order or strides.
+    let wrong = || PyTypeError::new_err(format!("{what} must be {dtype} {expected}, got {got}"));
     let bytes = match dtype {
-        "uint8" => array
-            .cast::<numpy::PyArrayDyn<u8>>()
-            .map_err(|_| {
-                PyTypeError::new_err(format!("{what} must be uint8 {expected}, got {got}"))
-            })?
-            .readonly()
-            .as_array()
-            .iter()
-            .copied()
-            .collect(),
-        _ => {
-            let values: Vec<f32> = array
-                .cast::<numpy::PyArrayDyn<f32>>()
-                .map_err(|_| {
-                    PyTypeError::new_err(format!("{what} must be float32 {expected}, got {got}"))
-                })?
-                .readonly()
-                .as_array()
-                .iter()
-                .copied()
-                .collect();
-            idx::runtime::bytes_of(&values).to_vec()
-        }
+        "uint8" => in_logical_order::<u8>(array).ok_or_else(wrong)?,
+        _ => idx::runtime::bytes_of(&in_logical_order::<f32>(array).ok_or_else(wrong)?).to_vec(),
     };
     Ok((bytes, n, single))
+}
+
+/// The array's values in logical (C) order whatever its memory order or strides, if its dtype is
+/// `T`.
+fn in_logical_order<T: numpy::Element + Copy>(array: &Bound<'_, PyAny>) -> Option<Vec<T>> {
+    let typed = array.cast::<numpy::PyArrayDyn<T>>().ok()?;
+    Some(typed.readonly().as_array().iter().copied().collect())
 }
 
 /// A frozen encoder from a pretraining stage's directory (`<run>/pretrain/id-n1`).
