@@ -478,13 +478,14 @@ enum Bench {
         #[command(flatten)]
         sizes: idx::bench::SamplerBench,
     },
-    /// Rendered env-steps/s at MuJoCo's defaults and at `render.fast`, each against the same scene
-    /// and settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in the oracle venv).
+    /// Rendered env-steps/s and per-core rates at MuJoCo's defaults and at `render.fast`, each
+    /// against the same scene and settings through Python's `mujoco.Renderer` (MuJoCo 3.17.0 in
+    /// the oracle venv), with Mesa's default rasterizer threads and with idx's.
     Render {
         /// `point-mass`, a ported Meta-World task (e.g. pick-place or door-open), or `kitchen`.
         #[arg(long, default_value = "pick-place")]
         env: String,
-        /// Passes; each times idx and Python side by side at each setting (in alternating order),
+        /// Passes; each times idx and both Pythons side by side at each setting (in turn),
         /// then idx on all threads and, for Meta-World, `render.crop_viewport`.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
@@ -519,12 +520,12 @@ enum Bench {
 /// One arm per subcommand, each parsing its flags into a library call (long because the
 /// subcommands are many, not because an arm is).
 fn main() -> Result<()> {
-    // One llvmpipe rasterizer thread per EGL display (idx's workers share two, `envs::egl`): idx
-    // renders on a worker per core, and Mesa's default of a thread per core on every display
-    // oversubscribes them (`idx bench render`, one display: 2 workers gave 1.07x one worker with
-    // the default, 1.55x with this). Set before any thread.
+    // llvmpipe rasterizes on the thread that draws, with no rasterizer threads of its own: idx
+    // renders on a worker per core, and Mesa's default of a rasterizer thread per core on every
+    // display competes with them. Frames do not depend on it (tests/render_threads.rs); what it
+    // saves is in docs/metaworld.md, Speed. Set before any thread.
     if std::env::var_os("LP_NUM_THREADS").is_none() {
-        std::env::set_var("LP_NUM_THREADS", "1");
+        std::env::set_var("LP_NUM_THREADS", "0");
     }
     // Batches are allocated and freed every step, megabytes each; glibc maps blocks that size
     // afresh every time, page-faulting through them. A fixed threshold keeps them in the heap.

@@ -1,10 +1,12 @@
 //! More environment threads than EGL displays: threads share each display, make their renderers
-//! while others draw, and the frames are still those one thread draws. llvmpipe crashed on this
-//! (inside `mjr_render`) until a display's draws were made one at a time (`envs::egl`): in 2 of 4
-//! runs of this check, which runs in a child process set up as it needs from its start.
+//! while others draw, and the frames are still those one thread draws, with no rasterizer threads
+//! (idx's setting) and with one per display. llvmpipe crashed on this (inside `mjr_render`) until
+//! a display's draws were made one at a time (`envs::egl`): in 2 of 4 runs of this check, which
+//! runs in a child process set up as it needs from its start.
 
 use idx::envs::kitchen::{Kitchen, KitchenOptions};
 use idx::envs::{Env, EnvFactory, RenderSettings, VecEnv};
+use std::hash::{Hash, Hasher};
 use std::process::Command;
 
 /// Set in the child process that draws.
@@ -42,22 +44,42 @@ fn many_threads_draw_the_frames_one_thread_draws() {
             "8 threads drew other frames than 1"
         );
         assert_ne!(one[0], one[1], "seeded episodes differ");
+        let mut hasher = std::collections::hash_map::DefaultHasher::new();
+        one.hash(&mut hasher);
+        println!("frames {:016x}", hasher.finish());
         return;
     }
-    let child = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "many_threads_draw_the_frames_one_thread_draws"])
-        .env(CHILD, "1")
-        // One rasterizer thread per display, as src/main.rs sets it: the crash needed it.
-        .env("LP_NUM_THREADS", "1")
-        // glibc fills fresh and freed heap blocks with a pattern, so that a draw reading memory
-        // another thread freed crashes rather than reads stale data.
-        .env("MALLOC_PERTURB_", "165")
-        .output()
-        .unwrap();
-    assert!(
-        child.status.success(),
-        "{}\n{}",
-        child.status,
-        String::from_utf8_lossy(&child.stdout)
+    // idx's setting (src/main.rs: llvmpipe rasterizes on the drawing thread), and one rasterizer
+    // thread per display, which the crash needed; both draw the same frames.
+    let mut hashes = Vec::new();
+    for rasterizer_threads in ["0", "1"] {
+        let child = Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--exact",
+                "many_threads_draw_the_frames_one_thread_draws",
+                "--nocapture",
+            ])
+            .env(CHILD, "1")
+            .env("LP_NUM_THREADS", rasterizer_threads)
+            // glibc fills fresh and freed heap blocks with a pattern, so that a draw reading
+            // memory another thread freed crashes rather than reads stale data.
+            .env("MALLOC_PERTURB_", "165")
+            .output()
+            .unwrap();
+        assert!(
+            child.status.success(),
+            "LP_NUM_THREADS={rasterizer_threads}: {}\n{}",
+            child.status,
+            String::from_utf8_lossy(&child.stdout)
+        );
+        let stdout = String::from_utf8_lossy(&child.stdout).into_owned();
+        let hash = stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("frames ").map(str::to_owned));
+        hashes.push(hash.expect("the child printed its frames' hash"));
+    }
+    assert_eq!(
+        hashes[0], hashes[1],
+        "llvmpipe drew other frames with LP_NUM_THREADS=0 than with 1"
     );
 }

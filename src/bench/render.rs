@@ -1,6 +1,8 @@
 //! `idx bench render`: rendered env-steps per second of the point mass, a Meta-World task or the
 //! kitchen, at MuJoCo's defaults (idx's default) and at `render.fast`, each against the same
-//! scene and settings drawn through the Python bindings' `mujoco.Renderer`.
+//! scene and settings drawn through the Python bindings' `mujoco.Renderer`: as its users run it
+//! (Mesa's default rasterizer threads) and with idx's Mesa setting, where the two sides run the
+//! same MuJoCo and Mesa code. Per core compares env-steps per CPU-second of each process.
 
 use super::median;
 use crate::envs::kitchen::{self, Kitchen, KitchenOptions};
@@ -207,6 +209,15 @@ fn process_cpu_seconds() -> f64 {
     seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
+/// How many rasterizer threads a Python baseline's llvmpipe runs.
+#[derive(Clone, Copy)]
+enum MesaThreads {
+    /// Mesa's own default (a thread per core): `mujoco.Renderer` as its users run it.
+    Default,
+    /// idx's setting (`LP_NUM_THREADS` as src/main.rs leaves it): the same GL work as idx's.
+    Idx,
+}
+
 /// The same scene drawn through the Python bindings' `mujoco.Renderer`, in a process that stays
 /// up and renders on request, so that each of its timed passes sits beside one of idx's in the
 /// same seconds of a noisy machine.
@@ -219,7 +230,7 @@ struct PythonRenderer {
 }
 
 impl PythonRenderer {
-    fn start(scene: Scene, mujoco_defaults: bool) -> Result<Self> {
+    fn start(scene: Scene, mujoco_defaults: bool, threads: MesaThreads) -> Result<Self> {
         let python = project_files::candidates(PYTHON)
             .into_iter()
             .find(|p| p.exists())
@@ -232,6 +243,9 @@ impl PythonRenderer {
         let mut command = Command::new(python);
         // Headless, as idx renders: EGL (the bindings default to GLFW, which needs a display).
         command.env("MUJOCO_GL", "egl");
+        if let MesaThreads::Default = threads {
+            command.env_remove("LP_NUM_THREADS");
+        }
         command
             .arg(script)
             .args(["--scene", name, "--model"])
@@ -297,15 +311,43 @@ impl Drop for PythonRenderer {
     }
 }
 
-/// One setting: idx on one thread and Python on one thread, each pass's env-steps/s and CPU
-/// seconds per env-step.
+/// Each pass's env-steps/s and CPU seconds per env-step, of one side.
+#[derive(Default)]
+struct Passes {
+    fps: Vec<f64>,
+    cpu: Vec<f64>,
+}
+
+impl Passes {
+    fn push(&mut self, (fps, cpu): (f64, f64)) {
+        self.fps.push(fps);
+        self.cpu.push(cpu);
+    }
+}
+
+/// Per-core ratios of idx to a baseline: env-steps per CPU-second (all threads of each process,
+/// Mesa's rasterizer threads included), the median of the passes' ratios and their range; each
+/// pair ran back to back, so a slow spell of the machine slows both.
+fn per_core(idx: &Passes, baseline: &Passes) -> (f64, f64, f64) {
+    let ratios: Vec<f64> = baseline
+        .cpu
+        .iter()
+        .zip(&idx.cpu)
+        .map(|(b, a)| b / a)
+        .collect();
+    let (lo, hi) = ratios.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &r| {
+        (lo.min(r), hi.max(r))
+    });
+    (median(&ratios), lo, hi)
+}
+
+/// One setting: idx on one thread beside the Python renderer with Mesa's default threads and with
+/// idx's.
 struct Side {
     idx: Lockstep,
-    python: PythonRenderer,
-    idx_fps: Vec<f64>,
-    python_fps: Vec<f64>,
-    idx_cpu: Vec<f64>,
-    python_cpu: Vec<f64>,
+    python: [PythonRenderer; 2],
+    idx_passes: Passes,
+    python_passes: [Passes; 2],
 }
 
 impl Side {
@@ -313,50 +355,25 @@ impl Side {
         Ok(Side {
             // The same work as the Python loop: no demonstrator.
             idx: Lockstep::new(scene, 1, 1, settings, false)?,
-            python: PythonRenderer::start(scene, mujoco_defaults)?,
-            idx_fps: Vec::new(),
-            python_fps: Vec::new(),
-            idx_cpu: Vec::new(),
-            python_cpu: Vec::new(),
+            python: [
+                PythonRenderer::start(scene, mujoco_defaults, MesaThreads::Default)?,
+                PythonRenderer::start(scene, mujoco_defaults, MesaThreads::Idx)?,
+            ],
+            idx_passes: Passes::default(),
+            python_passes: Default::default(),
         })
     }
 
-    /// One pass of each, in the order `idx_first` says (alternated so that neither side always
-    /// follows the other).
-    fn measure(&mut self, steps: usize, idx_first: bool) -> Result<()> {
-        let (idx, python) = if idx_first {
-            let idx = self.idx.fps(steps)?;
-            (idx, self.python.fps(steps)?)
-        } else {
-            let python = self.python.fps(steps)?;
-            (self.idx.fps(steps)?, python)
-        };
-        self.idx_fps.push(idx.0);
-        self.idx_cpu.push(idx.1);
-        self.python_fps.push(python.0);
-        self.python_cpu.push(python.1);
+    /// One pass of each of the three, starting with the one `repeat` picks, so that none always
+    /// follows another.
+    fn measure(&mut self, steps: usize, repeat: usize) -> Result<()> {
+        for turn in 0..3 {
+            match (repeat + turn) % 3 {
+                0 => self.idx_passes.push(self.idx.fps(steps)?),
+                k => self.python_passes[k - 1].push(self.python[k - 1].fps(steps)?),
+            }
+        }
         Ok(())
-    }
-
-    /// The median of the pairs' ratios: each pair ran back to back, so a slow spell of the
-    /// machine slows both.
-    fn ratio(&self) -> f64 {
-        let ratios: Vec<f64> = self
-            .idx_fps
-            .iter()
-            .zip(&self.python_fps)
-            .map(|(a, b)| a / b)
-            .collect();
-        median(&ratios)
-    }
-
-    fn ratio_range(&self) -> (f64, f64) {
-        let ratios = self
-            .idx_fps
-            .iter()
-            .zip(&self.python_fps)
-            .map(|(a, b)| a / b);
-        ratios.fold((f64::INFINITY, 0.0), |(lo, hi), r| (lo.min(r), hi.max(r)))
     }
 }
 
@@ -387,8 +404,8 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     let (mut all, mut crop, mut planned) = (Vec::new(), Vec::new(), Vec::new());
     // Interleave every measurement so that machine noise hits each.
     for repeat in 0..repeats {
-        fast_side.measure(steps, repeat % 2 == 0)?;
-        reference_side.measure(steps, repeat % 2 == 1)?;
+        fast_side.measure(steps, repeat)?;
+        reference_side.measure(steps, repeat + 1)?;
         all.push(all_threads.fps(steps)?.0);
         if let Some(side) = &mut crop_side {
             crop.push(side.fps(steps)?.0);
@@ -397,34 +414,41 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
             planned.push(side.fps(steps)?);
         }
     }
+    let threads_set = std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into());
     println!(
-        "medians of {repeats} passes, env-steps/s; Python is mujoco {}'s mujoco.Renderer, each \
-         pass beside one of idx's",
-        fast_side.python.mujoco
+        "medians of {repeats} passes; Python is mujoco {}'s mujoco.Renderer, with Mesa's default \
+         rasterizer threads and with idx's (LP_NUM_THREADS={threads_set}), each pass beside one \
+         of idx's; per core is env-steps per CPU-second of the whole process",
+        fast_side.python[0].mujoco
     );
     println!(
-        "| setting | idx, 1 thread | Python, 1 thread | ratio idx/Python (range) | CPU ms per \
-         env-step, idx / Python |"
+        "| setting | env-steps/s: idx, 1 thread | Python | Python, idx's threads | per core, \
+         idx/Python (range) | per core, idx/Python with idx's threads (range) | CPU ms per \
+         env-step: idx / Python / Python with idx's threads |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for (name, side) in [
         ("MuJoCo's defaults (idx's default)", &reference_side),
         ("render.fast", &fast_side),
     ] {
-        let (lo, hi) = side.ratio_range();
+        let [default, same] = &side.python_passes;
+        let (ratio, lo, hi) = per_core(&side.idx_passes, default);
+        let (same_ratio, same_lo, same_hi) = per_core(&side.idx_passes, same);
         println!(
-            "| {name} | {:.1} | {:.1} | {:.2} ({lo:.2}-{hi:.2}) | {:.1} / {:.1} |",
-            median(&side.idx_fps),
-            median(&side.python_fps),
-            side.ratio(),
-            1e3 * median(&side.idx_cpu),
-            1e3 * median(&side.python_cpu)
+            "| {name} | {:.1} | {:.1} | {:.1} | {ratio:.2} ({lo:.2}-{hi:.2}) | {same_ratio:.2} \
+             ({same_lo:.2}-{same_hi:.2}) | {:.1} / {:.1} / {:.1} |",
+            median(&side.idx_passes.fps),
+            median(&default.fps),
+            median(&same.fps),
+            1e3 * median(&side.idx_passes.cpu),
+            1e3 * median(&default.cpu),
+            1e3 * median(&same.cpu),
         );
     }
-    let one = median(&fast_side.idx_fps);
+    let one = median(&fast_side.idx_passes.fps);
     println!(
         "MuJoCo's defaults cost {:.1}x render.fast's time per env-step (idx, 1 thread)",
-        one / median(&reference_side.idx_fps)
+        one / median(&reference_side.idx_passes.fps)
     );
     let all = median(&all);
     println!(
@@ -442,7 +466,7 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     if kitchen {
         let fps: Vec<f64> = planned.iter().map(|p| p.0).collect();
         let cpu: Vec<f64> = planned.iter().map(|p| p.1).collect();
-        let (cpu, alone) = (median(&cpu), median(&fast_side.idx_cpu));
+        let (cpu, alone) = (median(&cpu), median(&fast_side.idx_passes.cpu));
         println!(
             "idx, 1 thread, render.fast, planning the demonstrator every step as runs do: {:.1} \
              env-steps/s, {:.1} CPU ms per env-step (the demonstrator {:.1} ms of it)",
@@ -451,7 +475,13 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
             1e3 * (cpu - alone)
         );
     }
-    println!("ratio {:.2}", reference_side.ratio());
-    println!("ratio render.fast {:.2}", fast_side.ratio());
+    let ratio = |side: &Side, k: usize| per_core(&side.idx_passes, &side.python_passes[k]).0;
+    println!("ratio {:.2}", ratio(&reference_side, 0));
+    println!("ratio render.fast {:.2}", ratio(&fast_side, 0));
+    println!(
+        "ratio with idx's threads {:.2}, render.fast {:.2}",
+        ratio(&reference_side, 1),
+        ratio(&fast_side, 1)
+    );
     Ok(())
 }
