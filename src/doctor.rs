@@ -134,13 +134,12 @@ fn egl() -> Result<String> {
     let (n, renderer) = crate::envs::egl::display_count().context(EGL_HINT)?;
     // What llvmpipe rasterizes with, where it draws (src/main.rs sets 0 unless the user set it).
     let threads = match std::env::var("LP_NUM_THREADS") {
-        Ok(value) if renderer.starts_with("llvmpipe") && value == "0" => {
+        _ if !renderer.starts_with("llvmpipe") => String::new(),
+        Ok(value) if value == "0" => {
             "; rasterized on the drawing thread (LP_NUM_THREADS=0)".to_string()
         }
-        Ok(value) if renderer.starts_with("llvmpipe") => {
-            format!("; {value} rasterizer thread(s) per display (LP_NUM_THREADS)")
-        }
-        _ => String::new(),
+        Ok(value) => format!("; {value} rasterizer thread(s) per display (LP_NUM_THREADS)"),
+        Err(_) => String::new(),
     };
     Ok(format!(
         "{n} display(s), GL renderer {renderer}{threads}; EGL devices {}; system {}",

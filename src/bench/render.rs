@@ -401,7 +401,7 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
     let mut planned_side = kitchen
         .then(|| Lockstep::new(scene, 1, 1, fast, true))
         .transpose()?;
-    let (mut all, mut crop, mut planned) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut all, mut crop, mut planned) = (Vec::new(), Vec::new(), Passes::default());
     // Interleave every measurement so that machine noise hits each.
     for repeat in 0..repeats {
         fast_side.measure(steps, repeat)?;
@@ -464,13 +464,11 @@ pub fn render(env: &str, repeats: usize, steps: usize, threads: usize) -> Result
         );
     }
     if kitchen {
-        let fps: Vec<f64> = planned.iter().map(|p| p.0).collect();
-        let cpu: Vec<f64> = planned.iter().map(|p| p.1).collect();
-        let (cpu, alone) = (median(&cpu), median(&fast_side.idx_passes.cpu));
+        let (cpu, alone) = (median(&planned.cpu), median(&fast_side.idx_passes.cpu));
         println!(
             "idx, 1 thread, render.fast, planning the demonstrator every step as runs do: {:.1} \
              env-steps/s, {:.1} CPU ms per env-step (the demonstrator {:.1} ms of it)",
-            median(&fps),
+            median(&planned.fps),
             1e3 * cpu,
             1e3 * (cpu - alone)
         );
