@@ -517,6 +517,20 @@ enum Bench {
     },
 }
 
+/// Output piped into a reader that stops early (`idx configs | head`) ends idx quietly and
+/// successfully, as the reader chose, instead of in `println!`'s panic. SIGPIPE stays ignored, so
+/// that a child that closes its pipe (ffmpeg, Python) is an error idx reports.
+fn end_quietly_on_a_closed_stdout() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info.payload_as_str().unwrap_or_default();
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        report(info);
+    }));
+}
+
 /// One arm per subcommand, each parsing its flags into a library call (long because the
 /// subcommands are many, not because an arm is).
 fn main() -> Result<()> {
@@ -534,6 +548,7 @@ fn main() -> Result<()> {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 512 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
     }
+    end_quietly_on_a_closed_stdout();
     let cli = Cli::parse();
     let artifacts_dir = cli
         .artifacts

@@ -463,3 +463,20 @@ fn runs_that_the_disk_or_memory_cannot_hold_are_refused_before_work() {
     assert!(err.contains("node, 100000 runs at once"), "{err}");
     assert!(!sweep_out.exists(), "{err}");
 }
+
+/// Output into a reader that has gone (`idx configs | head`) ends idx quietly and successfully,
+/// not in a panic.
+#[test]
+fn a_closed_stdout_ends_idx_quietly() {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let output = Command::new(env!("CARGO_BIN_EXE_idx"))
+        .arg("configs")
+        .current_dir(root())
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{:?}: {err}", output.status);
+    assert!(err.is_empty(), "{err}");
+}
